@@ -1,0 +1,236 @@
+"""The OxIOD reader: finds sequences in a dataset tree and reads their ``syn/`` CSV files.
+
+See ``OXIOD.md`` of the project for the format. The reader is strict: a file that is not
+what OxIOD writes is refused with one line naming the file, the line and what was
+expected (:class:`riotlog.errors.InputError`), and no row is ever dropped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from riotlog.errors import InputError
+from riotlog.schemas import names
+
+IMU_COLUMNS = 16
+VICON_COLUMNS = 9
+_PAIR = re.compile(r"^(imu|vi)(\d+)\.csv$")
+_README_RANGE = re.compile(r"(\d+)\s*(?:-\s*(\d+))?\s*:\s*([A-Za-z ]+)")
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """Something found under the root that riotlog does not ingest, and why."""
+
+    path: Path
+    reason: str
+
+
+@dataclass(frozen=True)
+class SequenceSource:
+    """One ``syn/`` pair and what its place in the tree says about it."""
+
+    seq_id: str
+    imu_path: Path
+    vicon_path: Path
+    rel_dir: str  # the leaf folder relative to the dataset root, e.g. "handheld/data1"
+    index: int  # K of imuK.csv
+    scene: str
+    attachment: str
+    activity: str
+    user: str
+    device: str
+    variant: str = "syn"
+
+    def metadata(self) -> dict[str, str]:
+        return {
+            "seq_id": self.seq_id, "scene": self.scene, "attachment": self.attachment,
+            "activity": self.activity, "user": self.user, "device": self.device,
+            "variant": self.variant, "source_dir": self.rel_dir, "index": str(self.index),
+        }
+
+
+@dataclass
+class Discovery:
+    sequences: list[SequenceSource] = field(default_factory=list)
+    skipped: list[Skipped] = field(default_factory=list)
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
+
+
+def sequence_id(rel_dir: str, index: int) -> str:
+    """``handheld/data1`` sequence 2 -> ``handheld-data1-2`` (spaces become ``_``)."""
+    parts = [_slug(p) for p in Path(rel_dir).parts if _slug(p)]
+    return "-".join([*parts, str(index)])
+
+
+def _attachments_from_readme(readme: Path) -> dict[int, str]:
+    """``1-2: handheld, 3-5: pocket`` -> {1: handheld, 2: handheld, 3: pocket, ...}."""
+    try:
+        text = readme.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return {}
+    out: dict[int, str] = {}
+    for a, b, what in _README_RANGE.findall(text):
+        word = what.strip().lower()
+        kind = next((k for k in names.ATTACHMENTS if k in word), None)
+        if kind is None:
+            continue
+        for k in range(int(a), int(b or a) + 1):
+            out[k] = kind
+    return out
+
+
+def _describe(rel_parts: tuple[str, ...], index: int, readme: dict[int, str]) -> dict[str, str]:
+    scene = rel_parts[0].lower() if rel_parts else "unknown"
+    attachment = scene if scene in names.ATTACHMENTS else readme.get(index, "unknown")
+    activity = scene if scene in names.ACTIVITIES else "walking"
+    user, device = names.DEFAULT_USER, names.DEFAULT_DEVICE
+    if scene == "multi users" and len(rel_parts) > 1:
+        user = rel_parts[1]
+    if scene == "multi devices" and len(rel_parts) > 1:
+        device = rel_parts[1]
+    return {"scene": scene, "attachment": attachment, "activity": activity, "user": user,
+            "device": device}
+
+
+def discover(root: Path) -> Discovery:
+    """Every ``syn/`` pair under ``root`` (any root name, any depth), sorted by id.
+
+    ``raw/`` folders, the Android long format of ``nexus 5`` and the Tango ground truth of
+    ``large scale`` are reported as skipped, once per folder, with the reason.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(root, None, "not a folder: expected the root of an OxIOD tree")
+    found = Discovery()
+    for syn in sorted(p for p in root.rglob("*") if p.is_dir() and p.name in ("syn", "raw")):
+        if "__MACOSX" in syn.parts:
+            continue
+        leaf = syn.parent
+        rel_parts = leaf.relative_to(root).parts or (leaf.name,)
+        rel_dir = "/".join(rel_parts)
+        lowered = [p.lower() for p in rel_parts]
+        if syn.name == "raw":
+            found.skipped.append(Skipped(syn, "raw/ files are not synchronised (IMU and Vicon "
+                                              "on separate clocks); riotlog ingests syn/"))
+            continue
+        if "large scale" in lowered:
+            found.skipped.append(Skipped(syn, "large scale/ has Tango ground truth, not Vicon; "
+                                              "not supported"))
+            continue
+        if "nexus 5" in lowered:
+            found.skipped.append(Skipped(syn, "nexus 5 files use the Android long format "
+                                              "(time, sensor code, x, y, z); not supported"))
+            continue
+        pairs: dict[int, dict[str, Path]] = {}
+        for f in syn.iterdir():
+            m = _PAIR.match(f.name)
+            if m and f.is_file():
+                pairs.setdefault(int(m.group(2)), {})[m.group(1)] = f
+        readme = _attachments_from_readme(syn / "Readme.txt")
+        for k in sorted(pairs):
+            # a missing partner keeps its expected path: reading it says what is missing
+            imu = pairs[k].get("imu", syn / f"imu{k}.csv")
+            vi = pairs[k].get("vi", syn / f"vi{k}.csv")
+            found.sequences.append(SequenceSource(sequence_id(rel_dir, k), imu, vi, rel_dir, k,
+                                                  **_describe(rel_parts, k, readme)))
+    seen: dict[str, SequenceSource] = {}
+    for s in found.sequences:
+        if s.seq_id in seen:
+            raise InputError(s.imu_path, None, f"sequence id {s.seq_id} is also that of "
+                             f"{seen[s.seq_id].imu_path}: rename one of the folders")
+        seen[s.seq_id] = s
+    found.sequences.sort(key=lambda s: s.seq_id)
+    return found
+
+
+# --- reading ------------------------------------------------------------------------------
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_bytes(path: Path) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, None, "missing file: each imuK.csv needs its viK.csv partner "
+                         "and each viK.csv its imuK.csv") from None
+    except IsADirectoryError:
+        raise InputError(path, None, "is a folder, expected a CSV file") from None
+    except OSError as e:
+        raise InputError(path, None, f"cannot read: {e.strerror}") from e
+
+
+def read_csv(path: Path, n_columns: int, raw: bytes | None = None) -> np.ndarray:
+    """A header-less numeric CSV file as an (rows, n_columns) float64 array.
+
+    Every line must hold ``n_columns`` finite numbers and the file must end with a newline
+    (otherwise its last line was cut short). Reads with polars; on any doubt it re-reads
+    the text line by line to say exactly which line is wrong.
+    """
+    import polars as pl
+
+    data = read_bytes(path) if raw is None else raw
+    if not data:
+        raise InputError(path, None, f"empty file, expected rows of {n_columns} numbers")
+    if b"\0" in data[:65536]:
+        raise InputError(path, _line_of(data, data.index(b"\0")), "binary data (a NUL byte), "
+                         f"expected a text CSV file of {n_columns} numbers per line")
+    if not data.endswith(b"\n"):
+        line = data.count(b"\n") + 1
+        raise InputError(path, line, "truncated last line: the file does not end with a newline")
+    schema = {f"c{i}": pl.Float64 for i in range(n_columns)}
+    try:
+        frame = pl.read_csv(data, has_header=False, schema=schema)
+        values = frame.to_numpy()
+    except Exception:  # polars says what but not where: find the line ourselves
+        _locate_problem(path, data, n_columns)
+        raise InputError(path, None, f"not a CSV file of {n_columns} numbers per line") from None
+    if values.shape[1] != n_columns or not np.isfinite(values).all():
+        _locate_problem(path, data, n_columns)
+        raise InputError(path, None, f"not a CSV file of {n_columns} finite numbers per line")
+    lines = data.count(b"\n")
+    if values.shape[0] != lines:
+        _locate_problem(path, data, n_columns)
+        raise InputError(path, None, f"{values.shape[0]} rows read from {lines} lines: "
+                         "expected one row per line")
+    return values
+
+
+def _line_of(data: bytes, offset: int) -> int:
+    return data.count(b"\n", 0, offset) + 1
+
+
+def _locate_problem(path: Path, data: bytes, n_columns: int) -> None:
+    """Raise an InputError for the first line that is not ``n_columns`` finite numbers."""
+    lines = data.split(b"\n")[:-1]  # the text after the last newline is empty
+    for number, line in enumerate(lines, start=1):
+        try:
+            text = line.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise InputError(path, number, f"not UTF-8 text (byte 0x{line[e.start]:02x} at "
+                             f"column {e.start + 1}), expected {n_columns} numbers") from None
+        cells = text.rstrip("\r").split(",")
+        if len(cells) != n_columns:
+            raise InputError(path, number, f"{len(cells)} columns, expected {n_columns}")
+        for col, cell in enumerate(cells, start=1):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(path, number, f"column {col}: {cell.strip()[:20]!r} is not a "
+                                 "number") from None
+            if not np.isfinite(value):
+                raise InputError(path, number, f"column {col}: {cell.strip()!r}, expected a "
+                                 "finite number") from None

@@ -1,0 +1,151 @@
+"""``riotlog ingest``: every ``syn/`` pair under a root into the lake's logs and tables.
+
+Per sequence: read both CSV files, convert units once, flag quirks, write
+``tables/samples/<id>.parquet``, ``tables/windows/<id>.parquet`` and ``logs/<id>.mcap``
+(each atomically), then its row of ``tables/sequences.parquet`` (rewritten atomically after
+every sequence, so a killed run loses at most the sequence in progress and the next run
+completes the work). Sequences whose source files and parameters are unchanged are
+skipped unless ``force``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from riotlog import atomic, logs, tables
+from riotlog.errors import RiotlogError
+from riotlog.schemas import names
+
+from . import convert, oxiod
+
+STATUS_INGESTED = "ingested"
+STATUS_UNCHANGED = "unchanged"
+STATUS_FAILED = "failed"
+
+
+@dataclass
+class SequenceResult:
+    seq_id: str
+    status: str
+    row: dict | None = None
+    error: str | None = None
+    seconds: float = 0.0
+
+
+@dataclass
+class IngestReport:
+    lake: Path
+    results: list[SequenceResult] = field(default_factory=list)
+    skipped: list[oxiod.Skipped] = field(default_factory=list)
+    interrupted: bool = False
+
+    @property
+    def failed(self) -> list[SequenceResult]:
+        return [r for r in self.results if r.status == STATUS_FAILED]
+
+    def count(self, status: str) -> int:
+        return sum(r.status == status for r in self.results)
+
+
+def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride: int,
+               lake: Path) -> bool:
+    if old is None:
+        return False
+    same = (old["imu_sha256"], old["vicon_sha256"], old["window"], old["stride"]) == (
+        imu_sha, vi_sha, window, stride)
+    outputs = (lake / old["log_path"], tables.samples_path(lake, old["seq_id"]),
+               tables.windows_path(lake, old["seq_id"]))
+    return same and all(p.exists() for p in outputs)
+
+
+def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: int,
+                    old: dict | None, force: bool) -> SequenceResult:
+    """Ingest one sequence; any input problem becomes a failed result, not an exception."""
+    started = time.perf_counter()
+    try:
+        imu_raw = oxiod.read_bytes(src.imu_path)
+        vi_raw = oxiod.read_bytes(src.vicon_path)
+        imu_sha = hashlib.sha256(imu_raw).hexdigest()
+        vi_sha = hashlib.sha256(vi_raw).hexdigest()
+        if not force and _unchanged(old, imu_sha, vi_sha, window, stride, lake):
+            return SequenceResult(src.seq_id, STATUS_UNCHANGED, old)
+        imu = oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS, imu_raw)
+        vicon = oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS, vi_raw)
+        rec = convert.to_recording(src, imu, vicon)
+        n_windows = tables.write_sequence_tables(lake, rec, window, stride)
+        path = logs.log_path(lake, rec.seq_id)
+        size = logs.write_log(
+            path, rec, [(src.imu_path.name, imu_raw), (src.vicon_path.name, vi_raw)],
+            {"imu_sha256": imu_sha, "vicon_sha256": vi_sha, "window": str(window),
+             "stride": str(stride)})
+    except RiotlogError as e:
+        return SequenceResult(src.seq_id, STATUS_FAILED, error=str(e),
+                              seconds=time.perf_counter() - started)
+    q = rec.quality
+    row = {
+        **{k: v for k, v in src.metadata().items() if k not in ("index",)},
+        "n_samples": rec.n, "duration_s": rec.duration_s(), "distance_m": rec.distance_m(),
+        "imu_duplicates": q.imu_duplicates, "vicon_repeats": q.vicon_repeats,
+        "vicon_jumps": q.vicon_jumps, "quat_flips": q.quat_flips,
+        "window": window, "stride": stride, "n_windows": n_windows,
+        "imu_sha256": imu_sha, "vicon_sha256": vi_sha,
+        "log_path": str(path.relative_to(lake)), "log_bytes": size,
+    }
+    return SequenceResult(src.seq_id, STATUS_INGESTED, row, seconds=time.perf_counter() - started)
+
+
+def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT_WINDOW,
+           stride: int = names.DEFAULT_STRIDE, force: bool = False,
+           on_progress: Callable[[SequenceResult, int, int], None] | None = None) -> IngestReport:
+    """Ingest every sequence under ``root`` into ``lake``; see the module docstring."""
+    if window < 1 or stride < 1:
+        raise RiotlogError(f"--window and --stride must be positive (got {window}, {stride})")
+    if jobs < 1:
+        raise RiotlogError(f"--jobs must be at least 1 (got {jobs})")
+    root, lake = Path(root), Path(lake)
+    found = oxiod.discover(root)
+    if not found.sequences:
+        raise RiotlogError(f"{root}: no syn/imuK.csv + viK.csv pairs found under this folder")
+    lake.mkdir(parents=True, exist_ok=True)
+    atomic.remove_stale(lake)
+    rows = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
+    report = IngestReport(lake, skipped=found.skipped)
+    total = len(found.sequences)
+
+    def done(result: SequenceResult) -> None:
+        report.results.append(result)
+        if result.status == STATUS_INGESTED:
+            rows[result.seq_id] = result.row  # type: ignore[assignment]
+            tables.write_sequences(lake, list(rows.values()))
+        if on_progress:
+            on_progress(result, len(report.results), total)
+
+    args = [(s, lake, window, stride, rows.get(s.seq_id), force) for s in found.sequences]
+    try:
+        if jobs == 1:
+            for a in args:
+                done(ingest_sequence(*a))
+        else:
+            _run_parallel(args, jobs, done)
+    except KeyboardInterrupt:
+        report.interrupted = True
+    report.results.sort(key=lambda r: r.seq_id)
+    return report
+
+
+def _run_parallel(args: list[tuple], jobs: int, done: Callable[[SequenceResult], None]) -> None:
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(args), os.cpu_count() or 1))
+    try:
+        pending: set[Future] = {pool.submit(ingest_sequence, *a) for a in args}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                done(f.result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

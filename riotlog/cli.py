@@ -1,0 +1,135 @@
+"""The ``riotlog`` command: parses arguments and calls one library function per command.
+
+Heavy modules are imported inside the commands so that ``riotlog --help`` is instant.
+A :class:`riotlog.errors.RiotlogError` becomes one line on stderr and exit status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from riotlog import __version__
+from riotlog.errors import RiotlogError
+
+DEFAULT_DEMO_DIR = "riotlog-demo"
+
+
+def _cmd_synth(a: argparse.Namespace) -> int:
+    from riotlog import console
+    from riotlog.ingest import synth
+
+    with console.progress("synth", "sequences") as bar:
+        made = synth.synthesize(Path(a.out), seed=a.seed, sequences=a.sequences,
+                                minutes=a.minutes, progress=bar.update)
+    rows = sum(s.n_rows for s in made)
+    console.out(f"wrote {len(made)} sequences ({rows:,} rows at 100 Hz) under {a.out}")
+    return 0
+
+
+def _cmd_ingest(a: argparse.Namespace) -> int:
+    from riotlog import console
+    from riotlog.ingest import pipeline
+
+    with console.progress("ingest", "sequences") as bar:
+        report = pipeline.ingest(Path(a.root), Path(a.lake), jobs=a.jobs, window=a.window,
+                                 stride=a.stride, force=a.force,
+                                 on_progress=lambda r, done, total: bar.update(done, total))
+    console.print_ingest_report(report)
+    return 1 if report.failed or report.interrupted else 0
+
+
+def _cmd_info(a: argparse.Namespace) -> int:
+    from riotlog import console, logs
+
+    result = logs.info(Path(a.log))
+    if a.json:
+        import json
+
+        console.out(json.dumps(result.to_dict(), indent=2))
+    else:
+        console.print_log_info(result)
+    return 0
+
+
+def _cmd_demo(a: argparse.Namespace) -> int:
+    from riotlog import demo
+
+    return demo.run(Path(a.out), seed=a.seed)
+
+
+def _cmd_bench(a: argparse.Namespace) -> int:
+    from riotlog import bench
+
+    return bench.run(a.what, rows=a.rows, as_json=a.json)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="riotlog",
+        description="OxIOD recordings to MCAP logs and Parquet tables, for deep inertial "
+                    "odometry: ingest, inspect, replay, train, compare.")
+    p.add_argument("--version", action="version", version=f"riotlog {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("synth", help="write a synthetic dataset in OxIOD's on-disk format",
+                       description="Simulate pedestrians carrying phones and write their IMU "
+                                   "and Vicon files exactly as OxIOD lays them out.")
+    s.add_argument("out", metavar="OUT", help="folder to write the dataset into")
+    s.add_argument("--seed", type=int, default=0, help="random seed; same seed, same bytes")
+    s.add_argument("--sequences", type=int, default=4, help="how many sequences (default 4)")
+    s.add_argument("--minutes", type=float, default=1.0,
+                   help="length of each sequence in minutes (default 1)")
+    s.set_defaults(func=_cmd_synth)
+
+    s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",
+                       description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
+                                   "and the tables under LAKE/tables/. Unchanged sequences are "
+                                   "skipped; exit status 1 if any sequence failed.")
+    s.add_argument("root", metavar="ROOT", help="the dataset root (any name, any depth)")
+    s.add_argument("--lake", required=True, help="the lake folder to write into")
+    s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
+    s.add_argument("--window", type=int, default=100, help="window length in samples (100)")
+    s.add_argument("--stride", type=int, default=50, help="window stride in samples (50)")
+    s.add_argument("--force", action="store_true", help="rebuild unchanged sequences too")
+    s.set_defaults(func=_cmd_ingest)
+
+    s = sub.add_parser("info", help="show a log's channels, counts, metadata and attachments",
+                       description="Read an MCAP log (validating CRCs) and describe it.")
+    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("--json", action="store_true", help="one JSON object instead of tables")
+    s.set_defaults(func=_cmd_info)
+
+    s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
+                       description="Synthesise a dataset, ingest it, and say what was made and "
+                                   "how to open it in Foxglove.")
+    s.add_argument("--out", default=DEFAULT_DEMO_DIR, help=f"folder (default {DEFAULT_DEMO_DIR})")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the synthetic data")
+    s.set_defaults(func=_cmd_demo)
+
+    s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
+                       description="Measure a stage and, in the same run, the floor it is "
+                                   "compared with.")
+    s.add_argument("what", choices=["ingest"], help="which stage")
+    s.add_argument("--rows", type=int, default=1_000_000,
+                   help="IMU rows of the synthetic corpus (default 1,000,000)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except RiotlogError as e:
+        print(f"riotlog: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("riotlog: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Every topic, frame, schema name, table name and unit riotlog uses, in one place.
+
+Nothing else in the project spells a topic or a table name as a literal.
+"""
+
+from __future__ import annotations
+
+# --- time -------------------------------------------------------------------------------
+NS_PER_S = 1_000_000_000
+#: OxIOD ``syn/`` files are resampled onto one 100 Hz clock: sample k is at k * 10 ms.
+SYN_RATE_HZ = 100
+SYN_PERIOD_NS = NS_PER_S // SYN_RATE_HZ
+
+#: Standard gravity (m/s^2 per G), used to turn CoreMotion's G into SI once, at ingest.
+G = 9.80665
+
+# --- frames -----------------------------------------------------------------------------
+FRAME_WORLD = "world"  #: the Vicon room frame, z up, metres
+FRAME_GT = "phone_gt"  #: the phone as the ground truth places it
+FRAME_IMU = "phone"  #: the phone's IMU body frame (the frame of /imu)
+
+
+def frame_est(version: str) -> str:
+    """The frame in which model version ``version`` places the phone."""
+    return f"phone_est/{version}"
+
+
+# --- topics -----------------------------------------------------------------------------
+TOPIC_IMU = "/imu"  #: riotlog.Imu at 100 Hz
+TOPIC_GT_POSE = "/gt/pose"  #: foxglove.PoseInFrame at 100 Hz, world frame
+TOPIC_GT_TRAIL = "/gt/trail"  #: foxglove.PosesInFrame, the recent path (see TRAIL_*)
+TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone frames
+EST_PREFIX = "/est/"
+
+
+def topic_est_pose(version: str) -> str:
+    return f"{EST_PREFIX}{version}/pose"
+
+
+def topic_est_trail(version: str) -> str:
+    return f"{EST_PREFIX}{version}/trail"
+
+
+def topic_est_tf(version: str) -> str:
+    return f"{EST_PREFIX}{version}/tf"
+
+
+def topic_est_error(version: str) -> str:
+    return f"{EST_PREFIX}{version}/error"
+
+
+#: The trail channels hold, at TRAIL_RATE_HZ, the last TRAIL_SPAN_S seconds of the path
+#: sampled every TRAIL_STEP samples. A bounded trail keeps a log's size linear in its
+#: length; re-sending the whole path at every message would make it quadratic.
+TRAIL_RATE_HZ = 2
+TRAIL_SPAN_S = 20
+TRAIL_STEP = 20  #: samples between two poses of a trail (0.2 s at 100 Hz)
+
+# --- channel schemas --------------------------------------------------------------------
+SCHEMA_IMU = "riotlog.Imu"
+SCHEMA_POSE = "foxglove.PoseInFrame"
+SCHEMA_POSES = "foxglove.PosesInFrame"
+SCHEMA_TF = "foxglove.FrameTransform"
+ENCODING_PROTOBUF = "protobuf"
+
+# --- MCAP metadata and attachments ------------------------------------------------------
+METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
+MEDIA_TYPE_CSV = "text/csv"
+MCAP_PROFILE = ""
+
+# --- lake layout and tables ---------------------------------------------------------------
+LAKE_LOGS = "logs"
+LAKE_TABLES = "tables"
+LAKE_SPLITS = "splits"
+LAKE_RUNS = "runs"
+TABLE_SEQUENCES = "sequences"  #: tables/sequences.parquet, one row a sequence
+TABLE_SAMPLES = "samples"  #: tables/samples/seq_id=<id>/part-0.parquet, one row a sample
+TABLE_WINDOWS = "windows"  #: tables/windows/seq_id=<id>/part-0.parquet, one row a window
+TABLE_ESTIMATES = "estimates"
+LOG_SUFFIX = ".mcap"
+INGEST_STATE = "ingest-state.json"  #: tables/ingest-state.json: source hashes per sequence
+
+# --- quality flags (bit mask per sample) --------------------------------------------------
+FLAG_IMU_DUPLICATE = 1 << 0  #: IMU row identical to the previous one (columns 1-15)
+FLAG_VICON_REPEAT = 1 << 1  #: Vicon position identical to the previous row
+FLAG_VICON_JUMP = 1 << 2  #: single-frame Vicon outlier (> VICON_JUMP_M from both neighbours)
+FLAG_QUAT_FLIP = 1 << 3  #: stored quaternion has the opposite sign of the previous row's (q . q_prev < 0)
+FLAG_NO_VICON = 1 << 4  #: no Vicon row for this IMU row (files of different lengths)
+
+VICON_JUMP_M = 0.1
+
+# --- defaults -----------------------------------------------------------------------------
+DEFAULT_WINDOW = 100
+DEFAULT_STRIDE = 50
+DEFAULT_USER = "user1"
+DEFAULT_DEVICE = "iPhone 7"
+ATTACHMENTS = ("handheld", "pocket", "handbag", "trolley")
+ACTIVITIES = ("walking", "slow walking", "running")
