@@ -16,11 +16,12 @@ _err = Console(file=sys.stderr, highlight=False)
 
 
 def out(text: str = "") -> None:
-    _out.print(text, markup=False)
+    _out.print(text, markup=False, soft_wrap=True)
 
 
 def err(text: str) -> None:
-    _err.print(text, markup=False)
+    """One line on stderr, never wrapped (tools and people grep these)."""
+    print(text, file=sys.stderr, flush=True)
 
 
 class _Bar:

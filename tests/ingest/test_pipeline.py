@@ -1,0 +1,186 @@
+"""riotlog ingest end to end: real files and small trees in, logs and tables checked with
+their real readers (mcap with CRCs, DuckDB, polars, pyarrow)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from mcap.reader import make_reader
+
+from riotlog import logs, tables
+from riotlog.ingest import oxiod, pipeline
+from riotlog.schemas import channels as ch
+from riotlog.schemas import names
+from tests.conftest import imu_rows, vicon_rows, write_pair, write_rows
+
+
+def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "riotlog.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def check_lake_against_sources(root: Path, lake: Path) -> None:
+    """Every CSV row is in the samples table and in /imu, values equal after conversion;
+    logs read back with CRCs; attachments are byte-identical to the sources."""
+    import duckdb
+    import polars as pl
+
+    found = oxiod.discover(root)
+    seqs = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
+    assert set(seqs) == {s.seq_id for s in found.sequences}
+    con = duckdb.connect()
+    counts = dict(con.execute(
+        f"select seq_id, count(*) from read_parquet('{lake}/tables/samples/*.parquet') group by 1"
+    ).fetchall())
+    for src in found.sequences:
+        imu = oxiod.read_csv(src.imu_path, 16)
+        vi = oxiod.read_csv(src.vicon_path, 9)
+        n = imu.shape[0]
+        assert counts[src.seq_id] == n == seqs[src.seq_id]["n_samples"]
+        s = pl.read_parquet(tables.samples_path(lake, src.seq_id))
+        assert s["sample"].to_list() == list(range(n))
+        f32 = np.float32
+        assert np.array_equal(s.select("gyro_x", "gyro_y", "gyro_z").to_numpy(), imu[:, 4:7].astype(f32))
+        acc = (-(imu[:, 7:10] + imu[:, 10:13]) * names.G).astype(f32)
+        assert np.array_equal(s.select("acc_x", "acc_y", "acc_z").to_numpy(), acc)
+        assert np.array_equal(s.select("mag_x", "mag_y", "mag_z").to_numpy(), imu[:, 13:16].astype(f32))
+        assert np.array_equal(s.select("pos_x", "pos_y", "pos_z").to_numpy(), vi[:, 2:5])
+        q = vi[:, [8, 5, 6, 7]] * np.where(vi[:, 8:9] < 0, -1.0, 1.0)
+        assert np.array_equal(s.select("quat_w", "quat_x", "quat_y", "quat_z").to_numpy(), q)
+        log = lake / seqs[src.seq_id]["log_path"]
+        with open(log, "rb") as fh:
+            r = make_reader(fh, validate_crcs=True)
+            summary = r.get_summary()
+            gyro, poses = [], []
+            for schema, channel, m in r.iter_messages(topics=[names.TOPIC_IMU, names.TOPIC_GT_POSE]):
+                msg = ch.decoder(schema.name, schema.data)(m.data)
+                if channel.topic == names.TOPIC_IMU:
+                    assert m.log_time == msg.sample * names.SYN_PERIOD_NS
+                    v = msg.angular_velocity
+                    gyro.append((v.x, v.y, v.z))
+                else:
+                    p = msg.pose.position
+                    poses.append((p.x, p.y, p.z))
+            assert np.array_equal(np.array(gyro, dtype=f32), imu[:, 4:7].astype(f32))
+            assert np.array_equal(np.array(poses), vi[:, 2:5])
+            atts = {a.name: a.data for a in r.iter_attachments()}
+            assert atts == {src.imu_path.name: src.imu_path.read_bytes(),
+                            src.vicon_path.name: src.vicon_path.read_bytes()}
+            [meta] = [m for m in r.iter_metadata() if m.name == names.METADATA_SEQUENCE]
+            assert meta.metadata["seq_id"] == src.seq_id
+            counts_by_topic = {summary.channels[c].topic: k
+                               for c, k in summary.statistics.channel_message_counts.items()}
+            assert counts_by_topic[names.TOPIC_IMU] == n
+        w = pq.read_table(tables.windows_path(lake, src.seq_id))
+        starts = tables.window_starts(n, 100, 50)
+        assert w.num_rows == len(starts) == seqs[src.seq_id]["n_windows"]
+        if len(starts):
+            tensor = w.column("imu").combine_chunks().flatten().flatten().to_numpy().reshape(-1, 100, 9)
+            k = len(starts) // 2
+            expected = np.concatenate([imu[:, 4:7], acc.astype(np.float64), imu[:, 13:16]], 1)
+            assert np.array_equal(tensor[k], expected[starts[k]:starts[k] + 100].astype(f32))
+
+
+def test_real_sample_end_to_end(oxiod_sample, tmp_path):
+    lake = tmp_path / "lake"
+    report = pipeline.ingest(oxiod_sample, lake, jobs=2)
+    assert not report.failed and report.count(pipeline.STATUS_INGESTED) == 4
+    check_lake_against_sources(oxiod_sample, lake)
+    seqs = tables.read_sequences(lake).to_pylist()
+    # the figures OXIOD.md gives for the real files
+    assert all(11 <= r["imu_duplicates"] <= 30 for r in seqs)
+    assert 500 < sum(r["distance_m"] for r in seqs) < 600
+
+
+def test_tiny_tree_end_to_end_and_rerun_skips_unchanged(tiny_tree, tmp_path):
+    lake = tmp_path / "lake"
+    first = pipeline.ingest(tiny_tree, lake)
+    assert first.count(pipeline.STATUS_INGESTED) == 3
+    check_lake_against_sources(tiny_tree, lake)
+    log = lake / "logs" / "handheld-data1-1.mcap"
+    before = log.stat().st_mtime_ns
+    again = pipeline.ingest(tiny_tree, lake)
+    assert again.count(pipeline.STATUS_UNCHANGED) == 3
+    assert log.stat().st_mtime_ns == before
+    # a changed source is rebuilt, the others are not
+    write_rows(tiny_tree / "handheld/data1/syn/imu2.csv", imu_rows(300, seed=9))
+    third = pipeline.ingest(tiny_tree, lake)
+    assert [r.seq_id for r in third.results if r.status == pipeline.STATUS_INGESTED] == [
+        "handheld-data1-2"]
+    forced = pipeline.ingest(tiny_tree, lake, force=True)
+    assert forced.count(pipeline.STATUS_INGESTED) == 3
+    check_lake_against_sources(tiny_tree, lake)
+
+
+def test_window_and_stride_are_parameters(tiny_tree, tmp_path):
+    lake = tmp_path / "lake"
+    pipeline.ingest(tiny_tree, lake, window=50, stride=25)
+    w = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
+    assert w.num_rows == len(tables.window_starts(300, 50, 25)) == 11
+    assert w.schema.field("pos").type.list_size == 50
+
+
+BAD_CASES = {
+    "columns": (lambda p: p.write_text("1,2,3\n"), r"imu1.csv:1: 3 columns, expected 16"),
+    "not_numeric": (lambda p: p.write_text(p.read_text().replace("0.0", "x", 1)), "is not a number"),
+    "nan": (lambda p: p.write_text("nan," + p.read_text().split(",", 1)[1]), "expected a finite number"),
+    "truncated": (lambda p: p.write_bytes(p.read_bytes()[:-7]), "truncated last line"),
+    "empty": (lambda p: p.write_bytes(b""), "empty file"),
+    "binary": (lambda p: p.write_bytes(b"\x00\x01" * 50), "binary data"),
+    "non_utf8": (lambda p: p.write_bytes(b"\xe9t\xe9,1\n"), "not UTF-8"),
+    "partner": (lambda p: p.with_name("vi1.csv").unlink(), "vi1.csv: missing file"),
+    "lengths": (lambda p: write_rows(p, imu_rows(290)), "vi1.csv:291: 300 rows but imu1.csv has 290"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CASES))
+def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_path):
+    spoil, expected = BAD_CASES[case]
+    spoil(tiny_tree / "handheld/data1/syn/imu1.csv")
+    lake = tmp_path / "lake"
+    r = _riotlog("ingest", str(tiny_tree), "--lake", str(lake))
+    assert r.returncode == 1, r.stderr
+    errors = [line for line in r.stderr.splitlines() if line.startswith("riotlog: error:")]
+    assert len(errors) == 1 and expected in errors[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert "2 ingested, 0 unchanged, 1 failed" in r.stdout
+    assert sorted(p.name for p in (lake / "logs").iterdir()) == [
+        "handheld-data1-2.mcap", "slow_walking-data1-1.mcap"]
+    assert not list(lake.rglob(".*"))
+
+
+def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_path):
+    root = tmp_path / "root"
+    for k in range(1, 7):
+        write_pair(root, "handheld/data1", k, n=20000, seed=k)
+    lake = tmp_path / "lake"
+    for sig in (signal.SIGKILL, signal.SIGINT):
+        proc = subprocess.Popen([sys.executable, "-m", "riotlog.cli", "ingest", str(root),
+                                 "--lake", str(lake), "--force"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        deadline = time.time() + 60
+        while time.time() < deadline and not list((lake / "logs").glob("*.mcap")):
+            time.sleep(0.02)
+        time.sleep(0.3)
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+        visible = [p for p in lake.rglob("*") if p.is_file() and not p.name.startswith(".")]
+        for p in visible:
+            if p.suffix == ".mcap":
+                logs.info(p)  # complete and valid, or not there at all
+            else:
+                pq.read_table(p)
+        done = {r["seq_id"] for r in tables.read_sequences(lake).to_pylist()}
+        assert len(done) < 6
+    r = _riotlog("ingest", str(root), "--lake", str(lake))
+    assert r.returncode == 0, r.stderr
+    assert not [p for p in lake.rglob(".*")]
+    check_lake_against_sources(root, lake)
