@@ -11,10 +11,12 @@ skipped unless ``force``.
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import (FIRST_COMPLETED, Future, ProcessPoolExecutor,
+                                ThreadPoolExecutor, wait)
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,12 +80,15 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
         imu = oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS, imu_raw)
         vicon = oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS, vi_raw)
         rec = convert.to_recording(src, imu, vicon)
-        n_windows = tables.write_sequence_tables(lake, rec, window, stride)
-        path = logs.log_path(lake, rec.seq_id)
-        size = logs.write_log(
-            path, rec, [(src.imu_path.name, imu_raw), (src.vicon_path.name, vi_raw)],
-            {"imu_sha256": imu_sha, "vicon_sha256": vi_sha, "window": str(window),
-             "stride": str(stride)})
+        # tables and log in two threads: parquet, numpy and zstd work without the GIL
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            n_windows_f = pool.submit(tables.write_sequence_tables, lake, rec, window, stride)
+            path = logs.log_path(lake, rec.seq_id)
+            size = logs.write_log(
+                path, rec, [(src.imu_path.name, imu_raw), (src.vicon_path.name, vi_raw)],
+                {"imu_sha256": imu_sha, "vicon_sha256": vi_sha, "window": str(window),
+                 "stride": str(stride)})
+            n_windows = n_windows_f.result()
     except RiotlogError as e:
         return SequenceResult(src.seq_id, STATUS_FAILED, error=str(e),
                               seconds=time.perf_counter() - started)
@@ -140,7 +145,9 @@ def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT
 
 
 def _run_parallel(args: list[tuple], jobs: int, done: Callable[[SequenceResult], None]) -> None:
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(args), os.cpu_count() or 1))
+    # spawn, not fork: a fork of a process running polars' or zstd's threads can deadlock
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(args), os.cpu_count() or 1),
+                               mp_context=multiprocessing.get_context("spawn"))
     try:
         pending: set[Future] = {pool.submit(ingest_sequence, *a) for a in args}
         while pending:

@@ -1,7 +1,8 @@
 """Atomic writes: a file appears at its path complete, or not at all.
 
 Data goes to a hidden temporary file in the same folder (so the rename cannot cross file
-systems), is flushed to disk, and is renamed into place. If anything fails, or the
+systems) and is renamed into place. Files are not fsync'd: a killed process leaves no
+partial file behind; surviving a power cut is left to the file system. If anything fails, or the
 process is killed, only the temporary file is left; :func:`remove_stale` clears those.
 """
 
@@ -34,9 +35,6 @@ class AtomicFile:
     def __exit__(self, exc_type, exc, tb) -> None:
         assert self._f is not None
         try:
-            if exc_type is None:
-                self._f.flush()
-                os.fsync(self._f.fileno())
             self._f.close()
             if exc_type is None:
                 os.replace(self.tmp, self.path)

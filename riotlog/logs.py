@@ -38,9 +38,9 @@ def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.
     pose_id = w.add_channel(pose_topic, ch.foxglove_schema(names.SCHEMA_POSE))
     tf_id = w.add_channel(tf_topic, ch.foxglove_schema(names.SCHEMA_TF))
     trail_id = w.add_channel(trail_topic, ch.foxglove_schema(names.SCHEMA_POSES))
-    rows = [(pose_id, ch.encode_pose_in_frame(t_ns, pos, quat)),
-            (tf_id, ch.encode_frame_transform(t_ns, frame, pos, quat))]
-    w.add_rows(t_ns, rows + list(extra or []))
+    tf_at = np.arange(len(t_ns)) % (names.SYN_RATE_HZ // names.TF_RATE_HZ) == 0
+    w.add_rows(t_ns, [(pose_id, ch.encode_pose_in_frame(t_ns, pos, quat)), *(extra or []),
+                      (tf_id, ch.encode_frame_transform(t_ns, frame, pos, quat), tf_at)])
     at, idx, present = ch.trail_indices(len(t_ns))
     w.add_messages(trail_id, t_ns[at], ch.encode_trail(t_ns[at], pos, quat, idx, present))
 

@@ -6,7 +6,9 @@ one :class:`~riotlog.protobulk.Encoded`, or several channels with one message ea
 row), builds the message records with numpy, interleaves them in log-time order, and
 cuts zstd chunks with their message indexes. The other records (header, schemas,
 channels, metadata, attachments, summary, footer) are the ``mcap`` package's own
-record types. CRCs of chunks, attachments, the data section and the summary are written.
+record types. CRCs of chunks, attachments and the summary are written; the data section's
+CRC is left 0 ("not computed"), as the mcap package's writer does by default: every byte of
+content is already under a chunk or attachment CRC.
 
 The file appears at its path only when :meth:`LogWriter.close` succeeds: until then it is
 a hidden temporary file in the same folder, removed if anything fails.
@@ -15,6 +17,7 @@ a hidden temporary file in the same folder, removed if anything fails.
 from __future__ import annotations
 
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -46,10 +49,8 @@ from riotlog.schemas.channels import ChannelSchema
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20  #: uncompressed bytes per chunk, as foxglove-sdk and mcap default to
 ZSTD_LEVEL = 1
+COMPRESS_THREADS = 2
 
-_MESSAGE_HEADER = np.dtype(
-    [("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8")]
-)  # packed: 31 bytes, the MCAP Message record up to its data
 _INDEX_ENTRY = np.dtype([("log", "<u8"), ("offset", "<u8")])
 
 
@@ -57,7 +58,7 @@ _INDEX_ENTRY = np.dtype([("log", "<u8"), ("offset", "<u8")])
 class _Block:
     """Message records back to back, in log-time order, and where each one is."""
 
-    blob: bytes
+    blob: memoryview
     time: np.ndarray  # (m,) int64 log time of each message
     channel: np.ndarray  # (m,) uint16
     offset: np.ndarray  # (m,) int64 start of each record in blob
@@ -137,11 +138,13 @@ class LogWriter:
                                             name=name, media_type=media_type, data=bytes(data)))
 
     # --- messages ------------------------------------------------------------------------
-    def add_rows(self, log_time: np.ndarray, channels: list[tuple[int, pb.Encoded]],
+    def add_rows(self, log_time: np.ndarray, channels: list[tuple],
                  publish_time: np.ndarray | None = None, sequence: np.ndarray | None = None) -> None:
         """Row i holds one message of each channel, all at ``log_time[i]`` (ns).
 
-        Sequence numbers count up per channel unless ``sequence`` gives them.
+        ``channels`` holds ``(channel_id, Encoded)`` pairs, or ``(channel_id, Encoded,
+        present)`` for a channel with a message only in the rows where ``present`` (n,) is
+        true. Sequence numbers count up per channel unless ``sequence`` gives them.
         """
         t = np.ascontiguousarray(log_time, dtype=np.int64)
         n = t.shape[0]
@@ -151,36 +154,31 @@ class LogWriter:
             raise ValueError("log times of one call must not decrease")
         pub = t if publish_time is None else np.ascontiguousarray(publish_time, dtype=np.int64)
         parts = []
-        lengths = []
-        for cid, enc in channels:
+        masks = []
+        for cid, enc, *rest in channels:
             if enc.n != n:
                 raise ValueError(f"channel {cid}: {enc.n} messages for {n} rows")
-            data_len = enc.lengths()
-            head = np.zeros(n, dtype=_MESSAGE_HEADER)
-            head["op"] = Opcode.MESSAGE
-            head["len"] = data_len + (_MESSAGE_HEADER.itemsize - 9)
-            head["channel"] = cid
+            present = np.ones(n, dtype=bool) if not rest else np.asarray(rest[0], dtype=bool)
+            count = int(present.sum())
             seq0 = self._sequence[cid]
-            seq = np.arange(seq0, seq0 + n, dtype=np.int64) if sequence is None else sequence
-            head["seq"] = seq % (1 << 32)
-            self._sequence[cid] = max(seq0, int(seq.max()) + 1)
-            head["log"] = t
-            head["pub"] = pub
-            parts.append(pb.packed(head.view(np.uint8).reshape(n, _MESSAGE_HEADER.itemsize)))
-            parts.append(enc)
-            lengths.append(data_len + _MESSAGE_HEADER.itemsize)
-        row = pb.concat(*parts)
-        blob, row_offsets = row.flat()
-        rec_len = np.stack(lengths, axis=1)  # (n, k)
-        within = np.cumsum(rec_len, axis=1) - rec_len  # offset of each record in its row
-        offset = (row_offsets[:-1, None] + within).reshape(-1)
-        k = len(channels)
+            if sequence is None:
+                seq = np.zeros(n, dtype=np.int64)
+                seq[present] = np.arange(seq0, seq0 + count, dtype=np.int64)
+            else:
+                seq = np.asarray(sequence, dtype=np.int64)
+            self._sequence[cid] = max(seq0, int(seq[present].max()) + 1 if count else seq0)
+            rec = pb.record(cid, seq % (1 << 32), t, pub, enc)
+            parts.append(rec if not rest else pb.optional(present, rec))
+            masks.append(present)
+        blob, _, records = pb.concat(*parts).run()
+        there = np.stack(masks, axis=1).reshape(-1)  # (n * k,) row-major, like records
+        ids = np.array([c[0] for c in channels], dtype=np.uint16)
         self._blocks.append(_Block(
             blob=blob,
-            time=np.repeat(t, k),
-            channel=np.tile(np.array([c for c, _ in channels], dtype=np.uint16), n),
-            offset=offset,
-            length=rec_len.reshape(-1),
+            time=np.repeat(t, len(channels))[there],
+            channel=np.tile(ids, n)[there],
+            offset=records[:, :, 0].reshape(-1)[there],
+            length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[there],
         ))
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, data: pb.Encoded,
@@ -219,7 +217,6 @@ class _FileAssembler:
         self.f = f
         self.w = w
         self.pos = 0
-        self.crc = 0
         self.stats = _Stats()
         self.chunk_indexes: list[ChunkIndex] = []
         self.attachment_indexes: list[AttachmentIndex] = []
@@ -228,7 +225,6 @@ class _FileAssembler:
     def put(self, data: bytes) -> int:
         start = self.pos
         self.f.write(data)
-        self.crc = zlib.crc32(data, self.crc)
         self.pos += len(data)
         return start
 
@@ -251,7 +247,7 @@ class _FileAssembler:
             rec = _record(m)
             start = self.put(rec)
             self.metadata_indexes.append(MetadataIndex(offset=start, length=len(rec), name=m.name))
-        data_end = _record(DataEnd(data_section_crc=self.crc))
+        data_end = _record(DataEnd(data_section_crc=0))
         self.put(data_end)
         self._write_summary()
 
@@ -264,7 +260,7 @@ class _FileAssembler:
         order = np.argsort(time, kind="stable")
         which = np.concatenate([np.full(b.time.shape[0], i, dtype=np.int64) for i, b in enumerate(blocks)])
         return _Block(
-            blob=b"",  # not used: records are gathered per chunk from their blocks
+            blob=memoryview(b""),  # not used: records are gathered per chunk from their blocks
             time=time[order],
             channel=np.concatenate([b.channel for b in blocks])[order],
             offset=np.concatenate([b.offset for b in blocks])[order],
@@ -276,7 +272,7 @@ class _FileAssembler:
         if merged is None:
             return
         m, which = merged
-        blobs = [memoryview(b.blob) for b in self.w._blocks]
+        blobs = [b.blob for b in self.w._blocks]
         out_end = np.cumsum(m.length)
         out_start = out_end - m.length
         # cut before the message that would take a chunk past chunk_size
@@ -295,32 +291,39 @@ class _FileAssembler:
         cut_mask = np.zeros_like(contiguous)
         cut_mask[np.array(cuts[:-1])] = True
         run_starts = np.flatnonzero(~contiguous | cut_mask)
-        compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-        for a, b in zip(cuts[:-1], cuts[1:]):
+        def gather(a: int, b: int) -> bytes:
             r0 = int(np.searchsorted(run_starts, a))
             r1 = int(np.searchsorted(run_starts, b))
             starts = run_starts[r0:r1]
             ends = np.append(starts[1:], b)
             pieces = []
             for s, e in zip(starts.tolist(), ends.tolist()):
-                blk = blobs[which[s]]
                 o0 = int(m.offset[s])
                 o1 = int(m.offset[e - 1] + m.length[e - 1])
-                pieces.append(blk[o0:o1])
-            records = b"".join(pieces)
-            self._write_chunk(records, compressor, m.time[a:b], m.channel[a:b],
-                              out_start[a:b] - out_start[a])
+                pieces.append(blobs[which[s]][o0:o1])
+            return b"".join(pieces)
 
-    def _write_chunk(self, records: bytes, compressor, time: np.ndarray, channel: np.ndarray,
-                     offset: np.ndarray) -> None:
-        compressed = compressor.compress(records)
+        def pack(span: tuple[int, int]) -> tuple[int, int, int, bytes]:
+            records = gather(*span)
+            compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+            return len(records), zlib.crc32(records), span[0], compressor.compress(records)
+
+        # zstd and crc32 run without the GIL: compress chunks on two threads, write in order
+        spans = list(zip(cuts[:-1], cuts[1:]))
+        with ThreadPoolExecutor(max_workers=COMPRESS_THREADS) as pool:
+            for (a, b), (size, crc, _, compressed) in zip(spans, pool.map(pack, spans)):
+                self._write_chunk(size, crc, compressed, m.time[a:b], m.channel[a:b],
+                                  out_start[a:b] - out_start[a])
+
+    def _write_chunk(self, size: int, crc: int, compressed: bytes, time: np.ndarray,
+                     channel: np.ndarray, offset: np.ndarray) -> None:
         t0, t1 = int(time.min()), int(time.max())
         head = RecordBuilder()
         head.start_record(Opcode.CHUNK)
         head.write8(t0)
         head.write8(t1)
-        head.write8(len(records))
-        head.write4(zlib.crc32(records))
+        head.write8(size)
+        head.write4(crc)
         head.write_prefixed_string("zstd")
         head.write8(len(compressed))
         # the record length covers the data too: patch it after the fact
@@ -348,7 +351,7 @@ class _FileAssembler:
             message_start_time=t0, message_end_time=t1, chunk_start_offset=chunk_start,
             chunk_length=chunk_length, message_index_offsets=index_offsets,
             message_index_length=self.pos - index_start, compression="zstd",
-            compressed_size=len(compressed), uncompressed_size=len(records)))
+            compressed_size=len(compressed), uncompressed_size=size))
 
     def _write_summary(self) -> None:
         w = self.w

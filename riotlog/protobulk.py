@@ -1,132 +1,237 @@
-"""Vectorised protobuf encoding: one numpy pass encodes a whole column of messages.
+"""Bulk protobuf encoding: a whole column of messages in one compiled pass.
 
 Logs hold millions of small messages of a fixed layout (an IMU sample, a pose), and a
 Python call per message costs more than everything else ingest does. Here a message
-type is built from parts, once per column: each part is a byte matrix ``(n, width)``
-(or one row shared by all messages) with an optional mask of the bytes really there
-(varints and repeated fields vary in length). Parts are only laid side by side when the
-messages are flattened, back to back, through the mask.
+layout is described once, in Python, as a short program of byte-writing operations over
+value columns (a float column, an integer column, a constant tag...); one numba kernel
+runs that program for every row and writes the messages back to back. The same programs
+write MCAP message records around the messages (see riotlog.mcap_writer).
 
-Every field is written, zeros included. That is valid proto3 (a parser reads an explicit
-default like any other value) and keeps the layout fixed; the decoded messages equal
-those of any other encoder.
+Every field is written, zeros included: valid proto3 (a parser reads an explicit default
+like any other value) that decodes to the same messages as any other encoder's bytes.
+Varints are canonical (minimal length).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import numba
 import numpy as np
+
+# operations: (code, a, b)
+OP_CONST = 0  #: copy consts[a : a + b]
+OP_F32 = 1  #: tag byte b, then float column a as little-endian float32
+OP_F64 = 2  #: tag byte b, then float column a as little-endian float64
+OP_VARINT = 3  #: integer column a (>= 0) as a varint
+OP_BEGIN_LEN = 4  #: reserve the one-byte length of an embedded message (< 128 bytes)
+OP_END_LEN = 5  #: write the length reserved by the matching OP_BEGIN_LEN
+OP_SKIP_UNLESS = 6  #: skip the next b operations where integer column a is 0
+OP_BYTES = 7  #: copy blob[icol a : icol a + icol b] (pre-encoded payloads)
+OP_RECORD_BEGIN = 8  #: an MCAP Message record header; a = record index, b = first of 4 int cols
+OP_RECORD_END = 9  #: patch the record length; a = record index
+OP_U8 = 10  #: the low byte of integer column a
+OP_U64 = 11  #: integer column a as little-endian uint64
 
 _WIRE_VARINT = 0
 _WIRE_I64 = 1
 _WIRE_LEN = 2
 _WIRE_I32 = 5
+_MCAP_MESSAGE = 0x05
+RECORD_HEADER_BYTES = 31  #: opcode, length, channel, sequence, log time, publish time
+
+_FLOAT_OPS = (OP_F32, OP_F64)
+_INT_OPS = (OP_VARINT, OP_SKIP_UNLESS, OP_U8, OP_U64)
+_MAX_BYTES = {OP_F32: 5, OP_F64: 9, OP_VARINT: 10, OP_BEGIN_LEN: 1, OP_END_LEN: 0,
+              OP_SKIP_UNLESS: 0, OP_RECORD_BEGIN: RECORD_HEADER_BYTES, OP_RECORD_END: 0,
+              OP_U8: 1, OP_U64: 8}
 
 
-@dataclass(frozen=True)
-class _Part:
-    """``width`` bytes of each message: ``data`` (n or 1, width) uint8, or for fixed-size
-    fields ``values`` (n, k) with one tag byte before each value; ``mask`` (n, width) marks
-    the bytes really there (None: all of them)."""
-
-    width: int
-    mask: np.ndarray | None = None
-    data: np.ndarray | None = None
-    values: np.ndarray | None = None
-    tags: np.ndarray | None = None
-
-    def dtype_fields(self, key: str) -> list[tuple]:
-        """This part as fields of a packed structured dtype (typed columns copy fast)."""
-        if self.data is not None:
-            return [(key, "u1", (self.width,))]
-        assert self.values is not None
-        fields: list[tuple] = []
-        for j in range(self.values.shape[1]):
-            fields += [(f"{key}t{j}", "u1"), (f"{key}v{j}", self.values.dtype.str)]
-        return fields
-
-    def template(self) -> np.ndarray | None:
-        """The bytes that are the same in every message, or None if they differ."""
-        if self.data is not None:
-            return self.data[0] if self.data.shape[0] == 1 else None
-        assert self.values is not None and self.tags is not None
-        size = self.values.dtype.itemsize
-        row = np.zeros((self.values.shape[1], 1 + size), dtype=np.uint8)
-        row[:, 0] = self.tags
-        return row.reshape(-1)
-
-    def fill(self, rows: np.ndarray, key: str) -> None:
-        """Write what differs between messages (the template holds the rest)."""
-        if self.data is not None:
-            if self.data.shape[0] != 1:
-                rows[key] = self.data
-            return
-        assert self.values is not None
-        for j in range(self.values.shape[1]):
-            rows[f"{key}v{j}"] = self.values[:, j]
-
-
-@dataclass(frozen=True)
+@dataclass
 class Encoded:
-    """``n`` messages of one layout, as parts laid side by side."""
+    """``n`` messages described as a program over value columns; nothing is encoded yet."""
 
     n: int
-    parts: tuple[_Part, ...]
+    ops: list[tuple[int, int, int]] = field(default_factory=list)
+    consts: bytes = b""
+    fcols: list[np.ndarray] = field(default_factory=list)
+    icols: list[np.ndarray] = field(default_factory=list)
+    blob: np.ndarray | None = None  # for OP_BYTES
+    n_records: int = 0
 
-    def lengths(self) -> np.ndarray:
-        """Encoded length of each message in bytes, (n,) int64."""
-        total = np.zeros(self.n, dtype=np.int64)
-        fixed = 0
-        for p in self.parts:
-            if p.mask is None:
-                fixed += p.width
-            else:
-                total += p.mask.sum(axis=1, dtype=np.int64)
-        return total + fixed
+    def run(self) -> tuple[memoryview, np.ndarray, np.ndarray]:
+        """Encode: all bytes, the start of each row (n + 1,), and of each record (n, R, 2)."""
+        ops = np.array(_merge_consts(self.ops), dtype=np.int64).reshape(-1, 3)
+        consts = np.frombuffer(self.consts, dtype=np.uint8) if self.consts else np.zeros(1, np.uint8)
+        # float columns go in as the bit patterns the kernel writes out
+        # (n, columns): the values of one row lie together
+        fbits = np.zeros((self.n, len(self.fcols)), dtype=np.uint64)
+        for code, a, _ in self.ops:
+            if code == OP_F32:
+                fbits[:, a] = np.asarray(self.fcols[a], dtype="<f4").view("<u4")
+            elif code == OP_F64:
+                fbits[:, a] = np.asarray(self.fcols[a], dtype="<f8").view("<u8")
+        icols = (np.stack([np.asarray(c).astype(np.int64) for c in self.icols], axis=1)
+                 if self.icols else np.zeros((self.n, 0), dtype=np.int64))
+        for code, a, _ in self.ops:
+            if code == OP_VARINT and self.n and icols[:, a].min() < 0:
+                raise ValueError("varints of negative integers are not written here")
+        blob = self.blob if self.blob is not None else np.zeros(1, np.uint8)
+        per_row = self._max_row_bytes(icols)
+        out = np.empty(max(1, per_row), dtype=np.uint8)
+        rows = np.zeros(self.n + 1, dtype=np.int64)
+        records = np.zeros((self.n, max(1, self.n_records), 2), dtype=np.int64)
+        used = _encode(ops, consts, fbits, icols, blob, out, rows, records)
+        if used < 0:
+            raise ValueError("unbalanced embedded-message lengths in an encoding program")
+        return memoryview(out)[:used], rows, records[:, : self.n_records]
 
-    def matrix(self) -> tuple[np.ndarray, np.ndarray | None]:
-        """The messages as one ``(n, W)`` byte matrix and its mask (None: all bytes real)."""
-        width = sum(p.width for p in self.parts)
-        keys = [f"p{i}" for i in range(len(self.parts))]
-        dtype = np.dtype([f for p, k in zip(self.parts, keys) for f in p.dtype_fields(k)])
-        assert dtype.itemsize == width
-        template = np.zeros(width, dtype=np.uint8)
-        col = 0
-        for p in self.parts:
-            t = p.template()
-            if t is not None:
-                template[col : col + p.width] = t
-            col += p.width
-        rows = np.empty(self.n, dtype=dtype)
-        data = rows.view(np.uint8).reshape(self.n, width)
-        data[...] = template
-        for p, k in zip(self.parts, keys):
-            p.fill(rows, k)
-        if not any(p.mask is not None for p in self.parts):
-            return data, None
-        mask = np.ones((self.n, width), dtype=bool)
-        col = 0
-        for p in self.parts:
-            if p.mask is not None:
-                mask[:, col : col + p.width] = p.mask
-            col += p.width
-        return data, mask
+    def _max_row_bytes(self, icols: np.ndarray) -> int:
+        fixed = sum(b if c == OP_CONST else _MAX_BYTES.get(c, 0) for c, _, b in self.ops)
+        total = fixed * self.n
+        for c, a, b in self.ops:
+            if c == OP_BYTES:
+                total += int(icols[:, b].sum())
+        return total
 
     def flat(self) -> tuple[bytes, np.ndarray]:
         """All messages back to back, and the offset of each one, (n + 1,) int64."""
-        data, mask = self.matrix()
-        offsets = np.zeros(self.n + 1, dtype=np.int64)
-        np.cumsum(self.lengths(), out=offsets[1:])
-        blob = data.tobytes() if mask is None else data[mask].tobytes()
-        return blob, offsets
+        data, rows, _ = self.run()
+        return bytes(data), rows
 
     def messages(self) -> list[bytes]:
         """Each message as its own ``bytes`` (for tests and small counts)."""
-        blob, offsets = self.flat()
-        return [blob[offsets[i] : offsets[i + 1]] for i in range(self.n)]
+        data, rows, _ = self.run()
+        return [bytes(data[rows[i] : rows[i + 1]]) for i in range(self.n)]
 
 
+@numba.njit(cache=True, nogil=True)
+def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no cover - compiled
+    pos = 0
+    stack = np.zeros(64, dtype=np.int64)
+    u8 = np.zeros(1, dtype=np.uint64)
+    u8b = u8.view(np.uint8)
+    n = rows.shape[0] - 1
+    k = ops.shape[0]
+    for r in range(n):
+        rows[r] = pos
+        depth = 0
+        i = 0
+        while i < k:
+            code = ops[i, 0]
+            a = ops[i, 1]
+            b = ops[i, 2]
+            if code == 0:  # OP_CONST
+                for j in range(b):
+                    out[pos + j] = consts[a + j]
+                pos += b
+            elif code == 1:  # OP_F32
+                v = fbits[r, a]
+                out[pos] = np.uint8(b)
+                out[pos + 1] = np.uint8(v & 0xFF)
+                out[pos + 2] = np.uint8((v >> 8) & 0xFF)
+                out[pos + 3] = np.uint8((v >> 16) & 0xFF)
+                out[pos + 4] = np.uint8((v >> 24) & 0xFF)
+                pos += 5
+            elif code == 2:  # OP_F64
+                v = fbits[r, a]
+                out[pos] = np.uint8(b)
+                for j in range(8):
+                    out[pos + 1 + j] = np.uint8((v >> (8 * j)) & 0xFF)
+                pos += 9
+            elif code == 3:  # OP_VARINT
+                v = np.uint64(icols[r, a])
+                while v >= 0x80:
+                    out[pos] = np.uint8((v & np.uint64(0x7F)) | np.uint64(0x80))
+                    v >>= np.uint64(7)
+                    pos += 1
+                out[pos] = np.uint8(v)
+                pos += 1
+            elif code == 4:  # OP_BEGIN_LEN
+                stack[depth] = pos
+                depth += 1
+                pos += 1
+            elif code == 5:  # OP_END_LEN
+                depth -= 1
+                start = stack[depth]
+                out[start] = np.uint8(pos - start - 1)
+            elif code == 6:  # OP_SKIP_UNLESS
+                if icols[r, a] == 0:
+                    i += b
+            elif code == 7:  # OP_BYTES
+                o = icols[r, a]
+                m = icols[r, b]
+                for j in range(m):
+                    out[pos + j] = blob[o + j]
+                pos += m
+            elif code == 8:  # OP_RECORD_BEGIN: opcode, length, channel, seq, log, pub
+                records[r, a, 0] = pos
+                out[pos] = 0x05
+                pos += 9  # the length is patched by OP_RECORD_END
+                ch = icols[r, b]
+                out[pos] = np.uint8(ch & 0xFF)
+                out[pos + 1] = np.uint8((ch >> 8) & 0xFF)
+                seq = icols[r, b + 1]
+                for j in range(4):
+                    out[pos + 2 + j] = np.uint8((seq >> (8 * j)) & 0xFF)
+                pos += 6
+                for c in range(2):
+                    u8[0] = np.uint64(icols[r, b + 2 + c])
+                    for j in range(8):
+                        out[pos + j] = u8b[j]
+                    pos += 8
+            elif code == 9:  # OP_RECORD_END
+                start = records[r, a, 0]
+                records[r, a, 1] = pos
+                u8[0] = np.uint64(pos - start - 9)
+                for j in range(8):
+                    out[start + 1 + j] = u8b[j]
+            elif code == 10:  # OP_U8
+                out[pos] = np.uint8(icols[r, a] & 0xFF)
+                pos += 1
+            elif code == 11:  # OP_U64
+                u8[0] = np.uint64(icols[r, a])
+                for j in range(8):
+                    out[pos + j] = u8b[j]
+                pos += 8
+            i += 1
+        if depth != 0:
+            return -1
+    rows[n] = pos
+    return pos
+
+
+def _merge_consts(ops: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    """Join neighbouring copies of adjacent constants (not across an OP_SKIP_UNLESS range)."""
+    guard_end: list[int] = []  # original index where each open guard's range ends
+    merged: list[tuple[int, int, int]] = []
+    new_index: list[int] = []
+    last_scope: tuple[int, ...] | None = None
+    for i, (code, a, b) in enumerate(ops):
+        while guard_end and i >= guard_end[-1]:
+            guard_end.pop()
+        scope = tuple(guard_end)
+        prev = merged[-1] if merged else None
+        if (code == OP_CONST and prev is not None and prev[0] == OP_CONST
+                and prev[1] + prev[2] == a and scope == last_scope):
+            merged[-1] = (OP_CONST, prev[1], prev[2] + b)
+        else:
+            merged.append((code, a, b))
+        new_index.append(len(merged) - 1)
+        last_scope = scope
+        if code == OP_SKIP_UNLESS:
+            guard_end.append(i + 1 + b)
+    new_index.append(len(merged))
+    out = []
+    for j, (code, a, b) in enumerate(merged):
+        if code == OP_SKIP_UNLESS:
+            i = new_index.index(j)
+            b = new_index[i + 1 + b] - (j + 1)
+        out.append((code, a, b))
+    return out
+
+
+# --- building programs ------------------------------------------------------------------------
 def _varint_bytes(value: int) -> bytes:
     out = bytearray()
     while True:
@@ -139,13 +244,13 @@ def _varint_bytes(value: int) -> bytes:
             return bytes(out)
 
 
-def _tag(field: int, wire: int) -> bytes:
-    return _varint_bytes((field << 3) | wire)
+def _tag(field_no: int, wire: int) -> bytes:
+    return _varint_bytes((field_no << 3) | wire)
 
 
 def const(n: int, raw: bytes) -> Encoded:
     """The same bytes in every message."""
-    return Encoded(n, (_Part(len(raw), data=np.frombuffer(raw, dtype=np.uint8)[None, :]),))
+    return Encoded(n, [(OP_CONST, 0, len(raw))], consts=raw)
 
 
 def concat(*parts: Encoded) -> Encoded:
@@ -153,98 +258,117 @@ def concat(*parts: Encoded) -> Encoded:
     n = parts[0].n
     if any(p.n != n for p in parts):
         raise ValueError("concat() of columns of different lengths")
-    return Encoded(n, tuple(x for p in parts for x in p.parts))
+    out = Encoded(n)
+    consts = bytearray()
+    blobs: list[np.ndarray] = []
+    blob_size = 0
+    for p in parts:
+        c0, f0, i0, r0 = len(consts), len(out.fcols), len(out.icols), out.n_records
+        for code, a, b in p.ops:
+            if code == OP_CONST:
+                a += c0
+            elif code in _FLOAT_OPS:
+                a += f0
+            elif code in _INT_OPS:
+                a += i0
+            elif code == OP_BYTES:
+                a, b = a + i0, b + i0
+            elif code == OP_RECORD_BEGIN:
+                a, b = a + r0, b + i0
+            elif code == OP_RECORD_END:
+                a += r0
+            out.ops.append((code, a, b))
+        consts += p.consts
+        out.fcols += p.fcols
+        if p.blob is not None:
+            # offsets into this part's blob move by the size of the blobs before it
+            offsets = [k for code, k, _ in p.ops if code == OP_BYTES]
+            icols = list(p.icols)
+            for k in set(offsets):
+                icols[k] = icols[k] + blob_size
+            out.icols += icols
+            blobs.append(p.blob)
+            blob_size += p.blob.size
+        else:
+            out.icols += p.icols
+        out.n_records += p.n_records
+    out.consts = bytes(consts)
+    out.blob = np.concatenate(blobs) if blobs else None
+    return out
 
 
 def varint(values: np.ndarray) -> Encoded:
     """Base-128 varints of non-negative integers."""
-    raw = np.asarray(values)
-    if raw.size and raw.min() < 0:
-        raise ValueError("varint() encodes non-negative integers only")
-    v = raw.astype(np.uint64)
-    n = v.shape[0]
-    top = int(v.max()) if n else 0
-    width = max(1, (top.bit_length() + 6) // 7)
-    shifts = (np.arange(width, dtype=np.uint64) * np.uint64(7))[None, :]
-    groups = (v[:, None] >> shifts) & np.uint64(0x7F)  # (n, width)
-    nbytes = np.ones(n, dtype=np.int64)
-    for k in range(1, width):
-        nbytes += (v >> np.uint64(7 * k)) > 0
-    if width == 1:
-        return Encoded(n, (_Part(1, data=groups.astype(np.uint8)),))
-    cols = np.arange(width)[None, :]
-    cont = cols < (nbytes[:, None] - 1)
-    data = (groups | (cont.astype(np.uint64) << np.uint64(7))).astype(np.uint8)
-    return Encoded(n, (_Part(width, mask=cols < nbytes[:, None], data=data),))
+    v = np.asarray(values)
+    return Encoded(v.shape[0], [(OP_VARINT, 0, 0)], icols=[v])
 
 
-def field_varint(field: int, values: np.ndarray) -> Encoded:
+def field_varint(field_no: int, values: np.ndarray) -> Encoded:
     """An integer field (uint32, uint64, int64 >= 0, enum, bool)."""
     n = np.asarray(values).shape[0]
-    return concat(const(n, _tag(field, _WIRE_VARINT)), varint(values))
+    return concat(const(n, _tag(field_no, _WIRE_VARINT)), varint(values))
 
 
-def _fixed_fields(first_field: int, values: np.ndarray, dtype: str, wire: int) -> Encoded:
-    v = np.ascontiguousarray(values, dtype=dtype)
+def _fixed_fields(first_field: int, values: np.ndarray, op: int, wire: int) -> Encoded:
+    v = np.asarray(values)
     if v.ndim == 1:
         v = v[:, None]
     n, k = v.shape
-    tags = [(f << 3) | wire for f in range(first_field, first_field + k)]
+    tags = [(first_field + j) << 3 | wire for j in range(k)]
     if max(tags) > 0x7F:
-        raise ValueError("field numbers above 15 need multi-byte tags")
-    part = _Part(k * (1 + v.dtype.itemsize), values=v, tags=np.array(tags, dtype=np.uint8))
-    return Encoded(n, (part,))
+        raise ValueError("fixed-size fields are numbered 1-15 here (one-byte tags)")
+    return Encoded(n, [(op, j, tag) for j, tag in enumerate(tags)], fcols=[v[:, j] for j in range(k)])
 
 
 def fields_double(first_field: int, values: np.ndarray) -> Encoded:
     """``double`` fields numbered ``first_field``, ``first_field + 1``, ... from (n, k) values."""
-    return _fixed_fields(first_field, values, "<f8", _WIRE_I64)
+    return _fixed_fields(first_field, values, OP_F64, _WIRE_I64)
 
 
 def fields_float(first_field: int, values: np.ndarray) -> Encoded:
     """``float`` (32-bit) fields numbered from ``first_field`` from (n, k) values."""
-    return _fixed_fields(first_field, values, "<f4", _WIRE_I32)
+    return _fixed_fields(first_field, values, OP_F32, _WIRE_I32)
 
 
-def field_string(field: int, n: int, text: str) -> Encoded:
+def field_string(field_no: int, n: int, text: str) -> Encoded:
     """A string field with the same value in every message."""
     raw = text.encode("utf-8")
-    return const(n, _tag(field, _WIRE_LEN) + _varint_bytes(len(raw)) + raw)
+    return const(n, _tag(field_no, _WIRE_LEN) + _varint_bytes(len(raw)) + raw)
 
 
-def field_message(field: int, body: Encoded) -> Encoded:
-    """An embedded message field: tag, length, body."""
-    tag = const(body.n, _tag(field, _WIRE_LEN))
-    if all(p.mask is None for p in body.parts):
-        size = sum(p.width for p in body.parts)
-        return concat(const(body.n, _tag(field, _WIRE_LEN) + _varint_bytes(size)), body)
-    return concat(tag, varint(body.lengths()), body)
+def field_message(field_no: int, body: Encoded) -> Encoded:
+    """An embedded message field (its body under 128 bytes): tag, length, body."""
+    n = body.n
+    if all(code in (OP_CONST, OP_F32, OP_F64) for code, _, _ in body.ops):
+        size = sum(b if code == OP_CONST else _MAX_BYTES[code] for code, _, b in body.ops)
+        return concat(const(n, _tag(field_no, _WIRE_LEN) + _varint_bytes(size)), body)
+    return concat(const(n, _tag(field_no, _WIRE_LEN)), Encoded(n, [(OP_BEGIN_LEN, 0, 0)]), body,
+                  Encoded(n, [(OP_END_LEN, 0, 0)]))
 
 
-def field_repeated_message(field: int, bodies: list[Encoded], present: np.ndarray) -> Encoded:
-    """A repeated message field: element ``j`` is in message ``i`` where ``present[i, j]``."""
-    parts: list[_Part] = []
-    n = present.shape[0]
-    for j, body in enumerate(bodies):
-        keep = present[:, j : j + 1]
-        for p in field_message(field, body).parts:
-            mask = np.broadcast_to(keep, (n, p.width)) if p.mask is None else (p.mask & keep)
-            parts.append(_Part(p.width, mask, p.data, p.values, p.tags))
-    return Encoded(n, tuple(parts))
-
-
-def packed(values: np.ndarray) -> Encoded:
-    """Pre-computed fixed-width bytes (n, k) taken as they are."""
-    v = np.ascontiguousarray(values, dtype=np.uint8)
-    return Encoded(v.shape[0], (_Part(v.shape[1], data=v),))
+def optional(present: np.ndarray, body: Encoded) -> Encoded:
+    """``body`` only in the messages where ``present`` is true (a repeated field's element)."""
+    n = body.n
+    guard = Encoded(n, [(OP_SKIP_UNLESS, 0, len(body.ops))], icols=[np.asarray(present)])
+    return concat(guard, body)
 
 
 def from_payloads(payloads: list[bytes]) -> Encoded:
     """Messages already encoded, one ``bytes`` each."""
     n = len(payloads)
     lens = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
-    width = int(lens.max()) if n else 0
-    data = np.zeros((n, width), dtype=np.uint8)
-    for i, p in enumerate(payloads):
-        data[i, : len(p)] = np.frombuffer(p, dtype=np.uint8)
-    return Encoded(n, (_Part(width, mask=np.arange(width)[None, :] < lens[:, None], data=data),))
+    offsets = np.cumsum(lens) - lens
+    blob = np.frombuffer(b"".join(payloads), dtype=np.uint8) if n else np.zeros(0, np.uint8)
+    return Encoded(n, [(OP_BYTES, 0, 1)], icols=[offsets, lens], blob=blob)
+
+
+def record(channel_id: int, sequence: np.ndarray, log_time: np.ndarray,
+           publish_time: np.ndarray, message: Encoded) -> Encoded:
+    """An MCAP Message record around each message: header, then the message's bytes."""
+    n = message.n
+    begin = Encoded(n, [(OP_RECORD_BEGIN, 0, 0)], n_records=1,
+                    icols=[np.full(n, channel_id, dtype=np.int64), np.asarray(sequence),
+                           np.asarray(log_time), np.asarray(publish_time)])
+    rec = concat(begin, message)
+    rec.ops.append((OP_RECORD_END, 0, 0))  # record 0 of this part, like its OP_RECORD_BEGIN
+    return rec

@@ -38,7 +38,13 @@ def sequences_path(lake: Path) -> Path:
 
 def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
     buf = io.BytesIO()
-    pq.write_table(table, buf, compression=compression)
+    # dictionaries only where values repeat (float dictionaries cost time, then fall back);
+    # byte-stream-split floats compress better and faster
+    strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    pq.write_table(table, buf, compression=compression, use_dictionary=strings,
+                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+                   write_statistics=compression != "none")
     data = buf.getvalue()
     atomic.write_bytes(path, data)
     return len(data)
@@ -105,10 +111,10 @@ def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
 
 def write_sequence_tables(lake: Path, rec: Recording, window: int, stride: int) -> int:
     """Write the sequence's samples and windows; returns the number of windows."""
-    _write_table(samples_path(lake, rec.seq_id), samples_table(rec))
+    _write_table(samples_path(lake, rec.seq_id), samples_table(rec), compression="lz4")
     win = windows_table(rec, window, stride)
-    # tensors of noisy floats hardly compress: lz4 keeps writing fast
-    _write_table(windows_path(lake, rec.seq_id), win, compression="lz4")
+    # tensors of sensor floats hardly compress, and each sample is in two windows
+    _write_table(windows_path(lake, rec.seq_id), win, compression="none")
     return win.num_rows
 
 

@@ -184,13 +184,9 @@ def encode_trail(
 ) -> pb.Encoded:
     """foxglove.PosesInFrame: message i holds the poses at sample indices ``idx[i]``."""
     n = len(t_ns)
-    bodies = [pb.concat(_vec(1, pos[idx[:, j]]), _quat_wxyz(2, quat_wxyz[idx[:, j]]))
-              for j in range(idx.shape[1])]
-    return pb.concat(
-        _timestamp(1, t_ns),
-        pb.field_string(2, n, names.FRAME_WORLD),
-        pb.field_repeated_message(3, bodies, present),
-    )
+    poses = [pb.optional(present[:, j], _pose(3, pos[idx[:, j]], quat_wxyz[idx[:, j]]))
+             for j in range(idx.shape[1])]
+    return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), *poses)
 
 
 # --- decoders ---------------------------------------------------------------------------------

@@ -29,7 +29,7 @@ def frame_est(version: str) -> str:
 TOPIC_IMU = "/imu"  #: riotlog.Imu at 100 Hz
 TOPIC_GT_POSE = "/gt/pose"  #: foxglove.PoseInFrame at 100 Hz, world frame
 TOPIC_GT_TRAIL = "/gt/trail"  #: foxglove.PosesInFrame, the recent path (see TRAIL_*)
-TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone frames
+TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone_gt at TF_RATE_HZ
 EST_PREFIX = "/est/"
 
 
@@ -49,11 +49,14 @@ def topic_est_error(version: str) -> str:
     return f"{EST_PREFIX}{version}/error"
 
 
+#: Transforms at 20 Hz: viewers interpolate between them, and the poses are at 100 Hz.
+TF_RATE_HZ = 20
+
 #: The trail channels hold, at TRAIL_RATE_HZ, the last TRAIL_SPAN_S seconds of the path
 #: sampled every TRAIL_STEP samples. A bounded trail keeps a log's size linear in its
 #: length; re-sending the whole path at every message would make it quadratic.
 TRAIL_RATE_HZ = 2
-TRAIL_SPAN_S = 20
+TRAIL_SPAN_S = 10
 TRAIL_STEP = 20  #: samples between two poses of a trail (0.2 s at 100 Hz)
 
 # --- channel schemas --------------------------------------------------------------------

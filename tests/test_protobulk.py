@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from riotlog import protobulk as pb
@@ -11,11 +11,12 @@ from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 
 
-@given(st.lists(st.integers(min_value=0, max_value=2**64 - 1), min_size=1, max_size=50))
+@settings(deadline=None)  # the first call compiles the encoder
+@given(st.lists(st.integers(min_value=0, max_value=2**63 - 1), min_size=1, max_size=50))
 def test_varints_decode_to_their_values(values):
     from google.protobuf.internal import decoder
 
-    enc = pb.varint(np.array(values, dtype=np.uint64))
+    enc = pb.varint(np.array(values, dtype=np.int64))
     for value, raw in zip(values, enc.messages()):
         decoded, end = decoder._DecodeVarint(raw, 0)
         assert (decoded, end) == (value, len(raw))

@@ -1,0 +1,54 @@
+"""``riotlog demo``: the main job on the built-in default, a synthetic OxIOD dataset.
+
+Synthesise a dataset in OxIOD's format, ingest it into a lake, and report what was made
+and how to open a log in Foxglove. Later stages add themselves here.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from riotlog import console
+from riotlog.errors import RiotlogError
+
+MARKER = ".riotlog-demo"
+SEQUENCES = 6
+MINUTES = 2.0
+
+
+def run(out: Path, seed: int = 0) -> int:
+    from riotlog.ingest import pipeline, synth
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists():
+        raise RiotlogError(f"{out} exists and was not made by riotlog demo; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("made by riotlog demo\n")
+    data = out / "oxiod"
+    lake = out / "lake"
+    if data.exists():
+        shutil.rmtree(data)  # made by an earlier demo (the marker says so): regenerate
+    console.out(f"1/2 synth: {SEQUENCES} sequences of {MINUTES:g} min in OxIOD's format -> {data}")
+    with console.progress("synth", "sequences") as bar:
+        made = synth.synthesize(data, seed=seed, sequences=SEQUENCES, minutes=MINUTES,
+                                progress=bar.update)
+    console.out(f"2/2 ingest -> {lake}")
+    with console.progress("ingest", "sequences") as bar:
+        report = pipeline.ingest(data, lake, jobs=2,
+                                 on_progress=lambda r, done, total: bar.update(done, total))
+    console.print_ingest_report(report)
+    if report.failed:
+        return 1
+    first = sorted((lake / "logs").glob("*.mcap"))[0]
+    rows = sum(s.n_rows for s in made)
+    console.out("")
+    console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in {lake / 'logs'}, "
+                f"tables in {lake / 'tables'}")
+    console.out(f"look inside a log:   riotlog info {first}")
+    console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
+                f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
+    console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or File > "
+                "Open local file in Foxglove or Lichtblick); add a 3D panel and tick /gt/trail, "
+                "/gt/pose and /tf")
+    return 0
