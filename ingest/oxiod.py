@@ -101,8 +101,19 @@ def _describe(rel_parts: tuple[str, ...], index: int, readme: dict[int, str]) ->
             "device": device}
 
 
+def _dataset_parts(parts: tuple[str, ...]) -> tuple[str, ...]:
+    """The leaf folder's path from its OxIOD scene folder on (from the root if none)."""
+    for i, p in enumerate(parts):
+        if p.lower() in names.SCENES:
+            return parts[i:]
+    return parts
+
+
 def discover(root: Path) -> Discovery:
     """Every ``syn/`` pair under ``root`` (any root name, any depth), sorted by id.
+
+    Ids and metadata come from the path from the scene folder (``handheld/data1``) on, so
+    pointing at the dataset root or at a folder above it gives the same ids.
 
     ``raw/`` folders, the Android long format of ``nexus 5`` and the Tango ground truth of
     ``large scale`` are reported as skipped, once per folder, with the reason.
@@ -115,7 +126,7 @@ def discover(root: Path) -> Discovery:
         if "__MACOSX" in syn.parts:
             continue
         leaf = syn.parent
-        rel_parts = leaf.relative_to(root).parts or (leaf.name,)
+        rel_parts = _dataset_parts(leaf.relative_to(root).parts) or (leaf.name,)
         rel_dir = "/".join(rel_parts)
         lowered = [p.lower() for p in rel_parts]
         if syn.name == "raw":

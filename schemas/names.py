@@ -98,4 +98,8 @@ DEFAULT_STRIDE = 50
 DEFAULT_USER = "user1"
 DEFAULT_DEVICE = "iPhone 7"
 ATTACHMENTS = ("handheld", "pocket", "handbag", "trolley")
+#: OxIOD's scene folders: a sequence's id and metadata start at the scene folder, so
+#: neither the dataset root's name nor the folders above it enter them
+SCENES = ("handheld", "pocket", "handbag", "trolley", "slow walking", "running",
+          "multi devices", "multi users", "large scale")
 ACTIVITIES = ("walking", "slow walking", "running")

@@ -28,8 +28,8 @@ def test_discovery_ids_metadata_and_skips(tmp_path):
     write_pair(root, "large scale/floor1", 1)
     found = oxiod.discover(root)
     by_id = {s.seq_id: s for s in found.sequences}
-    assert sorted(by_id) == ["deeper-slow_walking-data1-1", "handheld-data1-2",
-                             "multi_devices-iphone_6-1", "multi_users-user3-4"]
+    assert sorted(by_id) == ["handheld-data1-2", "multi_devices-iphone_6-1",
+                             "multi_users-user3-4", "slow_walking-data1-1"]
     u = by_id["multi_users-user3-4"]
     assert (u.user, u.attachment, u.activity, u.device) == ("user3", "pocket", "walking", "iPhone 7")
     d = by_id["multi_devices-iphone_6-1"]
@@ -40,6 +40,11 @@ def test_discovery_ids_metadata_and_skips(tmp_path):
     assert len(found.skipped) == 3
     assert "raw/" in reasons and "Android long format" in reasons and "Tango" in reasons
     assert "any root name" not in " ".join(by_id)
+    # pointing above the root, or at a folder with no scene name, still gives sensible ids
+    assert {s.seq_id for s in oxiod.discover(tmp_path).sequences} == set(by_id)
+    other = tmp_path / "mine"
+    write_pair(other, "walk a", 3)
+    assert [s.seq_id for s in oxiod.discover(other).sequences] == ["walk_a-3"]
 
 
 def test_missing_partner_is_kept_so_that_it_is_reported(tmp_path):
