@@ -53,6 +53,32 @@ def _cmd_info(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_split(a: argparse.Namespace) -> int:
+    from riotlog import console, splits
+
+    info = splits.make_split(Path(a.lake), a.name, sql=a.query,
+                             sql_file=Path(a.sql) if a.sql else None, builtin=a.builtin,
+                             params=splits.parse_params(a.param))
+    console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits([info]),
+                       title=f"split {info.name} -> {info.path}")
+    leaked = sum(info.leakage.values())
+    if leaked:
+        console.out(f"leakage: {leaked} non-train windows share samples with a train window")
+    return 0
+
+
+def _cmd_splits(a: argparse.Namespace) -> int:
+    from riotlog import console, splits
+
+    infos = splits.list_splits(Path(a.lake))
+    if not infos:
+        console.out(f"no splits in {a.lake} (make one with riotlog split)")
+        return 0
+    console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits(infos),
+                       title=f"splits of {a.lake}")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog import demo
 
@@ -100,6 +126,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("log", metavar="LOG.mcap")
     s.add_argument("--json", action="store_true", help="one JSON object instead of tables")
     s.set_defaults(func=_cmd_info)
+
+    s = sub.add_parser("split", help="label windows train/val/test with a SQL query (DuckDB)",
+                       description="Run a DuckDB query over the views sequences, samples and "
+                                   "windows and save LAKE/splits/NAME.parquet: a label per "
+                                   "window, with the SQL, its hash, the tables' hashes, counts "
+                                   "and a leakage report. The query returns (seq_id, split) or "
+                                   "(seq_id, win, split). Built-ins: paper, by-sequence, "
+                                   "leave-one-out (--param column=user --param value=user2).")
+    s.add_argument("name", metavar="NAME", help="the split's name (a built-in runs by its name)")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--sql", metavar="FILE", help="a file holding the query")
+    g.add_argument("--query", metavar="SQL", help="the query itself")
+    g.add_argument("--builtin", metavar="NAME", help="a built-in split under another name")
+    s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a ${KEY} parameter of the SQL (repeatable)")
+    s.set_defaults(func=_cmd_split)
+
+    s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
+                       description="List LAKE/splits/*.parquet: labels, counts, leakage.")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.set_defaults(func=_cmd_splits)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "

@@ -45,6 +45,16 @@ def progress(label: str, unit: str) -> Iterator[_Bar]:
         yield _Bar(p, p.add_task(label, total=None))
 
 
+def print_rows(columns, rows, title: str = "") -> None:
+    """A table of strings: ``columns`` is the header, ``rows`` tuples of cells."""
+    t = Table(title=title or None, title_justify="left")
+    for c in columns:
+        t.add_column(c)
+    for r in rows:
+        t.add_row(*[str(x) for x in r])
+    _out.print(t)
+
+
 def print_ingest_report(report) -> None:
     from riotlog.ingest.pipeline import STATUS_FAILED, STATUS_INGESTED, STATUS_UNCHANGED
 

@@ -103,3 +103,22 @@ ATTACHMENTS = ("handheld", "pocket", "handbag", "trolley")
 SCENES = ("handheld", "pocket", "handbag", "trolley", "slow walking", "running",
           "multi devices", "multi users", "large scale")
 ACTIVITIES = ("walking", "slow walking", "running")
+
+# --- splits (riotlog.splits) ----------------------------------------------------------------
+#: the labels a trainer knows; a split may use any other label too
+SPLIT_TRAIN = "train"
+SPLIT_VAL = "val"
+SPLIT_TEST = "test"
+SPLIT_LABELS = (SPLIT_TRAIN, SPLIT_VAL, SPLIT_TEST)
+SPLIT_SUFFIX = ".parquet"  #: splits/<name>.parquet, one row a labelled window
+SPLIT_METADATA_KEY = "riotlog.split"  #: Parquet key-value metadata: the split's JSON record
+SPLITS_SQL_PACKAGE_DIR = "splits_sql"  #: riotlog/splits_sql/<name>.sql, the built-in splits
+
+# --- runs (riotlog.train: LAKE/runs/<version>/) -------------------------------------------
+RUN_CHECKPOINT = "checkpoint.pt"  #: the latest state (weights, optimizer, step, RNG): --resume reads it
+RUN_BEST = "best.pt"  #: the weights of the epoch with the lowest validation loss
+RUN_INFO = "run.json"  #: what the run is: config, split and table hashes, code version, results
+RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validation loss, seconds
+#: input feature sets a run can train on (riotlog.train.data.FEATURE_SETS says what each holds)
+FEATURES_IMU9 = "imu9"
+FEATURES_IMU9_ATT = "imu9+att"
