@@ -90,7 +90,12 @@ def _attachments_from_readme(readme: Path) -> dict[int, str]:
 
 def _describe(rel_parts: tuple[str, ...], index: int, readme: dict[int, str]) -> dict[str, str]:
     scene = rel_parts[0].lower() if rel_parts else "unknown"
-    attachment = scene if scene in names.ATTACHMENTS else readme.get(index, "unknown")
+    if scene in names.ATTACHMENTS:
+        attachment = scene
+    elif scene in names.HANDHELD_SCENES:
+        attachment = "handheld"  # the OxIOD paper: these were recorded with the phone in hand
+    else:
+        attachment = readme.get(index, "unknown")
     activity = scene if scene in names.ACTIVITIES else "walking"
     user, device = names.DEFAULT_USER, names.DEFAULT_DEVICE
     if scene == "multi users" and len(rel_parts) > 1:

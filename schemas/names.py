@@ -103,6 +103,8 @@ ATTACHMENTS = ("handheld", "pocket", "handbag", "trolley")
 SCENES = ("handheld", "pocket", "handbag", "trolley", "slow walking", "running",
           "multi devices", "multi users", "large scale")
 ACTIVITIES = ("walking", "slow walking", "running")
+#: scenes whose folders do not name the attachment: the phone was held in the hand
+HANDHELD_SCENES = ("slow walking", "running", "multi devices")
 
 # --- splits (riotlog.splits) ----------------------------------------------------------------
 #: the labels a trainer knows; a split may use any other label too

@@ -3,7 +3,6 @@ their real readers (mcap with CRCs, DuckDB, polars, pyarrow)."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from riotlog import logs, tables
 from riotlog.ingest import oxiod, pipeline
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
-from tests.conftest import imu_rows, vicon_rows, write_pair, write_rows
+from tests.conftest import imu_rows, write_pair, write_rows
 
 
 def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:

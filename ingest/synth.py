@@ -1,0 +1,637 @@
+"""Synthetic OxIOD: a dataset tree in OxIOD's exact on-disk format, from a simulated walk.
+
+``synthesize(out)`` writes ``out/Oxford Inertial Odometry Dataset/<scene>/<folder>/syn/``
+pairs ``imuK.csv`` (16 columns) + ``viK.csv`` (9 columns), header-less, one row per 10 ms,
+plus the stray files real trees have (per-scene ``Train.txt`` / ``Test.txt``, the
+``multi users`` ``Readme.txt`` that says which sequence was carried how). Numbers are
+written as OxIOD's publisher wrote them: about five significant digits (``%.5g`` of values
+rounded to 1e-6 for the IMU, 1e-8 for Vicon), a time column that is one constant in
+scientific notation, and in trolley files the spreadsheet style of the real ones
+(``1.50E+11``, ``-4.70E-05``). The quirks of the real files are put in on purpose, in
+counts within the ranges seen in real files (see :func:`quirk_ranges`): duplicated IMU
+rows, repeated Vicon positions, single-frame Vicon outliers and quaternion sign flips.
+
+The physics is in :mod:`riotlog.ingest.synth_motion`; this module turns it into files.
+The same ``seed`` always gives byte-identical files. Everything is vectorised (no Python
+per row or per number): some 350k rows a second on one core, writing included.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from riotlog.atomic import temp_path, write_bytes
+from riotlog.errors import RiotlogError
+from riotlog.ingest import synth_motion as sm
+from riotlog.schemas.names import (DEFAULT_DEVICE, DEFAULT_USER, G, SCENES, SYN_RATE_HZ,
+                                   VICON_JUMP_M)
+
+HANDHELD, POCKET, HANDBAG, TROLLEY = sm.HANDHELD, sm.POCKET, sm.HANDBAG, sm.TROLLEY
+WALKING, SLOW_WALKING, RUNNING = sm.WALKING, sm.SLOW_WALKING, sm.RUNNING
+*_, MULTI_DEVICES, MULTI_USERS, _LARGE_SCALE = SCENES  # synthesize writes no Tango scene
+
+OXIOD_ROOT = "Oxford Inertial Odometry Dataset"
+SYN_DIR = "syn"
+README_FILE = "Readme.txt"
+TRAIN_LIST = "Train.txt"
+TEST_LIST = "Test.txt"
+IMU_COLUMNS = 16
+VICON_COLUMNS = 9
+MIN_ROWS = 5 * SYN_RATE_HZ  #: shortest sequence synthesize writes: 5 s
+#: Longest: 10 h. A sequence's tables are held in memory (about 300 bytes a row) and its
+#: Vicon frame counter must stay below 10^7.
+MAX_ROWS = 10 * 3600 * SYN_RATE_HZ
+
+
+def imu_name(k: int) -> str:
+    return f"imu{k}.csv"
+
+
+def vicon_name(k: int) -> str:
+    return f"vi{k}.csv"
+
+
+@dataclass(frozen=True)
+class SynthSequence:
+    """One sequence ``synthesize`` wrote."""
+
+    folder: str  #: leaf folder relative to the dataset root, e.g. "multi users/user2"
+    index: int  #: K of imuK.csv / viK.csv
+    attachment: str
+    activity: str
+    user: str
+    device: str
+    n_rows: int  #: rows in each of the two files (100 Hz)
+    imu_path: Path
+    vi_path: Path
+    path_length_m: float  #: distance the phone travelled in the ground truth, m
+
+
+# --- what goes where -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Scene:
+    folder: str  #: leaf folder relative to the dataset root
+    activity: str
+    attachment: str | None  #: None: per sequence, as the folder's Readme.txt says
+    user: str = DEFAULT_USER
+    device: str = DEFAULT_DEVICE
+
+
+#: Sequence i goes to scene i mod 8, so the first four cover every attachment. (The
+#: first six scene folders are named as the attachment or activity they hold.)
+_SCENES = (
+    *(_Scene(f"{a}/data1", WALKING, a) for a in (HANDHELD, POCKET, HANDBAG, TROLLEY)),
+    _Scene(f"{SLOW_WALKING}/data1", SLOW_WALKING, HANDHELD),
+    _Scene(f"{RUNNING}/data1", RUNNING, HANDHELD),
+    _Scene(f"{MULTI_USERS}/user2", WALKING, None, user="user2"),
+    _Scene(f"{MULTI_DEVICES}/iPhone 6", WALKING, HANDHELD, device="iPhone 6"),
+)
+#: The multi users subject carries sequences 1-2 in the hand, 3-4 in a pocket, 5-6 in a
+#: bag, then again from the hand.
+_USER_ATTACHMENTS = (HANDHELD, HANDHELD, POCKET, POCKET, HANDBAG, HANDBAG)
+
+
+@dataclass(frozen=True)
+class _Job:
+    number: int  #: position in the dataset, 0-based; picks the random stream
+    scene: _Scene
+    index: int  #: K
+    attachment: str
+
+    @property
+    def syn(self) -> Path:
+        return Path(OXIOD_ROOT, self.scene.folder, SYN_DIR)
+
+
+def _jobs(sequences: int) -> list[_Job]:
+    jobs: list[_Job] = []
+    count: dict[str, int] = {}
+    for number in range(sequences):
+        scene = _SCENES[number % len(_SCENES)]
+        k = count[scene.folder] = count.get(scene.folder, 0) + 1
+        attachment = scene.attachment or _USER_ATTACHMENTS[(k - 1) % len(_USER_ATTACHMENTS)]
+        jobs.append(_Job(number, scene, k, attachment))
+    return jobs
+
+
+def _stray_files(jobs: list[_Job]) -> dict[Path, str]:
+    """Train.txt / Test.txt per scene (every third sequence is a test one) and the multi
+    users Readme.txt, as paths relative to ``out`` and their text."""
+    files: dict[Path, list[str]] = {}
+    readmes: dict[Path, list[tuple[int, str]]] = {}
+    for job in jobs:
+        scene, sub = job.scene.folder.split("/", 1)
+        listing = TEST_LIST if job.index % 3 == 0 else TRAIN_LIST
+        files.setdefault(Path(OXIOD_ROOT, scene, TRAIN_LIST), [])
+        files.setdefault(Path(OXIOD_ROOT, scene, TEST_LIST), [])
+        files[Path(OXIOD_ROOT, scene, listing)].append(f"{sub}/{SYN_DIR}/{imu_name(job.index)}")
+        if job.scene.attachment is None:
+            readmes.setdefault(job.syn / README_FILE, []).append((job.index, job.attachment))
+    text = {path: "".join(f"{line}\n" for line in lines) for path, lines in files.items()}
+    text.update({path: _readme_text(entries) for path, entries in readmes.items()})
+    return text
+
+
+def _readme_text(entries: list[tuple[int, str]]) -> str:
+    """``[(1, handheld), (2, handheld), (3, pocket)]`` -> ``1-2: handheld, 3: pocket``."""
+    runs: list[list[int | str]] = []
+    for k, what in sorted(entries):
+        if runs and runs[-1][2] == what and runs[-1][1] == k - 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k, what])
+    parts = [f"{a}-{b}: {w}" if a != b else f"{a}: {w}" for a, b, w in runs]
+    return ", ".join(parts) + "\n"
+
+
+# --- quirks ------------------------------------------------------------------------------------
+#: Real syn/ files are about 3 minutes long; quirk counts given "per real file" that scale
+#: with length are scaled from this many rows.
+REF_ROWS = 18_000
+_IMU_DUPLICATES = (11, 30)  #: per file
+_VICON_REPEATS = (25, 194)  #: per REF_ROWS rows
+_VICON_OUTLIERS = (0, 5)  #: single-frame outliers per file; each makes 2 jumps > VICON_JUMP_M
+_QUAT_FLIPS = (9, 297)  #: per file
+
+
+def quirk_ranges(n_rows: int) -> dict[str, tuple[int, int]]:
+    """The inclusive range each quirk's count is drawn from for a file of ``n_rows``:
+    ``imu_duplicates`` (rows equal to the previous one in columns 1-15),
+    ``vicon_repeats`` (positions equal to the previous row's), ``vicon_jumps`` (steps
+    between consecutive rows longer than VICON_JUMP_M) and ``quat_flips`` (consecutive
+    quaternions with a negative dot product). Short files get proportionally fewer."""
+
+    def capped(lo: int, hi: int, cap: int) -> tuple[int, int]:
+        return min(lo, cap), min(hi, cap)
+
+    repeats = [round(count * n_rows / REF_ROWS) for count in _VICON_REPEATS]
+    return {
+        "imu_duplicates": capped(*_IMU_DUPLICATES, n_rows // 50),
+        "vicon_repeats": capped(max(1, repeats[0]), max(1, repeats[1]), n_rows // 20),
+        "vicon_jumps": capped(2 * _VICON_OUTLIERS[0], 2 * _VICON_OUTLIERS[1], 2 * (n_rows // 500)),
+        "quat_flips": capped(*_QUAT_FLIPS, n_rows // 20),
+    }
+
+
+def _pick(rng: np.random.Generator, candidates: np.ndarray, count: int) -> np.ndarray:
+    """``count`` of the sorted ``candidates`` at random, no two neighbours in the list."""
+    count = min(count, (candidates.size + 1) // 2)
+    if count <= 0:
+        return np.zeros(0, dtype=np.int64)
+    slots = rng.choice(candidates.size - (count - 1), size=count, replace=False)
+    return candidates[np.sort(slots) + np.arange(count)]
+
+
+def _add_vicon_quirks(rng: np.random.Generator, vi: np.ndarray) -> None:
+    """In place on the (7, n) Vicon table x y z qx qy qz qw: sign flips, then outliers,
+    then repeats, placed so that none undoes another and each count is exact."""
+    n = vi.shape[1]
+    ranges = quirk_ranges(n)
+    lo, hi = ranges["quat_flips"]
+    flips = _pick(rng, np.arange(1, n), int(rng.integers(lo, hi + 1)))
+    sign = np.ones(n)
+    sign[flips] = -1.0
+    vi[3:] *= np.cumprod(sign) * (1.0 if rng.random() < 0.5 else -1.0)
+
+    jumps = ranges["vicon_jumps"]
+    outliers = _pick(rng, np.arange(2, n - 2), int(rng.integers(jumps[0] // 2, jumps[1] // 2 + 1)))
+    for k in outliers:
+        if rng.random() < 0.5:  # the marker is lost and the height drops for one frame
+            vi[2, k] = rng.uniform(0.12, 0.3)
+        else:
+            angle, dist = rng.uniform(0.0, 2 * np.pi), rng.uniform(1.5, 5.0) * VICON_JUMP_M
+            vi[0, k] += dist * np.cos(angle)
+            vi[1, k] += dist * np.sin(angle)
+
+    allowed = np.ones(n, dtype=bool)
+    allowed[0] = False
+    allowed[outliers] = False
+    allowed[np.minimum(outliers + 1, n - 1)] = False  # a repeat there would copy the outlier
+    lo, hi = ranges["vicon_repeats"]
+    repeats = _pick(rng, np.flatnonzero(allowed), int(rng.integers(lo, hi + 1)))
+    vi[:, repeats] = vi[:, repeats - 1]
+
+
+def _add_imu_duplicates(rng: np.random.Generator, imu: np.ndarray) -> None:
+    """In place on the (15, n) IMU table: rows equal to the previous one."""
+    lo, hi = quirk_ranges(imu.shape[1])["imu_duplicates"]
+    rows = _pick(rng, np.arange(1, imu.shape[1]), int(rng.integers(lo, hi + 1)))
+    imu[:, rows] = imu[:, rows - 1]
+
+
+# --- numbers as OxIOD writes them ----------------------------------------------------------------
+# A value's text is a 12-byte cell "," ["-"] text, NUL-padded; a row of cells is a CSV line
+# once the NULs are deleted (bytes.translate, for a whole block at once). A value is
+# rounded to five significant digits d0..d4 x 10^e, and its cell is the bitwise OR of two
+# cells with disjoint bytes from two small tables: A for the sign, the exponent and d0 d1
+# (and whether d2..d4 are all zero), B for the sign, the exponent and d2 d3 d4. The
+# tables stay in the CPU cache, so formatting costs some 25 ns a value and no Python.
+IMU_DECIMALS = 6  #: IMU values are rounded to 1e-6 before their 5 significant digits
+VICON_DECIMALS = 8  #: Vicon values to 1e-8
+_FINEST = VICON_DECIMALS  #: magnitudes are counted in units of 10^-_FINEST
+_EXPONENTS = _FINEST + 3  #: e from -_FINEST to 2: magnitudes below 1000
+_ZERO = _EXPONENTS  #: the exponent row that spells 0
+_CELL = np.dtype({"names": ["lo", "hi"], "formats": ["<u8", "<u4"], "offsets": [0, 8],
+                  "itemsize": 12})  #: 12 bytes, as two words to OR
+_POW10 = 10.0 ** np.arange(-30, 31)  #: _POW10[30 + k] = 10^k
+
+
+def _layout(e: int, excel: bool) -> tuple[list[int | str], int | None]:
+    """How %.5g spells d0.d1d2d3d4 x 10^e: digit indices and literal characters, and the
+    first digit that %.5g cuts when it and all after it are zero (with the point, when
+    no fractional digit is left); None if nothing is ever cut."""
+    if e <= -5:
+        if excel:  # spreadsheet style: always three digits, capital E
+            return [0, ".", 1, 2, "E", "-", "0", str(-e)], None
+        return [0, ".", 1, 2, 3, 4, "e", "-", "0", str(-e)], 1
+    if e >= 0:
+        if e == 4:
+            return [*range(5)], None
+        return [*range(e + 1), ".", *range(e + 1, 5)], e + 1
+    return ["0", ".", *["0"] * (-e - 1), *range(5)], 0
+
+
+def _half_cells(e: int, excel: bool, negative: bool, high: bool, digits: list[np.ndarray],
+                zero_from: list[np.ndarray]) -> np.ndarray:
+    """(rows, 12) uint8: the bytes that table A (``high``: sign, d0, d1, literals) or B
+    (d2, d3, d4) owns in the cells of exponent ``e``. ``digits[i]`` holds digit i's values
+    for the digits the table owns, ``zero_from[i]`` whether digits i..4 are all zero."""
+    tokens, first_cut = _layout(e, excel)
+    rows = digits[0 if high else 2].size
+    out = np.zeros((rows, _CELL.itemsize), dtype=np.uint8)
+    if high:
+        out[:, 0] = ord(",")
+        if negative:
+            out[:, 1] = ord("-")
+    start = 2 if negative else 1
+    for j, token in enumerate(tokens):
+        if isinstance(token, int):
+            if (token < 2) != high:
+                continue
+            cut = zero_from[token] if first_cut is not None and token >= first_cut else False
+            out[:, start + j] = np.where(cut, 0, 48 + digits[token])
+        elif token == "." and first_cut is not None:
+            if (first_cut < 2) == high:  # the owner of the first cuttable digit decides
+                out[:, start + j] = np.where(zero_from[first_cut], 0, ord("."))
+        elif high:
+            out[:, start + j] = ord(token)
+    return out
+
+
+@functools.cache
+def _cell_tables(excel: bool) -> dict[str, np.ndarray]:
+    """Tables A and B, each as its cells' two words in contiguous arrays "a_lo", "a_hi",
+    "b_lo", "b_hi" (fast to gather from). A's row for (e, d0d1, rest zero, sign) is
+    ((e + _FINEST) * 90 + d0d1 - 10) * 4 + 2 * rest_zero + negative; B's row for
+    (e, d2d3d4, sign) is ((e + _FINEST) * 1000 + d2d3d4) * 2 + negative. The exponent
+    row _ZERO spells "0" (in A; its B cells are empty)."""
+    hi = np.arange(10, 100)
+    lo = np.arange(1000)
+    d_lo = [lo // 100, lo // 10 % 10, lo % 10]
+    z_lo = [lo == 0, lo % 100 == 0, lo % 10 == 0]  # digits i..4 zero, i = 2, 3, 4
+    a = np.zeros((_EXPONENTS + 1, 90, 2, 2, _CELL.itemsize), dtype=np.uint8)
+    b = np.zeros((_EXPONENTS + 1, 1000, 2, _CELL.itemsize), dtype=np.uint8)
+    for k in range(_EXPONENTS):
+        e = k - _FINEST
+        for negative in (False, True):
+            for rest_zero in (False, True):  # whether d2..d4 are all zero
+                z_hi = [np.zeros(90, dtype=bool), (hi % 10 == 0) & rest_zero]
+                a[k, :, int(rest_zero), int(negative)] = _half_cells(
+                    e, excel, negative, True, [hi // 10, hi % 10], z_hi)
+            b[k, :, int(negative)] = _half_cells(e, excel, negative, False,
+                                                 [lo, lo, *d_lo], [lo, lo, *z_lo])
+    a[_ZERO, :, :, :, 0] = ord(",")
+    a[_ZERO, :, :, :, 1] = ord("0")
+    cells_a = a.reshape(-1, _CELL.itemsize).view(_CELL).ravel()
+    cells_b = b.reshape(-1, _CELL.itemsize).view(_CELL).ravel()
+    return {f"{name}_{word}": np.ascontiguousarray(cells[word])
+            for name, cells in (("a", cells_a), ("b", cells_b)) for word in ("lo", "hi")}
+
+
+def _magnitudes(x: np.ndarray, decimals: int,
+                excel: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """|x| rounded as OxIOD rounds it: 5 significant digits but no finer than
+    10^-decimals (3 significant digits below 1e-4 in the spreadsheet style). Returns
+    ``zero``, ``e`` (float) and ``n5`` (float), the exponent and the five digits of the
+    magnitude n5 x 10^(e - 4 - _FINEST)."""
+    n = np.abs(x)
+    n *= 10.0 ** decimals
+    np.rint(n, out=n)  # units of 10^-decimals
+    if decimals < _FINEST:
+        n *= 10.0 ** (_FINEST - decimals)  # exact: integers below 2^53
+    if excel:  # 3 significant digits from 1e-5 to 1e-4 (1000 to 9999 units)
+        three = (n >= 10 ** (_FINEST - 5)) & (n < 10 ** (_FINEST - 4))
+        n[three] = np.rint(n[three] * 0.1) * 10.0
+    zero = n == 0.0
+    e = np.maximum(n, 1.0)
+    np.log10(e, out=e)
+    np.floor(e, out=e)  # digit count - 1 (exact at powers of ten: checked below)
+    n5 = _POW10.take(34 - e.astype(np.int64))
+    n5 *= n
+    np.rint(n5, out=n5)  # the five digits, or 100000 when rounding carried
+    carry = n5 >= 100_000.0
+    if carry.any():
+        e += carry
+        n5[carry] = 10_000.0
+    return zero, e, n5
+
+
+if np.any(np.floor(np.log10(_POW10[30:46])) != np.arange(16)):
+    raise ImportError("np.log10 is inexact at powers of ten; riotlog.ingest.synth relies on it")
+
+
+def _cell_keys(x: np.ndarray, decimals: int, excel: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of tables A and B for the values ``x``."""
+    zero, e, n5 = _magnitudes(x, decimals, excel)
+    if e.max(initial=0.0) >= _EXPONENTS:
+        raise ValueError(f"{np.abs(x).max()} is too large for the OxIOD number format")
+    n5 = n5.astype(np.float32)  # exact: every number below is an integer < 2^24
+    e = e.astype(np.float32)
+    high = n5 * np.float32(1e-3)
+    np.floor(high, out=high)  # d0 d1
+    low = high * np.float32(-1000.0)
+    low += n5  # d2 d3 d4
+    # B: (e * 1000 + low) * 2 + negative, e counted from -_FINEST as in _cell_tables
+    key_b = e * np.float32(2000.0)
+    key_b += low
+    key_b += low
+    key_b += x < 0
+    # A: ((e * 90 + high - 10) * 2 + (low == 0)) * 2 + negative
+    key_a = e * np.float32(360.0)
+    key_a += np.float32(4.0) * high
+    key_a -= np.float32(40.0)
+    key_a += np.float32(2.0) * (low == 0)
+    key_a += x < 0
+    if zero.any():
+        key_a[zero] = _ZERO * 360
+        key_b[zero] = _ZERO * 2000
+    return key_a.astype(np.int64), key_b.astype(np.int64)
+
+
+def _rounded(x: np.ndarray, decimals: int, excel: bool) -> np.ndarray:
+    """The numbers the text of ``x`` spells, so that columns computed from others (the
+    gravity column from the attitude) match them as written."""
+    zero, e, n5 = _magnitudes(x, decimals, excel)
+    value = n5 / _POW10.take(42 - e.astype(np.int64))  # exact powers: correctly rounded
+    return np.where(zero, 0.0, np.copysign(value, x))
+
+
+def _text_cell(text: str) -> np.ndarray:
+    """One cell holding ``text`` (the constant first column, the newline)."""
+    raw = text.encode()
+    if len(raw) > _CELL.itemsize:
+        raise ValueError(f"{text!r} does not fit a cell")
+    return np.frombuffer(raw.ljust(_CELL.itemsize, b"\0"), dtype=_CELL)[0]
+
+
+_NEWLINE = _text_cell("\n")
+
+
+def _lines(prefix: list[np.ndarray], x: np.ndarray, decimals: int, excel: bool) -> bytes:
+    """CSV lines: the prefix cells (each one cell or (rows,) cells), then the values of
+    ``x`` (cols, rows), then a newline."""
+    tables = _cell_tables(excel)
+    key_a, key_b = _cell_keys(x, decimals, excel)
+    cols, rows = x.shape
+    grid = np.empty((rows, len(prefix) + cols + 1), dtype=_CELL)
+    for i, cells in enumerate(prefix):
+        grid[:, i] = cells
+    values = grid[:, len(prefix):-1].T
+    for word in ("lo", "hi"):
+        high, low = tables[f"a_{word}"].take(key_a), tables[f"b_{word}"].take(key_b)
+        np.bitwise_or(high, low, out=values[word])
+    grid[:, -1] = _NEWLINE
+    return grid.tobytes().translate(None, b"\0")
+
+
+@functools.cache
+def _digit_words() -> tuple[np.ndarray, np.ndarray]:
+    """The bytes of 0..9999 without leading zeros (4 bytes, NUL-padded on the left) and
+    of 0..999 with them (3 bytes), each packed into a uint64, first byte lowest."""
+    k = np.arange(10_000, dtype=np.uint64)
+    high = np.zeros(10_000, dtype=np.uint64)
+    for j in range(4):  # byte j is the digit of 10^(3-j), NUL while still leading
+        power = np.uint64(10 ** (3 - j))
+        digit = np.where(k >= power, 48 + (k // power) % 10, 0).astype(np.uint64)
+        if j == 3:
+            digit = 48 + k % 10
+        high |= digit << np.uint64(8 * j)
+    low = np.zeros(1000, dtype=np.uint64)
+    for j in range(3):
+        low |= (48 + (k[:1000] // np.uint64(10 ** (2 - j))) % 10) << np.uint64(8 * j)
+    return high, low
+
+
+def _counter_cells(frames: np.ndarray, scientific: bool) -> np.ndarray:
+    """(rows,) cells ",<counter>" of the Vicon frame counter (1000 <= counter < 10^7).
+    With ``scientific``, every counter that %.5g spells exactly (3.6155e+05 for 361550) is
+    written that way."""
+    if frames.size and (frames.min() < 1000 or frames.max() >= 10 ** 7):
+        raise ValueError("Vicon frame counters must lie in [1000, 10^7)")
+    high, low = _digit_words()
+    cells = np.zeros(frames.size, dtype=_CELL)
+    word = high.take(frames // 1000) << np.uint64(8)  # "," then 4 + 3 digit bytes
+    word |= low.take(frames % 1000) << np.uint64(40)
+    word |= np.uint64(ord(","))
+    cells["lo"] = word  # a little-endian field: byte 0 is the comma on any machine
+    if scientific:
+        exponent = np.where(frames >= 1_000_000, 6, 5)
+        head = frames // 10 ** (exponent - 4)  # the first five digits
+        rows = np.flatnonzero((frames >= 100_000) & (head * 10 ** (exponent - 4) == frames))
+        cells[rows] = _sci_counter_chars(head[rows], exponent[rows]).view(_CELL).ravel()
+    return cells
+
+
+def _sci_counter_chars(head: np.ndarray, exponent: np.ndarray) -> np.ndarray:
+    """``,d.dddde+0X`` for five-digit ``head`` and exponent X, trailing zeros cut."""
+    chars = np.zeros((head.size, _CELL.itemsize), dtype=np.uint8)
+    digits = [(48 + (head // 10 ** (4 - i)) % 10).astype(np.uint8) for i in range(5)]
+    keep = 5 - sum((head % 10 ** j == 0).astype(np.int64) for j in range(1, 5))
+    chars[:, 0] = ord(",")
+    chars[:, 1] = digits[0]
+    chars[:, 2] = np.where(keep > 1, ord("."), 0)
+    for i in range(1, 5):
+        chars[:, 2 + i] = np.where(keep > i, digits[i], 0)
+    chars[:, 7:10] = np.frombuffer(b"e+0", dtype=np.uint8)
+    chars[:, 10] = 48 + exponent
+    return chars
+
+
+# --- one sequence --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Tables:
+    """A sequence's two files as numbers, before formatting."""
+
+    imu: np.ndarray  #: (15, n) columns 1-15 of imuK.csv, one row a column
+    vicon: np.ndarray  #: (7, n) columns 2-8 of viK.csv
+    frames: np.ndarray  #: (n,) int64, column 1 of viK.csv
+    time_text: str  #: column 0 of both files
+    excel: bool  #: the spreadsheet number style
+    path_length_m: float
+
+
+def _device_errors(seed: int, device: str) -> sm.SensorErrors:
+    """A device's sensor biases: the same for every sequence of that device and seed."""
+    return sm.SensorErrors.draw(np.random.default_rng([seed, 0x5EED, zlib.crc32(device.encode())]))
+
+
+def _phone_to_marker(rng: np.random.Generator) -> np.ndarray:
+    """The body -> Vicon marker rotation (4,): about 172° about z plus about 3° of tilt."""
+    tilt_axis = rng.uniform(0.0, 2 * np.pi)
+    tilt = np.radians(rng.uniform(2.0, 4.0))
+    q_tilt = np.array([np.cos(tilt / 2), np.sin(tilt / 2) * np.cos(tilt_axis),
+                       np.sin(tilt / 2) * np.sin(tilt_axis), 0.0])
+    return sm.qmul(sm.qaxis(2, np.radians(rng.uniform(166.0, 178.0))), q_tilt)
+
+
+def _sequence_tables(seed: int, job_number: int, attachment: str, activity: str, device: str,
+                     n_rows: int, excel: bool) -> _Tables:
+    """Everything one sequence's two files hold, with every quirk in place, simulated
+    SIM_CHUNK rows at a time."""
+    rng = np.random.default_rng([seed, job_number])
+    model = sm.MotionModel.draw(rng, attachment, activity, n_rows)
+    sensors = sm.ImuModel.draw(rng, _device_errors(seed, device), attachment, model.heading0)
+    q_phone_to_marker = _phone_to_marker(rng)
+    imu_table = np.empty((IMU_COLUMNS - 1, n_rows))
+    vi_table = np.empty((VICON_COLUMNS - 2, n_rows))
+    path_length, last = 0.0, None
+    for a in range(0, n_rows, sm.SIM_CHUNK):
+        b = min(n_rows, a + sm.SIM_CHUNK)
+        motion = model.chunk(a, b)
+        _imu_columns(imu_table[:, a:b], sensors.readings(rng, motion, a), excel)
+        _vicon_columns(vi_table[:, a:b], rng, motion, q_phone_to_marker)
+        track = motion.position if last is None else np.concatenate([last, motion.position], axis=1)
+        steps = np.diff(track, axis=1)
+        path_length += float(np.sqrt((steps * steps).sum(axis=0)).sum())
+        last = motion.position[:, -1:]
+    _add_imu_duplicates(rng, imu_table)
+    _add_vicon_quirks(rng, vi_table)
+    high = job_number % 2 == 1  # odd sequences count frames above 100000
+    first = int(rng.integers(100_000, 400_000) if high else rng.integers(10_000, 90_000))
+    stamp = rng.uniform(1.492e11, 1.508e11)
+    return _Tables(imu_table, vi_table, first + np.arange(n_rows, dtype=np.int64),
+                   f"{stamp:.2E}" if excel else f"{stamp:.5g}", excel, path_length)
+
+
+def _imu_columns(out: np.ndarray, imu: sm.Imu, excel: bool) -> None:
+    """Columns 1-15 of imuK.csv into ``out`` (15, n): CoreMotion's attitude as written, the
+    gravity it implies (G), the rest of the specific force as user acceleration (G), the
+    gyro (rad/s) and the magnetometer (µT)."""
+    euler = _rounded(imu.euler, IMU_DECIMALS, excel)  # gravity must match the text
+    gravity = sm.gravity_from_euler(euler[0], euler[1])
+    out[0:3] = euler
+    out[3:6] = imu.rate
+    out[6:9] = gravity
+    np.divide(imu.force, -G, out=out[9:12])
+    out[9:12] -= gravity
+    out[12:15] = imu.mag
+
+
+def _vicon_columns(out: np.ndarray, rng: np.random.Generator, motion: sm.Motion,
+                   q_phone_to_marker: np.ndarray) -> None:
+    """Columns 2-8 of viK.csv into ``out`` (7, n): the marker's position (m) and
+    quaternion x, y, z, w, with Vicon's jitter (0.2 mm, about 0.03° an axis)."""
+    q = sm.qmul(motion.attitude, q_phone_to_marker)
+    q += sm.normal(rng, q.shape) * 0.00025
+    q /= np.sqrt((q * q).sum(axis=0))
+    out[0:3] = motion.position
+    out[0:3] += sm.normal(rng, (3, motion.n)) * 0.0002
+    out[3:6] = q[1:]
+    out[6] = q[0]
+
+
+_CHUNK = 4096  #: rows formatted at a time (small enough to stay in cache)
+
+
+def _write_atomic(path: Path, blocks: Iterator[bytes]) -> None:
+    """Write ``blocks`` to a temporary file beside ``path`` and rename it into place. No
+    fsync (unlike riotlog.atomic): a synthetic tree is regenerated, not recovered, and
+    syncing hundreds of MB would cost more than making them."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_path(path)
+    try:
+        with open(tmp, "wb") as f:
+            for block in blocks:
+                f.write(block)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _write_tables(tables: _Tables, imu_path: Path, vi_path: Path) -> None:
+    stamp = _text_cell(tables.time_text)
+    rows = range(0, tables.frames.size, _CHUNK)
+    excel = tables.excel
+    _write_atomic(imu_path, (_lines([stamp], tables.imu[:, a:a + _CHUNK], IMU_DECIMALS, excel)
+                             for a in rows))
+    _write_atomic(vi_path, (_lines([stamp, _counter_cells(tables.frames[a:a + _CHUNK], not excel)],
+                                   tables.vicon[:, a:a + _CHUNK], VICON_DECIMALS, excel)
+                            for a in rows))
+
+
+# --- the dataset -------------------------------------------------------------------------------
+def _check_arguments(out: Path, seed: int, sequences: int, minutes: float) -> int:
+    """The row count per sequence, or a RiotlogError naming the bad argument."""
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise RiotlogError(f"seed={seed!r}: expected an integer >= 0")
+    if not isinstance(sequences, int) or isinstance(sequences, bool) or sequences < 1:
+        raise RiotlogError(f"sequences={sequences!r}: expected an integer >= 1")
+    if (not isinstance(minutes, (int, float)) or isinstance(minutes, bool)
+            or not math.isfinite(minutes) or minutes <= 0):
+        raise RiotlogError(f"minutes={minutes!r}: expected a number of minutes > 0")
+    n_rows = round(minutes * 60 * SYN_RATE_HZ)
+    if n_rows < MIN_ROWS:
+        shortest = MIN_ROWS / SYN_RATE_HZ
+        raise RiotlogError(f"minutes={minutes!r}: expected at least {shortest / 60:.3g} minutes "
+                           f"({shortest:.0f} s) per sequence")
+    if n_rows > MAX_ROWS:
+        raise RiotlogError(f"minutes={minutes!r}: expected at most {MAX_ROWS // SYN_RATE_HZ // 60} "
+                           "minutes per sequence (use more sequences instead)")
+    if out.exists() and not out.is_dir():
+        raise RiotlogError(f"{out} exists and is not a folder: expected a folder to write into")
+    return n_rows
+
+
+def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float = 1.0,
+               progress: Callable[[int, int], None] | None = None) -> list[SynthSequence]:
+    """Write ``sequences`` synthetic sequences of ``minutes`` each (100 Hz rows) under
+    ``out`` in OxIOD's on-disk format; call ``progress(done, total)`` after each.
+
+    Sequence i goes to the i-th scene of handheld, pocket, handbag, trolley, slow walking,
+    running, multi users/user2 and multi devices/iPhone 6, cyclically. ``out`` may exist and
+    hold other things, but no file synthesize would write may exist already: it refuses
+    before writing anything. Every file is written atomically.
+    """
+    out = Path(out)
+    n_rows = _check_arguments(out, seed, sequences, minutes)
+    jobs = _jobs(sequences)
+    strays = _stray_files(jobs)
+    targets = [out / j.syn / name for j in jobs
+               for name in (imu_name(j.index), vicon_name(j.index))]
+    for path in [*targets, *(out / p for p in strays)]:
+        if path.exists():
+            raise RiotlogError(f"{path} exists already, not overwriting")
+    written: list[SynthSequence] = []
+    for job in jobs:
+        tables = _sequence_tables(seed, job.number, job.attachment, job.scene.activity,
+                                 job.scene.device, n_rows, job.attachment == TROLLEY)
+        imu_path = out / job.syn / imu_name(job.index)
+        vi_path = out / job.syn / vicon_name(job.index)
+        _write_tables(tables, imu_path, vi_path)
+        scene = job.scene
+        written.append(SynthSequence(scene.folder, job.index, job.attachment, scene.activity,
+                                     scene.user, scene.device, n_rows, imu_path, vi_path,
+                                     tables.path_length_m))
+        if progress is not None:
+            progress(len(written), len(jobs))
+    for path, text in strays.items():
+        write_bytes(out / path, text.encode())
+    return written
