@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from struct import error as struct_error
 from pathlib import Path
 
 import numpy as np
@@ -128,3 +129,107 @@ def info(path: Path) -> LogInfo:
         raise RiotlogError(f"{path}: no such file") from None
     except (McapError, ValueError, KeyError, EOFError) as e:
         raise RiotlogError(f"{path}: not a valid MCAP file ({type(e).__name__}: {e})") from e
+
+
+# --- reading whole logs and rewriting them --------------------------------------------------------
+@dataclass
+class ChannelMessages:
+    """Every message of one channel, in file order, as they are in the log."""
+
+    channel: object  # mcap.records.Channel
+    schema: object | None  # mcap.records.Schema
+    log_time: list[int]
+    publish_time: list[int]
+    sequence: list[int]
+    data: list[bytes]
+
+
+@dataclass
+class LogContents:
+    path: Path
+    profile: str
+    channels: dict[int, ChannelMessages]
+    metadata: list[object]  # mcap.records.Metadata
+    attachments: list[object]  # mcap.records.Attachment
+
+    def topic(self, topic: str) -> ChannelMessages | None:
+        return next((c for c in self.channels.values() if c.channel.topic == topic), None)
+
+
+def read_all(path: Path) -> LogContents:
+    """Every record of a log, CRCs checked; a corrupt or truncated file is a RiotlogError."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            r = make_reader(f, validate_crcs=True)
+            header = r.get_header()
+            summary = r.get_summary()
+            if summary is None:
+                raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
+            chans = {cid: ChannelMessages(c, summary.schemas.get(c.schema_id), [], [], [], [])
+                     for cid, c in summary.channels.items()}
+            for _, channel, m in r.iter_messages(log_time_order=False):
+                c = chans[channel.id]
+                c.log_time.append(m.log_time)
+                c.publish_time.append(m.publish_time)
+                c.sequence.append(m.sequence)
+                c.data.append(m.data)
+            metadata = list(r.iter_metadata())
+            attachments = list(r.iter_attachments())
+    except FileNotFoundError:
+        raise RiotlogError(f"{path}: no such file") from None
+    except RiotlogError:
+        raise
+    except (McapError, ValueError, KeyError, EOFError, struct_error) as e:
+        raise RiotlogError(f"{path}: not a valid MCAP file ({type(e).__name__}: {e})") from e
+    return LogContents(path, header.profile, chans, metadata, attachments)
+
+
+def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
+            keep_metadata=lambda name: True, add=None) -> int:
+    """Write ``contents`` back to its path atomically, with the channels and metadata records
+    that ``keep_*`` accept copied unchanged (ids, sequence numbers, times, bytes) and what
+    ``add(writer)`` adds. Returns the new size in bytes."""
+    from riotlog.schemas.channels import ChannelSchema
+
+    w = LogWriter(contents.path, library=LIBRARY, profile=contents.profile, overwrite=True)
+    kept = [c for c in contents.channels.values() if keep_channel(c.channel.topic)]
+    for c in sorted(kept, key=lambda c: c.channel.id):
+        s = c.schema
+        schema = ChannelSchema(s.name, s.encoding, s.data) if s is not None else None
+        w.add_channel(c.channel.topic, schema, c.channel.message_encoding,
+                      dict(c.channel.metadata), channel_id=c.channel.id,
+                      schema_id=s.id if s is not None else None)
+    for c in kept:
+        if c.data:
+            order = np.argsort(np.asarray(c.log_time, dtype=np.int64), kind="stable")
+            w.add_raw_messages(c.channel.id, np.asarray(c.log_time, dtype=np.int64)[order],
+                               np.asarray(c.publish_time, dtype=np.int64)[order],
+                               np.asarray(c.sequence, dtype=np.int64)[order],
+                               [c.data[i] for i in order])
+    for m in contents.metadata:
+        if keep_metadata(m.name):
+            w.add_metadata(m.name, dict(m.metadata))
+    for a in contents.attachments:
+        w.add_attachment(a.name, a.media_type, a.data, log_time=a.log_time,
+                         create_time=a.create_time)
+    if add is not None:
+        add(w)
+    w.close()
+    return contents.path.stat().st_size
+
+
+def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel."""
+    decode = ch.decoder(msgs.schema.name, msgs.schema.data)
+    n = len(msgs.data)
+    pos = np.empty((n, 3))
+    quat = np.empty((n, 4))
+    for i, raw in enumerate(msgs.data):
+        p = decode(raw).pose
+        pos[i] = (p.position.x, p.position.y, p.position.z)
+        quat[i] = (p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z)
+    return np.asarray(msgs.log_time, dtype=np.int64), pos, quat

@@ -105,10 +105,13 @@ class LogWriter:
         self._closed = False
 
     # --- declaring -----------------------------------------------------------------------
-    def add_schema(self, schema: ChannelSchema) -> int:
+    def add_schema(self, schema: ChannelSchema, schema_id: int | None = None) -> int:
+        """Declare a schema once; ``schema_id`` keeps the id of a schema being copied."""
         key = (schema.name, schema.encoding, bytes(schema.data))
         if key not in self._schema_ids:
-            sid = len(self._schemas) + 1
+            sid = schema_id if schema_id is not None else max(self._schemas, default=0) + 1
+            if sid in self._schemas:
+                raise ValueError(f"schema id {sid} declared twice")
             self._schemas[sid] = Schema(id=sid, name=schema.name, encoding=schema.encoding,
                                         data=bytes(schema.data))
             self._schema_ids[key] = sid
@@ -116,14 +119,15 @@ class LogWriter:
 
     def add_channel(self, topic: str, schema: ChannelSchema | None,
                     message_encoding: str = MessageEncoding.Protobuf,
-                    metadata: dict[str, str] | None = None, channel_id: int | None = None) -> int:
-        """Declare a channel; ``channel_id`` keeps the id of a channel being copied."""
+                    metadata: dict[str, str] | None = None, channel_id: int | None = None,
+                    schema_id: int | None = None) -> int:
+        """Declare a channel; ``channel_id`` and ``schema_id`` keep the ids of a copy."""
         if any(c.topic == topic for c in self._channels.values()):
             raise ValueError(f"channel {topic} declared twice")
         cid = channel_id if channel_id is not None else max(self._channels, default=0) + 1
         if cid in self._channels:
             raise ValueError(f"channel id {cid} declared twice")
-        sid = self.add_schema(schema) if schema is not None else 0
+        sid = self.add_schema(schema, schema_id) if schema is not None else 0
         self._channels[cid] = Channel(id=cid, schema_id=sid, topic=topic,
                                       message_encoding=message_encoding, metadata=metadata or {})
         self._sequence[cid] = 0
