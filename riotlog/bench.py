@@ -1,5 +1,7 @@
 """``riotlog bench``: a stage timed against a floor measured in the same run.
 
+``train``: see :mod:`riotlog.train.bench`.
+
 ``ingest``: a synthetic corpus of at least ``rows`` IMU rows is ingested with ``--jobs 1``
 in a fresh process (its peak RSS is that process's); the floor is ``polars.read_csv`` of
 the same CSV files, timed before and after the ingest, the faster of the two kept.
@@ -87,9 +89,18 @@ def bench_ingest(rows: int) -> dict:
     }
 
 
-def run(what: str, rows: int, as_json: bool) -> int:
-    if what != "ingest":
-        raise ValueError(what)
+def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
+        device: str = "auto", as_json: bool = False) -> int:
+    if what == "train":
+        from riotlog.train.bench import bench_train, format_result
+
+        result = bench_train(model, steps=steps, device=device)
+        if as_json:
+            console.out(json.dumps({k: v for k, v in result.items() if k != "config"}))
+        else:
+            for line in format_result(result):
+                console.out(line)
+        return 0
     result = bench_ingest(rows)
     if as_json:
         console.out(json.dumps(result))

@@ -79,6 +79,35 @@ def _cmd_splits(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(a: argparse.Namespace) -> int:
+    import os
+
+    from riotlog import console
+    from riotlog.train import trainer
+
+    s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
+                          resume=a.resume, log=console.out)
+    if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
+        best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
+        console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
+                    f"{best}, in {s.run_dir}")
+    return 0
+
+
+def _cmd_runs(a: argparse.Namespace) -> int:
+    from riotlog import console
+    from riotlog.train import runs
+
+    rows = runs.list_runs(Path(a.lake))
+    if not rows:
+        console.out(f"no runs in {a.lake} (train one with riotlog train)")
+        return 0
+    cols = ("version", "model", "split", "epochs", "best_val_loss", "created")
+    console.print_rows(cols, [tuple("" if r.get(c) is None else r.get(c) for c in cols)
+                              for r in rows], title=f"runs of {a.lake}")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog import demo
 
@@ -88,7 +117,8 @@ def _cmd_demo(a: argparse.Namespace) -> int:
 def _cmd_bench(a: argparse.Namespace) -> int:
     from riotlog import bench
 
-    return bench.run(a.what, rows=a.rows, as_json=a.json)
+    return bench.run(a.what, rows=a.rows, model=a.model, steps=a.steps, device=a.device,
+                     as_json=a.json)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,6 +179,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lake", required=True, help="the lake folder")
     s.set_defaults(func=_cmd_splits)
 
+    s = sub.add_parser("train", help="train RIOT, ARIOT or the GRU on a split",
+                       description="Cycle 1 with true position priors, cycle 2 with the model's "
+                                   "own estimates; the best checkpoint, config, hashes and "
+                                   "loss history go to LAKE/runs/VERSION/. Runs under torchrun "
+                                   "(DistributedDataParallel) as it is.")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.add_argument("--split", required=True, help="a split made with riotlog split")
+    s.add_argument("--model", required=True, choices=["riot", "ariot", "gru"])
+    s.add_argument("--config", help="a JSON config, or a shipped one by name (riot-small, "
+                                    "riot-paper, ...; default MODEL-small)")
+    s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
+    s.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    s.set_defaults(func=_cmd_train)
+
+    s = sub.add_parser("runs", help="list the trained runs of a lake",
+                       description="List LAKE/runs/*: model, split, epochs, best validation loss.")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.set_defaults(func=_cmd_runs)
+
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "
                                    "how to open it in Foxglove.")
@@ -159,9 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
-    s.add_argument("what", choices=["ingest"], help="which stage")
+    s.add_argument("what", choices=["ingest", "train"], help="which stage")
     s.add_argument("--rows", type=int, default=1_000_000,
-                   help="IMU rows of the synthetic corpus (default 1,000,000)")
+                   help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
+    s.add_argument("--model", default="riot", choices=["riot", "ariot", "gru"],
+                   help="train: which model, in the paper's configuration (default riot)")
+    s.add_argument("--steps", type=int, default=10, help="train: timed steps (default 10)")
+    s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
     return p

@@ -1,0 +1,260 @@
+"""riotlog.train.trainer and riotlog.train.runs: the run folder, determinism, resume, the
+ARIOT schedule, a loss that goes down, and the one-line errors that write nothing."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+import torch
+from riotlog.ingest import synth
+from riotlog.ingest.pipeline import ingest
+from riotlog.schemas import names
+from riotlog.train import runs
+from riotlog.train.config import RunConfig, builtin_config
+from riotlog.train.data import NormStats, read_windows
+from riotlog.train.models import build_model
+from riotlog.train.trainer import (
+    STAGE_POSITION,
+    schedule,
+    train_run,
+    trainable,
+)
+
+from riotlog import splits
+from riotlog.errors import RiotlogError
+from tests.conftest import write_pair
+
+WINDOW, STRIDE = 20, 10
+
+
+@pytest.fixture(autouse=True)
+def one_thread():  # type: ignore[no-untyped-def]
+    """Tiny models run faster on one thread, and a loaded machine does not oversubscribe."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def tiny(kind: str = "riot", **train: float) -> RunConfig:
+    """A few-second config: small widths, windows of 20, 1 + 1 epochs unless told."""
+    cfg = builtin_config(f"{kind}-small")
+    model = dataclasses.replace(cfg.model, window=WINDOW, d_model=16, d_ff=32, gru_hidden=16,
+                                attitude=dataclasses.replace(cfg.model.attitude, d_model=8, d_ff=16))
+    opts = {"batch_size": 32, "epochs_cycle1": 1, "epochs_cycle2": 1, "epochs_attitude": 0, "device": "cpu"}
+    opts.update(train)
+    return RunConfig(model, dataclasses.replace(cfg.train, **opts))
+
+
+def make_lake(folder: Path, n_seq: int = 6) -> Path:
+    root, lake = folder / "tree", folder / "lake"
+    for k in range(1, n_seq + 1):
+        write_pair(root, "handheld/data1", k, n=400, seed=k)
+    ingest(root, lake, window=WINDOW, stride=STRIDE)
+    splits.make_split(lake, "seq", builtin="by-sequence")
+    return lake
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_lake(tmp_path_factory.mktemp("trainer"))
+
+
+def weights(lake: Path, version: str, which: str = names.RUN_CHECKPOINT) -> dict[str, torch.Tensor]:
+    ckpt = torch.load(runs.run_dir(lake, version) / which, weights_only=True)
+    return ckpt["model"]
+
+
+def assert_same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
+    assert a.keys() == b.keys()
+    for k, v in a.items():
+        assert torch.equal(v, b[k]), k
+
+
+# -- the run folder ----------------------------------------------------------------------------
+
+
+def test_run_folder_layout_and_loading_back(lake: Path) -> None:
+    lines: list[str] = []
+    s = train_run(lake, "seq", "riot", config=tiny(), name="layout", log=lines.append)
+    d = runs.run_dir(lake, "layout")
+    assert s.run_dir == d and s.epochs == 2 == s.epochs_planned and s.resumed_from == 0
+    assert sorted(p.name for p in d.iterdir()) == sorted(
+        [names.RUN_BEST, names.RUN_CHECKPOINT, names.RUN_HISTORY, names.RUN_INFO])
+    assert len(lines) == 2 and lines[0].startswith("epoch 1/2 cycle 1") and lines[1].startswith("epoch 2/2 cycle 2")
+
+    ckpt = torch.load(d / names.RUN_CHECKPOINT, weights_only=True)  # plain data only
+    for key in ("model_args", "config", "model", "optimizer", "step", "epoch", "cycle", "best_val_loss",
+                "norm", "rng", "history"):
+        assert key in ckpt, key
+    assert ckpt["epoch"] == 2 and ckpt["cycle"] == 2 and ckpt["stage"] == STAGE_POSITION
+    assert RunConfig.from_dict(ckpt["config"]) == tiny()
+    assert ckpt["best_val_loss"] == s.best_val_loss == min(r["val_loss"] for r in s.history)
+    assert ckpt["step"] == sum(1 for _ in range(2)) * (-(-s.n_train // 32))
+    torch.load(d / names.RUN_BEST, weights_only=True)
+
+    info = json.loads((d / names.RUN_INFO).read_text())
+    meta = splits.load_split(lake, "seq")[1]
+    assert info["version"] == "layout" and info["model"] == "riot" and info["split"] == "seq"
+    assert info["split_sql_sha256"] == meta["sql_sha256"] and info["table_hashes"]
+    assert info["config"] == tiny().to_dict() and info["epochs"] == 2 and info["created"]
+    assert info["code_version"] and "git_commit" in info and info["best_val_loss"] == s.best_val_loss
+
+    hist = pq.read_table(d / names.RUN_HISTORY)
+    assert hist.schema.equals(runs.HISTORY_SCHEMA)
+    assert hist.column("epoch").to_pylist() == [1, 2] and hist.column("cycle").to_pylist() == [1, 2]
+    for col in ("train_loss", "val_loss", "seconds"):
+        assert all(v is not None and v >= 0 for v in hist.column(col).to_pylist())
+
+    labels = splits.load_split(lake, "seq")[0]
+    train = read_windows(lake, labels, names.SPLIT_TRAIN)
+    assert NormStats.from_dict(ckpt["norm"]) == NormStats.from_windows(train)
+
+    model, info2, norm = runs.load_run(lake, "layout")
+    assert not model.training and info2 == info and norm == NormStats.from_windows(train)
+    assert [r["version"] for r in runs.list_runs(lake) if r["version"] == "layout"] == ["layout"]
+    row = next(r for r in runs.list_runs(lake) if r["version"] == "layout")
+    assert row["model"] == "riot" and row["split"] == "seq" and row["epochs"] == 2
+
+
+def test_same_seed_same_weights(lake: Path) -> None:
+    train_run(lake, "seq", "riot", config=tiny(), name="det-a", log=None)
+    train_run(lake, "seq", "riot", config=tiny(), name="det-b", log=None)
+    assert_same_weights(weights(lake, "det-a"), weights(lake, "det-b"))
+    init = build_model(tiny().model).state_dict()
+    assert any(not torch.equal(init[k], v) for k, v in weights(lake, "det-a").items())
+    other = dataclasses.replace(tiny(), train=dataclasses.replace(tiny().train, seed=1))
+    train_run(lake, "seq", "riot", config=other, name="det-c", log=None)
+    assert any(not torch.equal(weights(lake, "det-a")[k], v) for k, v in weights(lake, "det-c").items())
+
+
+def test_resume_gives_the_weights_of_a_straight_run(lake: Path) -> None:
+    train_run(lake, "seq", "gru", config=tiny("gru", epochs_cycle2=2), name="straight", log=None)
+    train_run(lake, "seq", "gru", config=tiny("gru", epochs_cycle2=1), name="resumed", log=None)
+    s = train_run(lake, "seq", "gru", config=tiny("gru", epochs_cycle2=2), name="resumed", resume=True, log=None)
+    assert s.resumed_from == 2 and s.epochs == 3
+    assert_same_weights(weights(lake, "straight"), weights(lake, "resumed"))
+    hist = pq.read_table(runs.run_dir(lake, "resumed") / names.RUN_HISTORY)
+    assert hist.column("epoch").to_pylist() == [1, 2, 3] and hist.column("cycle").to_pylist() == [1, 2, 2]
+    straight = pq.read_table(runs.run_dir(lake, "straight") / names.RUN_HISTORY)
+    assert hist.column("val_loss").to_pylist() == straight.column("val_loss").to_pylist()
+    # resuming a finished run with its own config does nothing
+    again = train_run(lake, "seq", "gru", name="resumed", resume=True, log=None)
+    assert again.epochs == 3 and again.resumed_from == 3
+
+
+def test_ariot_trains_its_attitude_first_then_freezes_it(lake: Path) -> None:
+    cfg = tiny("ariot", epochs_attitude=1, epochs_cycle1=1, epochs_cycle2=0)
+    assert schedule(cfg) == [0, 1]
+    s = train_run(lake, "seq", "ariot", config=cfg, name="ariot", log=None)
+    assert [r["cycle"] for r in s.history] == [0, 1]
+    assert s.history[0]["val_loss_true_prior"] is None and s.best_epoch == 2  # the attitude epoch is never "best"
+    after_cycle1 = weights(lake, "ariot")
+    init = build_model(cfg.model).state_dict()
+    att = [k for k in init if k.startswith("attitude.")]
+    assert any(not torch.equal(init[k], after_cycle1[k]) for k in att)
+    more = tiny("ariot", epochs_attitude=1, epochs_cycle1=1, epochs_cycle2=1)
+    train_run(lake, "seq", "ariot", config=more, name="ariot", resume=True, log=None)
+    after_cycle2 = weights(lake, "ariot")
+    for k in after_cycle1:
+        same = torch.equal(after_cycle1[k], after_cycle2[k])
+        assert same == k.startswith("attitude."), k  # frozen attitude, trained position network
+    model = build_model(cfg.model)
+    trainable(model, STAGE_POSITION, frozen_attitude=True)
+    assert not any(p.requires_grad for p in model.attitude.parameters())  # type: ignore[union-attr]
+
+
+# -- learning on the physically simulated dataset ----------------------------------------------------
+
+
+def test_training_lowers_the_loss_on_synthetic_walks(tmp_path: Path) -> None:
+    root, lake = tmp_path / "oxiod", tmp_path / "lake"
+    synth.synthesize(root, seed=0, sequences=4, minutes=1)
+    ingest(root, lake, window=WINDOW, stride=STRIDE)
+    splits.make_split(lake, "seq", builtin="by-sequence")
+    s = train_run(lake, "seq", "riot", config=tiny(epochs_cycle1=3, epochs_cycle2=0, batch_size=64), log=None)
+    losses = [r["train_loss"] for r in s.history]
+    assert losses[-1] < losses[0], losses
+    assert all(torch.isfinite(v).all() for v in weights(lake, "riot-seq").values())
+
+
+# -- errors: one line, nothing written ------------------------------------------------------------
+
+
+def no_run(lake: Path, version: str) -> bool:
+    return not runs.run_dir(lake, version).exists()
+
+
+def test_missing_lake_or_split(tmp_path: Path, lake: Path) -> None:
+    with pytest.raises(RiotlogError, match="no such lake"):
+        train_run(tmp_path / "nowhere", "seq", "riot", config=tiny(), log=None)
+    assert not (tmp_path / "nowhere").exists()
+    with pytest.raises(RiotlogError, match="no split nosuch"):
+        train_run(lake, "nosuch", "riot", config=tiny(), log=None)
+    assert no_run(lake, "riot-nosuch")
+
+
+def test_changed_tables_are_refused(tmp_path: Path) -> None:
+    lake = make_lake(tmp_path)
+    write_pair(tmp_path / "tree", "handheld/data1", 2, n=400, seed=99)  # new data for one sequence
+    ingest(tmp_path / "tree", lake, window=WINDOW, stride=STRIDE)
+    with pytest.raises(RiotlogError, match="changed since split seq was made") as e:
+        train_run(lake, "seq", "riot", config=tiny(), log=None)
+    assert "\n" not in str(e.value) and not runs.runs_dir(lake).exists()
+
+
+def test_existing_run_and_bad_resumes(lake: Path) -> None:
+    train_run(lake, "seq", "riot", config=tiny(epochs_cycle2=0), name="taken", log=None)
+    before = (runs.run_dir(lake, "taken") / names.RUN_CHECKPOINT).read_bytes()
+    with pytest.raises(RiotlogError, match="run taken exists .*use --resume or another --name"):
+        train_run(lake, "seq", "riot", config=tiny(), name="taken", log=None)
+    with pytest.raises(RiotlogError, match="is a 'riot' model, not 'gru'"):
+        train_run(lake, "seq", "gru", config=tiny("gru"), name="taken", resume=True, log=None)
+    bad_lr = dataclasses.replace(tiny(), train=dataclasses.replace(tiny().train, lr=0.5))
+    with pytest.raises(RiotlogError, match="train.lr is 0.5"):
+        train_run(lake, "seq", "riot", config=bad_lr, name="taken", resume=True, log=None)
+    wider = dataclasses.replace(tiny(), model=dataclasses.replace(tiny().model, d_model=32))
+    with pytest.raises(RiotlogError, match="model.d_model is 32"):
+        train_run(lake, "seq", "riot", config=wider, name="taken", resume=True, log=None)
+    with pytest.raises(RiotlogError, match="no run fresh to resume"):
+        train_run(lake, "seq", "riot", config=tiny(), name="fresh", resume=True, log=None)
+    with pytest.raises(RiotlogError, match="a config for model 'gru', not 'riot'"):
+        train_run(lake, "seq", "riot", config=tiny("gru"), name="kinds", log=None)
+    assert (runs.run_dir(lake, "taken") / names.RUN_CHECKPOINT).read_bytes() == before
+    assert no_run(lake, "fresh") and no_run(lake, "kinds")
+
+
+def test_empty_val_part_and_mismatched_window(lake: Path) -> None:
+    splits.make_split(lake, "all-train", sql="SELECT seq_id, 'train' AS split FROM sequences")
+    with pytest.raises(RiotlogError, match="no window is labelled 'val'"):
+        train_run(lake, "all-train", "riot", config=tiny(), log=None)
+    assert no_run(lake, "riot-all-train")
+    long = dataclasses.replace(tiny(), model=dataclasses.replace(tiny().model, window=100))
+    with pytest.raises(RiotlogError, match="windows of split seq are 20 samples long"):
+        train_run(lake, "seq", "riot", config=long, name="long", log=None)
+    assert no_run(lake, "long")
+
+
+def test_a_copied_checkpoint_of_another_kind_is_refused(lake: Path, tmp_path: Path) -> None:
+    train_run(lake, "seq", "gru", config=tiny("gru", epochs_cycle2=0), name="gru-src", log=None)
+    shutil.copytree(runs.run_dir(lake, "gru-src"), runs.run_dir(lake, "looks-riot"))
+    with pytest.raises(RiotlogError, match="is a 'gru' model, not 'riot'"):
+        train_run(lake, "seq", "riot", name="looks-riot", resume=True, log=None)
+    with pytest.raises(RiotlogError, match="no run 'nothing-here'"):
+        runs.load_run(lake, "nothing-here")
+
+
+def test_bench_train_reports_loader_and_floor() -> None:
+    from riotlog.train.bench import TARGET_LOADER_RATIO, bench_train, format_result
+
+    r = bench_train("gru", steps=2, warmup=1, batch_size=4, device="cpu", minutes=0.5)
+    assert r["model"] == "gru" and r["batch_size"] == 4 and r["target_ratio"] == TARGET_LOADER_RATIO
+    assert r["samples_per_s"] > 0 and r["floor_samples_per_s"] > 0
+    assert r["ratio"] == pytest.approx(r["floor_samples_per_s"] / r["samples_per_s"], rel=1e-3)
+    assert r["config"]["model"]["gru_hidden"] == 200  # the paper configuration
+    assert len(format_result(r)) == 5

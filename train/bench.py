@@ -1,0 +1,179 @@
+"""Training throughput through the data loader, against a floor measured in the same run.
+
+:func:`bench_train` builds a synthetic lake in a temporary folder (``synthesize`` ->
+``ingest`` -> the ``by-sequence`` split), reads its train windows with
+:func:`riotlog.train.data.read_windows`, and times training steps of the PAPER configuration
+of a model (``<kind>-paper.json``, at ``batch_size``) two ways, interleaved step by step so
+that drift in the machine's speed hits both alike:
+
+* loader: batch from :class:`~riotlog.train.data.WindowLoader` (a shuffled index_select of
+  the train windows), :func:`~riotlog.train.data.model_inputs` (standardise, re-reference,
+  shift the priors), then :func:`~riotlog.train.trainer.train_step` — what training does;
+* floor: :func:`~riotlog.train.trainer.train_step` on model inputs made beforehand, already
+  on the device.
+
+Same model, optimizer, batch size and number of steps; ``warmup`` steps (alternating the
+two) are not timed; timed steps come in pairs, one of each, the order alternating from
+pair to pair. ``ratio = floor_samples_per_s / samples_per_s``: how much slower a step
+is through the loader; "the loader costs at most 10%" is ``ratio <= 1.10``. Reading the
+windows from Parquet into memory happens once a run, not once a step: it is reported as
+``load_seconds``, outside the ratio. Steps are cycle-1 steps (true priors) unless ``cycle=2``.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import torch
+
+TARGET_LOADER_RATIO = 1.10
+BENCH_SPLIT = "bench"
+
+
+def _forever(loader, start_epoch: int = 0) -> Iterator:  # type: ignore[no-untyped-def]
+    epoch = start_epoch
+    while True:
+        yield from loader.batches(epoch)
+        epoch += 1
+
+
+def bench_train(model_kind: str = "riot", *, steps: int = 10, warmup: int = 5, batch_size: int | None = None,
+                device: str = "auto", cycle: int = 1, sequences: int = 4, minutes: float = 2.0,
+                seed: int = 0) -> dict[str, Any]:
+    """Time ``steps`` training steps through the loader and ``steps`` on in-memory tensors.
+
+    ``batch_size``: default 64 on the CPU (a paper-size step takes about 1.5 s there), the
+    paper config's 256 on CUDA. Returns model, device, batch_size, steps, warmup, cycle,
+    samples_per_s, floor_samples_per_s, ratio, target_ratio, loader_ms_per_step (the extra
+    time a step takes through the loader), loader_alone_ms_per_batch (batch + model inputs,
+    no model), floor_ms_per_step, load_seconds, train_windows, torch_threads and
+    config (the paper config, with the batch size used).
+    """
+    import dataclasses
+
+    from riotlog.ingest import synth
+    from riotlog.ingest.pipeline import ingest
+    from riotlog.schemas import names
+    from riotlog.train.config import MODEL_KINDS, builtin_config
+    from riotlog.train.data import NormStats, WindowLoader, model_inputs, read_windows
+    from riotlog.train.models import build_model
+    from riotlog.train.trainer import (
+        STAGE_POSITION,
+        attitude_frozen,
+        make_optimizer,
+        resolve_device,
+        set_train_mode,
+        train_step,
+        trainable,
+    )
+
+    from riotlog import splits
+
+    if model_kind not in MODEL_KINDS:
+        raise ValueError(f"model_kind must be one of {MODEL_KINDS}, got {model_kind!r}")
+    if steps < 1 or warmup < 0 or cycle not in (1, 2):
+        raise ValueError(f"need steps >= 1, warmup >= 0 and cycle 1 or 2 (got {steps}, {warmup}, {cycle})")
+    dev = resolve_device(device)
+    cfg = builtin_config(f"{model_kind}-paper")
+    b = batch_size or (cfg.train.batch_size if dev.type == "cuda" else 64)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, batch_size=b, device=str(dev)))
+    frozen = attitude_frozen(cfg)
+
+    def sync() -> None:
+        if dev.type == "cuda":
+            torch.cuda.synchronize(dev)
+
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-train-") as tmp:
+        root, lake = Path(tmp) / "oxiod", Path(tmp) / "lake"
+        synth.synthesize(root, seed=seed, sequences=sequences, minutes=minutes)
+        ingest(root, lake, window=cfg.model.window, stride=names.DEFAULT_STRIDE)
+        splits.make_split(lake, BENCH_SPLIT, builtin="by-sequence")
+        t0 = time.perf_counter()
+        labels, _ = splits.load_split(lake, BENCH_SPLIT)
+        train = read_windows(lake, labels, names.SPLIT_TRAIN, quat=model_kind == "ariot")
+        norm = NormStats.from_windows(train)
+        loader = WindowLoader(train, b, shuffle=True, seed=seed, drop_last=True, device=dev)  # full batches
+        sync()
+        load_seconds = time.perf_counter() - t0
+        if len(loader) == 0:
+            raise ValueError(f"{len(train)} train windows make no batch of {b}: give more minutes or a smaller batch")
+
+    torch.manual_seed(cfg.train.seed)
+    model = build_model(cfg.model).to(dev)
+    opt = make_optimizer(trainable(model, STAGE_POSITION, frozen), cfg)
+    set_train_mode(model, frozen)
+    clip = cfg.train.grad_clip
+    through_loader = _forever(loader)
+    floor_inputs = [model_inputs(batch, norm) for batch, _ in zip(_forever(loader, 1000), range(steps))]
+    sync()
+
+    def loader_step() -> None:
+        train_step(model, model, opt, model_inputs(next(through_loader), norm), cycle, grad_clip=clip,
+                   frozen_attitude=frozen)
+
+    def floor_step(i: int) -> None:
+        train_step(model, model, opt, floor_inputs[i], cycle, grad_clip=clip, frozen_attitude=frozen)
+
+    for i in range(warmup):
+        loader_step() if i % 2 == 0 else floor_step(i % steps)
+    sync()
+    loader_s = floor_s = 0.0
+    for i in range(steps):  # pairs of steps, in alternating order: no side gains from going first
+        for through in ((True, False) if i % 2 == 0 else (False, True)):
+            t = time.perf_counter()
+            loader_step() if through else floor_step(i)
+            sync()
+            if through:
+                loader_s += time.perf_counter() - t
+            else:
+                floor_s += time.perf_counter() - t
+    sps, floor_sps = steps * b / loader_s, steps * b / floor_s
+    # the loader alone, no model: what the pairs above measure through the noise of the steps
+    n_alone = 50
+    sync()
+    t = time.perf_counter()
+    for _ in range(n_alone):
+        model_inputs(next(through_loader), norm)
+    sync()
+    alone_ms = (time.perf_counter() - t) / n_alone * 1e3
+    return {
+        "model": model_kind,
+        "device": str(dev) if dev.type != "cuda" else f"{dev} ({torch.cuda.get_device_name(dev)})",
+        "batch_size": b,
+        "steps": steps,
+        "warmup": warmup,
+        "cycle": cycle,
+        "samples_per_s": round(sps, 2),
+        "floor_samples_per_s": round(floor_sps, 2),
+        "ratio": round(floor_sps / sps, 4),
+        "target_ratio": TARGET_LOADER_RATIO,
+        "loader_ms_per_step": round((loader_s - floor_s) / steps * 1e3, 3),
+        "loader_alone_ms_per_batch": round(alone_ms, 3),
+        "floor_ms_per_step": round(floor_s / steps * 1e3, 3),
+        "load_seconds": round(load_seconds, 3),
+        "train_windows": len(train),
+        "torch_threads": torch.get_num_threads(),
+        "config": cfg.to_dict(),
+    }
+
+
+def format_result(r: dict[str, Any]) -> list[str]:
+    """The lines ``riotlog bench train`` prints for one result of :func:`bench_train`."""
+    ok = "meets" if r["ratio"] <= r["target_ratio"] else "MISSES"
+    return [
+        (f"train {r['model']} (paper config), batch {r['batch_size']}, {r['steps']} timed steps after "
+         f"{r['warmup']} warm-up, cycle {r['cycle']}, on {r['device']} ({r['torch_threads']} threads)"),
+        f"  loader  {r['samples_per_s']:10.1f} windows/s",
+        f"  floor   {r['floor_samples_per_s']:10.1f} windows/s  (the same steps on tensors already in memory)",
+        (f"  ratio floor/loader {r['ratio']:.3f}  ({ok} the target <= {r['target_ratio']:.2f}); "
+         f"the loader adds {r['loader_ms_per_step']:.2f} ms to a {r['floor_ms_per_step']:.1f} ms step "
+         f"(alone, no model: {r['loader_alone_ms_per_batch']:.3f} ms a batch)"),
+        f"  reading {r['train_windows']} train windows into memory took {r['load_seconds']:.2f} s (once a run)",
+    ]
+
+
+__all__ = ["TARGET_LOADER_RATIO", "bench_train", "format_result"]

@@ -1,0 +1,395 @@
+"""Windows of a split -> tensors: Arrow record batches in, (B, T, k) tensors out.
+
+Reading (:func:`read_windows`). For one part of a split (``train``, ``val``, ...) the
+windows files ``LAKE/tables/windows/<seq_id>.parquet`` of the sequences the part names are
+scanned one at a time, as Arrow record batches of at most ``batch_rows`` windows, with the
+columns needed only. Each batch is joined with the split's labels on ``win`` (numpy
+``isin`` / ``searchsorted`` over the integer column, no Python loop over rows), and its
+fixed-size-list tensors become numpy views with :func:`tensor_column`
+(``.flatten().flatten().to_numpy(zero_copy_only=True).reshape(B, T, k)``); the kept
+windows are copied once, into arrays allocated for the whole part. Memory: those arrays are
+the part's tensors and nothing else: 4 bytes x T x (features + 3 positions [+ 4 attitude
+quaternion for ARIOT]) a window, 6.4 KB for T = 100 and ARIOT, so about 410 MB for the
+paper's 63,614 OxIOD training windows (plus one windows file's record batch at a time
+while reading). The windows are ordered by (seq_id, win).
+
+Batches (:class:`WindowLoader`). A part held in memory is cut into batches by index:
+``torch.index_select`` on the part's tensors (which may live on the GPU, so a batch costs
+no host-to-device copy), in an order shuffled per epoch from ``(seed, epoch)`` alone, so
+the order of epoch e is the same in every run and after a resume. Under
+DistributedDataParallel, batch i of an epoch goes to rank ``i % world``, and the batches
+are cut to a multiple of ``world`` so that every rank takes the same number of steps.
+
+Model inputs (:func:`model_inputs`). IMU features are standardised with
+:class:`NormStats` (per-feature mean and standard deviation over every time step of the
+TRAIN windows only, stored with the run). Positions are window-relative:
+``target[:, t] = pos[:, t] - pos[:, 0]``, and the prior at step t is the relative position
+at step t - 1, ``prior[:, 0] = 0`` (:func:`shift_prior`). Targets stay in the world frame
+(Vicon x-y-z), as in the paper: in OxIOD's one room the magnetometer tells the heading.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import torch
+from riotlog.schemas import names
+from riotlog.schemas.tables import WINDOW_IMU_FEATURES
+from torch import Tensor
+
+from riotlog import tables
+from riotlog.errors import RiotlogError
+
+#: What each input feature set concatenates, in order: windows-table tensor columns.
+#: ``imu9``: gyro (rad/s), specific force (m/s^2), magnetometer (uT), the paper's 9D input.
+#: ``imu9+att``: those, then CoreMotion's attitude quaternion (w, x, y, z; arbitrary yaw
+#: reference), 13 values a step.
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    names.FEATURES_IMU9: ("imu",),
+    names.FEATURES_IMU9_ATT: ("imu", "att"),
+}
+_WIDTH = {"imu": len(WINDOW_IMU_FEATURES), "att": 4, "pos": 3, "quat": 4}
+
+#: A standard deviation below this is taken as 1: a constant feature is centred, not blown up.
+MIN_STD = 1e-6
+
+
+def feature_names(features: str) -> list[str]:
+    """Names of the per-step input features of a feature set, e.g. ``gyro_x`` ... ``mag_z``."""
+    out: list[str] = []
+    for col in _feature_columns(features):
+        out += list(WINDOW_IMU_FEATURES) if col == "imu" else [f"{col}_{c}" for c in "wxyz"]
+    return out
+
+
+def n_features(features: str) -> int:
+    return sum(_WIDTH[c] for c in _feature_columns(features))
+
+
+def _feature_columns(features: str) -> tuple[str, ...]:
+    try:
+        return FEATURE_SETS[features]
+    except KeyError:
+        raise RiotlogError(f"unknown input feature set {features!r} (known: {', '.join(FEATURE_SETS)})") from None
+
+
+# -- Arrow -> numpy ---------------------------------------------------------------------------
+
+
+def tensor_column(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A ``fixed_size_list<fixed_size_list<float, k>, T>`` column as an (n, T, k) float32 array.
+
+    A view of the Arrow buffer when the column is one chunk without nulls (the windows
+    tables have none), else one copy.
+    """
+    if isinstance(column, pa.ChunkedArray):
+        column = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
+    T = column.type.list_size
+    k = column.type.value_type.list_size
+    values = column.flatten().flatten()  # (n * T * k,), honours the array's offset
+    try:
+        flat = values.to_numpy(zero_copy_only=True)
+    except pa.ArrowInvalid:
+        flat = values.to_numpy(zero_copy_only=False)
+    return flat.reshape(len(column), T, k)  # (n, T, k)
+
+
+# -- a part of a split, in memory ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WindowSet:
+    """The windows of one part of a split: numpy arrays, one row a window, by (seq_id, win).
+
+    ``inputs`` (N, T, F) float32: the raw (not standardised) input features of
+    ``features``; ``pos`` (N, T, 3) float32: ground-truth positions, m, world frame;
+    ``quat`` (N, T, 4) float32 or None: ground-truth attitude (w, x, y, z, w >= 0), the
+    Vicon marker's, world frame; ``seq_id`` (N,) and ``win`` (N,): which window each row is.
+    """
+
+    part: str
+    features: str
+    seq_id: np.ndarray
+    win: np.ndarray
+    inputs: np.ndarray
+    pos: np.ndarray
+    quat: np.ndarray | None
+
+    def __len__(self) -> int:
+        return int(self.inputs.shape[0])
+
+    @property
+    def window(self) -> int:
+        return int(self.inputs.shape[1])
+
+
+def part_labels(labels: pa.Table, part: str) -> pa.Table:
+    """The rows of a split table (seq_id, win, start, split) labelled ``part``, by (seq_id, win)."""
+    rows = labels.filter(pc.equal(labels.column("split"), part))
+    return rows.select(["seq_id", "win", "start"]).sort_by([("seq_id", "ascending"), ("win", "ascending")])
+
+
+def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = names.FEATURES_IMU9,
+                 quat: bool = False, batch_rows: int = 1024) -> WindowSet:
+    """Read the windows of ``part`` of a split table from the lake's windows files.
+
+    ``labels`` is a split table (columns seq_id, win, start, split; one row a window). A
+    window the split names but the table lacks, or whose ``start`` differs, raises a
+    :class:`RiotlogError` (the lake changed since the split was made).
+    """
+    lake = Path(lake)
+    wanted = part_labels(labels, part)
+    n = wanted.num_rows
+    cols = _feature_columns(features)
+    read_cols = ["win", "start", *cols, "pos", *(["quat"] if quat else [])]
+    seq_col = wanted.column("seq_id").to_numpy(zero_copy_only=False).astype(str)
+    win_col = wanted.column("win").to_numpy().astype(np.int64)
+    start_col = wanted.column("start").to_numpy().astype(np.int64)
+    if n == 0:
+        empty = np.zeros((0, 0, n_features(features)), np.float32)
+        return WindowSet(part, features, seq_col, win_col, empty, np.zeros((0, 0, 3), np.float32),
+                         np.zeros((0, 0, 4), np.float32) if quat else None)
+
+    seq_ids, first = np.unique(seq_col, return_index=True)  # sorted, as the labels are
+    bounds = np.append(first, n)
+    arrays: dict[str, np.ndarray] = {}
+    T: int | None = None
+    for s, seq in enumerate(seq_ids):
+        lo, hi = int(bounds[s]), int(bounds[s + 1])
+        wins = win_col[lo:hi]  # sorted
+        path = tables.windows_path(lake, str(seq))
+        if not path.exists():
+            raise RiotlogError(f"{path}: missing windows table of sequence {seq!r}, which split part "
+                               f"{part!r} names; rebuild the split")
+        pf = pq.ParquetFile(path)
+        schema = pf.schema_arrow
+        missing = [c for c in read_cols if c not in schema.names]
+        if missing:
+            raise RiotlogError(f"{path}: no column {missing[0]!r} (expected a riotlog windows table)")
+        file_T = schema.field("pos").type.list_size
+        if T is None:
+            T = file_T
+            width = {"inputs": n_features(features), "pos": 3, "quat": 4}
+            arrays = {k: np.empty((n, T, w), np.float32) for k, w in width.items() if k != "quat" or quat}
+        elif file_T != T:
+            raise RiotlogError(f"{path}: windows of {file_T} samples, but other sequences of split "
+                               f"part {part!r} have {T}")
+        found = 0
+        for batch in pf.iter_batches(batch_size=batch_rows, columns=read_cols):
+            bw = batch.column("win").to_numpy().astype(np.int64)
+            keep = np.isin(bw, wins)
+            if not keep.any():
+                continue
+            at = lo + np.searchsorted(wins, bw[keep])  # rows of the part, (m,)
+            bstart = batch.column("start").to_numpy().astype(np.int64)[keep]
+            if not np.array_equal(bstart, start_col[at]):
+                bad = int(np.flatnonzero(bstart != start_col[at])[0])
+                raise RiotlogError(
+                    f"{path}: window {int(bw[keep][bad])} starts at sample {int(bstart[bad])}, but the split "
+                    f"says {int(start_col[at][bad])}; the lake changed since the split was made")
+            idx = np.flatnonzero(keep)
+            feats = [tensor_column(batch.column(c))[idx] for c in cols]
+            arrays["inputs"][at] = feats[0] if len(feats) == 1 else np.concatenate(feats, axis=2)
+            arrays["pos"][at] = tensor_column(batch.column("pos"))[idx]
+            if quat:
+                arrays["quat"][at] = tensor_column(batch.column("quat"))[idx]
+            found += idx.size
+        if found != hi - lo:
+            present = set()
+            for batch in pf.iter_batches(batch_size=batch_rows, columns=["win"]):
+                present.update(batch.column("win").to_numpy().tolist())
+            lost = [int(w) for w in wins if int(w) not in present]
+            raise RiotlogError(f"{path}: no window {lost[0] if lost else '?'} of sequence {seq!r}, which split "
+                               f"part {part!r} names; the lake changed since the split was made")
+    return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"], arrays.get("quat"))
+
+
+# -- normalisation -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NormStats:
+    """Per-feature mean and standard deviation of the input features (units of each feature).
+
+    Computed over every time step of every TRAIN window (:meth:`from_windows`); windows
+    overlap (stride 50 of 100), so most samples count twice, as they do in training. A
+    standard deviation under ``MIN_STD`` is stored as 1. A run stores :meth:`to_dict`.
+    """
+
+    features: str
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+
+    @classmethod
+    def from_windows(cls, windows: WindowSet, chunk: int = 4096) -> NormStats:
+        x = windows.inputs
+        n_steps = x.shape[0] * x.shape[1]
+        if n_steps == 0:
+            raise RiotlogError(f"no {windows.part} windows to compute normalisation statistics from")
+        total = np.zeros(x.shape[2])
+        for i in range(0, x.shape[0], chunk):  # float64 sums without an (N*T, F) float64 copy
+            total += x[i:i + chunk].sum(axis=(0, 1), dtype=np.float64)
+        mean = total / n_steps
+        sq = np.zeros(x.shape[2])
+        for i in range(0, x.shape[0], chunk):
+            sq += np.square(x[i:i + chunk].astype(np.float64) - mean).sum(axis=(0, 1))
+        std = np.sqrt(sq / n_steps)
+        std = np.where(std < MIN_STD, 1.0, std)
+        return cls(windows.features, tuple(float(v) for v in mean), tuple(float(v) for v in std))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"features": self.features, "names": feature_names(self.features),
+                "mean": list(self.mean), "std": list(self.std)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> NormStats:
+        return cls(str(data["features"]), tuple(float(v) for v in data["mean"]),
+                   tuple(float(v) for v in data["std"]))
+
+    def apply(self, x: Tensor) -> Tensor:
+        """``(x - mean) / std`` over the last axis, on ``x``'s device and dtype."""
+        mean = torch.tensor(self.mean, dtype=x.dtype, device=x.device)
+        std = torch.tensor(self.std, dtype=x.dtype, device=x.device)
+        return (x - mean) / std
+
+
+# -- batches -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Raw tensors of a batch of windows: ``inputs`` (B, T, F), ``pos`` (B, T, 3), ``quat`` (B, T, 4) | None.
+
+    ``index`` (B,): the rows of the :class:`WindowSet` the batch holds.
+    """
+
+    inputs: Tensor
+    pos: Tensor
+    quat: Tensor | None
+    index: Tensor
+
+    def __len__(self) -> int:
+        return int(self.inputs.shape[0])
+
+
+@dataclass(frozen=True)
+class ModelInputs:
+    """What a step feeds the model and compares against.
+
+    ``imu`` (B, T, F) standardised features; ``target`` (B, T, 3) window-relative positions
+    (m); ``prior`` (B, T, 3) the true prior, ``target`` shifted one step; ``quat`` (B, T, 4)
+    ground-truth attitude or None.
+    """
+
+    imu: Tensor
+    target: Tensor
+    prior: Tensor
+    quat: Tensor | None
+
+    def __len__(self) -> int:
+        return int(self.imu.shape[0])
+
+
+def shift_prior(x: Tensor) -> Tensor:
+    """``prior[:, t] = x[:, t - 1]``, ``prior[:, 0] = 0``: positions (B, T, 3) -> priors (B, T, 3)."""
+    return torch.cat([torch.zeros_like(x[:, :1]), x[:, :-1]], dim=1)  # (B, T, 3)
+
+
+def relative_positions(pos: Tensor) -> Tensor:
+    """Positions re-referenced to the window's first sample: ``pos[:, t] - pos[:, 0]``."""
+    return pos - pos[:, :1]  # (B, T, 3)
+
+
+def model_inputs(batch: Batch, norm: NormStats) -> ModelInputs:
+    target = relative_positions(batch.pos)  # (B, T, 3)
+    return ModelInputs(norm.apply(batch.inputs), target, shift_prior(target), batch.quat)
+
+
+class WindowLoader:
+    """Batches of a :class:`WindowSet`, held as tensors on ``device``.
+
+    ``batches(epoch)`` yields this rank's batches of the epoch. With ``shuffle`` the order
+    is ``numpy.random.default_rng([seed, epoch]).permutation(N)``; without it, (seq_id, win)
+    order. ``drop_last`` drops a final batch shorter than ``batch_size``. Under
+    ``world`` > 1 ranks, batch i goes to rank ``i % world`` and the batches are cut to a
+    multiple of ``world`` (at most ``world - 1`` batches an epoch left out, different ones
+    each epoch when shuffled) unless ``even=False`` (for evaluation, which has no collective
+    inside its loop).
+    """
+
+    def __init__(self, windows: WindowSet, batch_size: int, *, shuffle: bool, seed: int = 0,
+                 drop_last: bool = False, rank: int = 0, world: int = 1, even: bool = True,
+                 device: torch.device | str = "cpu") -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if not 0 <= rank < world:
+            raise ValueError(f"rank {rank} is not in a world of {world}")
+        self.windows = windows
+        self.batch_size = batch_size
+        self.shuffle = shuffle
+        self.seed = seed
+        self.drop_last = drop_last
+        self.rank = rank
+        self.world = world
+        self.even = even
+        self.device = torch.device(device)
+        # from_numpy shares the arrays' memory: on the CPU the part is held once
+        self._inputs = torch.from_numpy(windows.inputs).to(self.device)
+        self._pos = torch.from_numpy(windows.pos).to(self.device)
+        self._quat = None if windows.quat is None else torch.from_numpy(windows.quat).to(self.device)
+
+    def __len__(self) -> int:
+        """Batches this rank takes an epoch."""
+        return len(self._mine(self._cuts()))
+
+    def order(self, epoch: int) -> np.ndarray:
+        """The order of the part's windows in ``epoch`` (every rank's batches, concatenated)."""
+        n = len(self.windows)
+        if not self.shuffle:
+            return np.arange(n)
+        return np.random.default_rng([self.seed, epoch]).permutation(n)
+
+    def _cuts(self) -> list[tuple[int, int]]:
+        n, b = len(self.windows), self.batch_size
+        stop = n - n % b if self.drop_last else n
+        cuts = [(i, min(i + b, stop)) for i in range(0, stop, b)]
+        if self.world > 1 and self.even:
+            cuts = cuts[: len(cuts) - len(cuts) % self.world]
+        return cuts
+
+    def _mine(self, cuts: list[tuple[int, int]]) -> list[tuple[int, int]]:
+        return cuts[self.rank :: self.world]
+
+    def batches(self, epoch: int = 0) -> Iterator[Batch]:
+        order = torch.from_numpy(self.order(epoch)).to(self.device)
+        for lo, hi in self._mine(self._cuts()):
+            idx = order[lo:hi]
+            yield Batch(self._inputs.index_select(0, idx),  # (B, T, F)
+                        self._pos.index_select(0, idx),  # (B, T, 3)
+                        None if self._quat is None else self._quat.index_select(0, idx),  # (B, T, 4)
+                        idx)  # (B,)
+
+
+__all__ = [
+    "FEATURE_SETS",
+    "Batch",
+    "ModelInputs",
+    "NormStats",
+    "WindowLoader",
+    "WindowSet",
+    "feature_names",
+    "model_inputs",
+    "n_features",
+    "part_labels",
+    "read_windows",
+    "relative_positions",
+    "shift_prior",
+    "tensor_column",
+]

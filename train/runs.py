@@ -1,0 +1,190 @@
+"""The run folder ``LAKE/runs/<version>/``: what a training run leaves, and reading it back.
+
+``checkpoint.pt``  the latest state, rewritten at the end of every epoch (see
+                   :func:`riotlog.train.trainer.train_run`): ``model_args``, ``config``
+                   (the full RunConfig dict), ``model`` (state dict), ``optimizer`` (state
+                   dict of the current stage's Adam), ``stage``, ``epoch`` (epochs done),
+                   ``cycle``, ``step`` (optimizer steps done), ``best_val_loss``,
+                   ``best_epoch``, ``norm`` (:class:`~riotlog.train.data.NormStats` dict),
+                   ``rng`` (torch CPU and CUDA generator states), ``history`` (the rows of
+                   history.parquet), and ``version``, ``model_kind``, ``split``.
+``best.pt``        the weights of the epoch with the lowest validation loss, with
+                   ``model_args``, ``config``, ``norm``, ``epoch``, ``cycle``, ``val_loss``.
+``run.json``       version, model kind, config, split name, the split's SQL hash and table
+                   hashes, code version (riotlog version and git commit), normalisation
+                   statistics, window counts, best validation loss and epoch, epochs done of
+                   epochs planned, created and updated times (UTC, ISO 8601).
+``history.parquet`` one row an epoch (:data:`HISTORY_SCHEMA`).
+
+Both ``.pt`` files are written with ``torch.save`` and hold tensors, numbers, strings,
+None, lists and dicts only: they are read with ``torch.load(..., weights_only=True)``, so
+loading a checkpoint runs no pickled code. Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+from riotlog.schemas import names
+
+from riotlog import atomic
+from riotlog.errors import RiotlogError
+
+#: history.parquet: one row an epoch. ``cycle`` 0 is ARIOT's attitude stage (losses in
+#: radians, the quaternion loss), 1 trains with true position priors, 2 with the model's
+#: own estimated priors (losses in m^2, the paper's position MSE). ``val_loss`` is, in
+#: cycles 1 and 2 alike, the loss with estimated priors (the one the best checkpoint is
+#: chosen by); ``val_loss_true_prior`` the loss with true priors.
+HISTORY_SCHEMA = pa.schema([
+    pa.field("epoch", pa.int32(), nullable=False),
+    pa.field("cycle", pa.int32(), nullable=False),
+    pa.field("train_loss", pa.float64(), nullable=False),
+    pa.field("val_loss", pa.float64(), nullable=False),
+    pa.field("val_loss_true_prior", pa.float64()),
+    pa.field("steps", pa.int64(), nullable=False),
+    pa.field("seconds", pa.float64(), nullable=False),
+])
+
+_VERSION_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+def runs_dir(lake: Path) -> Path:
+    return Path(lake) / names.LAKE_RUNS
+
+
+def run_dir(lake: Path, version: str) -> Path:
+    return runs_dir(lake) / version
+
+
+def check_version(version: str) -> str:
+    """A run version names a folder and the ``/est/<version>/...`` channels: no slashes."""
+    if not _VERSION_RE.match(version):
+        raise RiotlogError(f"run name {version!r}: expected letters, digits, '.', '_' or '-', "
+                           "starting with a letter or digit")
+    return version
+
+
+# -- writing -------------------------------------------------------------------------------------
+
+
+def write_pt(path: Path, obj: dict[str, Any]) -> None:
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+def write_json(path: Path, obj: dict[str, Any]) -> None:
+    atomic.write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+
+
+def write_history(path: Path, rows: list[dict[str, Any]]) -> None:
+    table = pa.Table.from_pylist([{f.name: r.get(f.name) for f in HISTORY_SCHEMA} for r in rows],
+                                 schema=HISTORY_SCHEMA)
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+# -- reading -------------------------------------------------------------------------------------
+
+
+def read_pt(path: Path, map_location: Any = "cpu") -> dict[str, Any]:
+    """A checkpoint, with ``weights_only=True``; a one-line error if it is missing or bad."""
+    import torch
+
+    try:
+        obj = torch.load(path, map_location=map_location, weights_only=True)
+    except FileNotFoundError:
+        raise RiotlogError(f"{path}: no such checkpoint") from None
+    except Exception as exc:  # a truncated file, or one holding more than plain data
+        raise RiotlogError(f"{path}: not a riotlog checkpoint ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from exc
+    if not isinstance(obj, dict) or "model_args" not in obj or "model" not in obj:
+        raise RiotlogError(f"{path}: not a riotlog checkpoint (no model_args / model)")
+    return obj
+
+
+def read_info(lake: Path, version: str) -> dict[str, Any]:
+    path = run_dir(lake, version) / names.RUN_INFO
+    if not path.exists():
+        known = [r["version"] for r in list_runs(lake)]
+        raise RiotlogError(f"{path}: no run {version!r} in {lake} (runs: {', '.join(known) or 'none'})")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise RiotlogError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg}") from exc
+
+
+def read_history(lake: Path, version: str) -> pa.Table:
+    return pq.read_table(run_dir(lake, version) / names.RUN_HISTORY)
+
+
+def list_runs(lake: Path) -> list[dict[str, Any]]:
+    """One dict a run (version, model, split, epochs, epochs_planned, best_val_loss,
+    best_epoch, created), oldest first. Folders without a readable run.json are left out."""
+    out = []
+    folder = runs_dir(lake)
+    if not folder.is_dir():
+        return out
+    for d in sorted(folder.iterdir()):
+        path = d / names.RUN_INFO
+        if not path.is_file():
+            continue
+        try:
+            info = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        row = {k: info.get(k) for k in ("version", "model", "split", "epochs", "epochs_planned",
+                                        "best_val_loss", "best_epoch", "created")}
+        row["version"] = d.name  # the folder names the run, even a copied one
+        out.append(row)
+    return sorted(out, key=lambda r: (str(r["created"]), str(r["version"])))
+
+
+def load_run(lake: Path, version: str, *, which: str = "best", device: str = "cpu"):
+    """``(model in eval mode, run.json dict, NormStats)`` of run ``version``.
+
+    ``which``: "best" (best.pt, the lowest validation loss) or "last" (checkpoint.pt).
+    Feed the model ``norm.apply(inputs)`` and window-relative priors; see
+    :mod:`riotlog.train.data`.
+    """
+    from riotlog.train.data import NormStats
+    from riotlog.train.models import model_from_args
+
+    if which not in ("best", "last"):
+        raise ValueError(f"which must be 'best' or 'last', got {which!r}")
+    info = read_info(lake, version)
+    d = run_dir(lake, version)
+    path = d / (names.RUN_BEST if which == "best" else names.RUN_CHECKPOINT)
+    if which == "best" and not path.exists():
+        path = d / names.RUN_CHECKPOINT
+    ckpt = read_pt(path, map_location=device)
+    model = model_from_args(ckpt["model_args"])
+    model.load_state_dict(ckpt["model"])
+    model.to(device)
+    model.eval()
+    return model, info, NormStats.from_dict(ckpt["norm"])
+
+
+__all__ = [
+    "HISTORY_SCHEMA",
+    "check_version",
+    "list_runs",
+    "load_run",
+    "read_history",
+    "read_info",
+    "read_pt",
+    "run_dir",
+    "runs_dir",
+    "write_history",
+    "write_json",
+    "write_pt",
+]
