@@ -102,9 +102,14 @@ def _cmd_runs(a: argparse.Namespace) -> int:
     if not rows:
         console.out(f"no runs in {a.lake} (train one with riotlog train)")
         return 0
-    cols = ("version", "model", "split", "epochs", "best_val_loss", "created")
-    console.print_rows(cols, [tuple("" if r.get(c) is None else r.get(c) for c in cols)
-                              for r in rows], title=f"runs of {a.lake}")
+    cols = ("version", "model", "split", "epochs", "best val loss", "created")
+
+    def cells(r: dict) -> tuple:
+        best = r.get("best_val_loss")
+        return (r["version"], r["model"], r["split"], f"{r['epochs']}/{r['epochs_planned']}",
+                "" if best is None else f"{best:.5f} (epoch {r['best_epoch']})", r["created"])
+
+    console.print_rows(cols, [cells(r) for r in rows], title=f"runs of {a.lake}")
     return 0
 
 

@@ -1,7 +1,8 @@
 """``riotlog demo``: the main job on the built-in default, a synthetic OxIOD dataset.
 
-Synthesise a dataset in OxIOD's format, ingest it into a lake, and report what was made
-and how to open a log in Foxglove. Later stages add themselves here.
+Synthesise a dataset in OxIOD's format, ingest it into a lake, build the ``by-sequence``
+split, train the small GRU and RIOT configurations, and report what was made and how to
+open a log in Foxglove. Later stages add themselves here.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ from riotlog.errors import RiotlogError
 MARKER = ".riotlog-demo"
 SEQUENCES = 6
 MINUTES = 2.0
+SPLIT = "by-sequence"
+MODELS = ("gru", "riot")  #: trained with their small configurations (gru-small, riot-small)
+STEPS = 4
 
 
 def run(out: Path, seed: int = 0) -> int:
@@ -29,23 +33,43 @@ def run(out: Path, seed: int = 0) -> int:
     lake = out / "lake"
     if data.exists():
         shutil.rmtree(data)  # made by an earlier demo (the marker says so): regenerate
-    console.out(f"1/2 synth: {SEQUENCES} sequences of {MINUTES:g} min in OxIOD's format -> {data}")
+    console.out(f"1/{STEPS} synth: {SEQUENCES} sequences of {MINUTES:g} min in OxIOD's format "
+                f"-> {data}")
     with console.progress("synth", "sequences") as bar:
         made = synth.synthesize(data, seed=seed, sequences=SEQUENCES, minutes=MINUTES,
                                 progress=bar.update)
-    console.out(f"2/2 ingest -> {lake}")
+    console.out(f"2/{STEPS} ingest -> {lake}")
     with console.progress("ingest", "sequences") as bar:
         report = pipeline.ingest(data, lake, jobs=2,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
     if report.failed:
         return 1
+    from riotlog import splits
+    from riotlog.train import runs, trainer
+
+    info = splits.make_split(lake, SPLIT)
+    console.out(f"3/{STEPS} split {SPLIT}: " + ", ".join(f"{k} {v}" for k, v in info.counts.items())
+                + " windows")
+    versions = []
+    for kind in MODELS:
+        version = f"demo-{kind}"
+        if runs.run_dir(lake, version).exists():
+            shutil.rmtree(runs.run_dir(lake, version))  # made by an earlier demo: train again
+        console.out(f"4/{STEPS} train {kind} ({kind}-small) -> {runs.run_dir(lake, version)}")
+        summary = trainer.train_run(lake, SPLIT, kind, config=f"{kind}-small", name=version,
+                                    log=console.out)
+        versions.append((version, summary))
     first = sorted((lake / "logs").glob("*.mcap"))[0]
     rows = sum(s.n_rows for s in made)
     console.out("")
     console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in {lake / 'logs'}, "
                 f"tables in {lake / 'tables'}")
+    for version, summary in versions:
+        console.out(f"run {version}: best validation loss {summary.best_val_loss:.5f} m^2 "
+                    f"(epoch {summary.best_epoch} of {summary.epochs})")
     console.out(f"look inside a log:   riotlog info {first}")
+    console.out(f"list splits, runs:   riotlog splits --lake {lake}; riotlog runs --lake {lake}")
     console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
                 f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
     console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or File > "

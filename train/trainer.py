@@ -283,7 +283,7 @@ class _Dist:
 
         ids = [device.index] if device.type == "cuda" else None
         # the only buffers are the constant position encodings: nothing to broadcast
-        return DDP(module, device_ids=ids, broadcast_buffers=False)
+        return DDP(module, device_ids=ids)
 
     def close(self) -> None:
         if self.owned:
