@@ -11,8 +11,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 # tables keep their columns when stdout is a file or a pipe
-_out = Console(file=sys.stdout, highlight=False, width=None if sys.stdout.isatty() else 160)
-_err = Console(file=sys.stderr, highlight=False)
+# no file given: rich writes to whatever sys.stdout / sys.stderr are at the time
+_out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
+_err = Console(stderr=True, highlight=False)
 
 
 def out(text: str = "") -> None:

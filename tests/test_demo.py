@@ -6,7 +6,7 @@ from riotlog import demo, tables
 from riotlog.train import runs
 
 
-def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capfd):
+def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(demo, "SEQUENCES", 4)
     monkeypatch.setattr(demo, "MINUTES", 0.5)
     out = tmp_path / "demo"
@@ -14,7 +14,7 @@ def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capfd):
     lake = out / "lake"
     assert len(tables.read_sequences(lake)) == 4
     assert {r["version"] for r in runs.list_runs(lake)} == {"demo-gru", "demo-riot"}
-    text = capfd.readouterr().out
+    text = capsys.readouterr().out
     assert "open in Foxglove" in text and "riotlog info" in text
     assert demo.run(out) == 0  # a second demo over the first one
 
