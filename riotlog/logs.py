@@ -189,10 +189,13 @@ def read_all(path: Path) -> LogContents:
 
 
 def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
-            keep_metadata=lambda name: True, add=None) -> int:
-    """Write ``contents`` back to its path atomically, with the channels and metadata records
-    that ``keep_*`` accept copied unchanged (ids, sequence numbers, times, bytes) and what
-    ``add(writer)`` adds. Returns the new size in bytes."""
+            keep_metadata_record=lambda record: True, add=None) -> int:
+    """Write ``contents`` back to its path atomically.
+
+    The channels and metadata records that ``keep_channel(topic)`` and
+    ``keep_metadata_record(record)`` accept are copied unchanged (ids, sequence numbers,
+    times, bytes); ``add(writer)`` adds the rest. Returns the new size in bytes.
+    """
     from riotlog.schemas.channels import ChannelSchema
 
     w = LogWriter(contents.path, library=LIBRARY, profile=contents.profile, overwrite=True)
@@ -211,7 +214,7 @@ def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
                                np.asarray(c.sequence, dtype=np.int64)[order],
                                [c.data[i] for i in order])
     for m in contents.metadata:
-        if keep_metadata(m.name):
+        if keep_metadata_record(m):
             w.add_metadata(m.name, dict(m.metadata))
     for a in contents.attachments:
         w.add_attachment(a.name, a.media_type, a.data, log_time=a.log_time,
@@ -233,3 +236,41 @@ def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndar
         pos[i] = (p.position.x, p.position.y, p.position.z)
         quat[i] = (p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z)
     return np.asarray(msgs.log_time, dtype=np.int64), pos, quat
+
+
+def write_estimates(contents: LogContents, version: str, t_ns: np.ndarray, pos: np.ndarray,
+                    quat: np.ndarray, info: dict[str, str], gt: np.ndarray | None = None) -> int:
+    """Replace version ``version``'s channels in the log with these estimates.
+
+    Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V) and, where
+    the ground truth ``gt`` (n, 3) is given, ``/est/V/error``; a ``riotlog.estimate``
+    metadata record says what made them. Every other record is kept unchanged.
+    """
+    prefix = names.est_prefix(version)
+
+    def add(w: LogWriter) -> None:
+        extra = []
+        if gt is not None:
+            eid = w.add_channel(names.topic_est_error(version), ch.error_schema())
+            extra.append((eid, ch.encode_error(t_ns, pos, gt)))
+        add_pose_channels(w, t_ns, pos, quat, pose_topic=names.topic_est_pose(version),
+                          trail_topic=names.topic_est_trail(version),
+                          tf_topic=names.topic_est_tf(version), frame=names.frame_est(version),
+                          extra=extra)
+        w.add_metadata(names.METADATA_ESTIMATE, {"version": version, **info})
+
+    def keep_meta(m) -> bool:
+        return not (m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version)
+
+    return rewrite(contents, keep_channel=lambda topic: not topic.startswith(prefix),
+                   keep_metadata_record=keep_meta, add=add)
+
+
+def versions(contents: LogContents) -> list[str]:
+    """The estimate versions a log holds."""
+    out = set()
+    for c in contents.channels.values():
+        t = c.channel.topic
+        if t.startswith(names.EST_PREFIX) and t.endswith("/pose"):
+            out.add(t[len(names.EST_PREFIX):-len("/pose")])
+    return sorted(out)

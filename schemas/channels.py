@@ -70,14 +70,48 @@ def _imu_file() -> descriptor_pb2.FileDescriptorProto:
     return f
 
 
-@cache
-def imu_schema() -> ChannelSchema:
-    ts = descriptor_pb2.FileDescriptorProto()
+#: riotlog.PositionError: an estimate's error against the ground truth, for Plot panels.
+ERROR_FIELDS = (
+    (1, "timestamp", ".google.protobuf.Timestamp", "sample time"),
+    (2, "error_m", "double", "2D position error, m (x-y plane, repaired ground truth)"),
+    (3, "dx_m", "double", "estimate minus ground truth along x, m"),
+    (4, "dy_m", "double", "estimate minus ground truth along y, m"),
+)
+
+
+def _error_file() -> descriptor_pb2.FileDescriptorProto:
+    f = descriptor_pb2.FileDescriptorProto(
+        name="riotlog/PositionError.proto", package="riotlog", syntax="proto3",
+        dependency=["google/protobuf/timestamp.proto"],
+    )
+    F = descriptor_pb2.FieldDescriptorProto
+    m = f.message_type.add(name="PositionError")
+    for number, name, type_name, _doc in ERROR_FIELDS:
+        field = m.field.add(name=name, number=number, label=F.LABEL_OPTIONAL)
+        if type_name == "double":
+            field.type = F.TYPE_DOUBLE
+        else:
+            field.type = F.TYPE_MESSAGE
+            field.type_name = type_name
+    return f
+
+
+def _with_timestamp(f: descriptor_pb2.FileDescriptorProto) -> bytes:
     from google.protobuf import timestamp_pb2
 
+    ts = descriptor_pb2.FileDescriptorProto()
     timestamp_pb2.DESCRIPTOR.CopyToProto(ts)
-    fds = descriptor_pb2.FileDescriptorSet(file=[ts, _imu_file()])
-    return ChannelSchema(names.SCHEMA_IMU, names.ENCODING_PROTOBUF, fds.SerializeToString())
+    return descriptor_pb2.FileDescriptorSet(file=[ts, f]).SerializeToString()
+
+
+@cache
+def error_schema() -> ChannelSchema:
+    return ChannelSchema(names.SCHEMA_ERROR, names.ENCODING_PROTOBUF, _with_timestamp(_error_file()))
+
+
+@cache
+def imu_schema() -> ChannelSchema:
+    return ChannelSchema(names.SCHEMA_IMU, names.ENCODING_PROTOBUF, _with_timestamp(_imu_file()))
 
 
 @cache
@@ -90,7 +124,8 @@ def foxglove_schema(name: str) -> ChannelSchema:
 
 
 def schema_for(name: str) -> ChannelSchema:
-    return imu_schema() if name == names.SCHEMA_IMU else foxglove_schema(name)
+    own = {names.SCHEMA_IMU: imu_schema, names.SCHEMA_ERROR: error_schema}
+    return own[name]() if name in own else foxglove_schema(name)
 
 
 # --- encoders ---------------------------------------------------------------------------------
@@ -160,6 +195,13 @@ def encode_frame_transform(
         _vec(4, pos),
         _quat_wxyz(5, quat_wxyz),
     )
+
+
+def encode_error(t_ns: np.ndarray, est: np.ndarray, gt: np.ndarray) -> pb.Encoded:
+    """riotlog.PositionError of estimates ``est`` against ground truth ``gt`` (n, >= 2)."""
+    d = est[:, :2] - gt[:, :2]
+    return pb.concat(_timestamp(1, t_ns),
+                     pb.fields_double(2, np.column_stack([np.hypot(d[:, 0], d[:, 1]), d])))
 
 
 def trail_indices(n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

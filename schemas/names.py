@@ -45,6 +45,11 @@ def topic_est_tf(version: str) -> str:
     return f"{EST_PREFIX}{version}/tf"
 
 
+def est_prefix(version: str) -> str:
+    """Every channel of version ``version`` starts with this."""
+    return f"{EST_PREFIX}{version}/"
+
+
 def topic_est_error(version: str) -> str:
     return f"{EST_PREFIX}{version}/error"
 
@@ -61,6 +66,7 @@ TRAIL_STEP = 20  #: samples between two poses of a trail (0.2 s at 100 Hz)
 
 # --- channel schemas --------------------------------------------------------------------
 SCHEMA_IMU = "riotlog.Imu"
+SCHEMA_ERROR = "riotlog.PositionError"
 SCHEMA_POSE = "foxglove.PoseInFrame"
 SCHEMA_POSES = "foxglove.PosesInFrame"
 SCHEMA_TF = "foxglove.FrameTransform"
@@ -68,6 +74,7 @@ ENCODING_PROTOBUF = "protobuf"
 
 # --- MCAP metadata and attachments ------------------------------------------------------
 METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
+METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
 MEDIA_TYPE_CSV = "text/csv"
 MCAP_PROFILE = ""
 

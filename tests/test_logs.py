@@ -56,3 +56,33 @@ def test_truncated_log_is_an_error(log, tmp_path):
     bad.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
     with pytest.raises(RiotlogError, match="bad.mcap"):
         logs.read_all(bad)
+
+
+def test_estimate_versions_coexist_and_a_rerun_replaces_its_own(log):
+    original = _snapshot(logs.read_all(log))
+    n = 1500
+    t = np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS
+    q = np.tile([1.0, 0, 0, 0], (n, 1))
+    gt = np.zeros((n, 3))
+    logs.write_estimates(logs.read_all(log), "a", t, np.ones((n, 3)), q, {"run": "x"}, gt=gt)
+    logs.write_estimates(logs.read_all(log), "b", t, np.full((n, 3), 2.0), q, {"run": "y"})
+    c = logs.read_all(log)
+    assert logs.versions(c) == ["a", "b"]
+    assert c.topic(names.topic_est_error("a")) is not None and c.topic(names.topic_est_error("b")) is None
+    first_b = _snapshot(c)["channels"]
+    logs.write_estimates(logs.read_all(log), "a", t, np.full((n, 3), 3.0), q, {"run": "z"}, gt=gt)
+    c = logs.read_all(log)
+    _, pos, _ = logs.decode_poses(c.topic(names.topic_est_pose("a")))
+    assert (pos == 3.0).all()
+    _, pos_b, _ = logs.decode_poses(c.topic(names.topic_est_pose("b")))
+    assert (pos_b == 2.0).all()
+    b_ids = [cid for cid, m in c.channels.items() if m.channel.topic.startswith("/est/b/")]
+    assert {cid: _snapshot(c)["channels"][cid] for cid in b_ids} == {cid: first_b[cid] for cid in b_ids}
+    runs = [m.metadata["run"] for m in c.metadata if m.name == names.METADATA_ESTIMATE]
+    assert sorted(runs) == ["y", "z"]
+    snap = _snapshot(c)
+    for cid in list(snap["channels"]):
+        if snap["channels"][cid][0].startswith(names.EST_PREFIX):
+            del snap["channels"][cid]
+    snap["metadata"] = [m for m in snap["metadata"] if m[0] != names.METADATA_ESTIMATE]
+    assert snap == original
