@@ -113,6 +113,20 @@ def _cmd_runs(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_infer(a: argparse.Namespace) -> int:
+    from riotlog import console
+    from riotlog.train import infer
+
+    if bool(a.split) == bool(a.log):
+        raise RiotlogError("give either --split NAME [--part test] or --log LOG.mcap ...")
+    r = infer.infer(a.run, Path(a.lake), split=a.split, part=a.part,
+                    log_paths=[Path(p) for p in a.log] if a.log else None, passes=a.passes,
+                    device=a.device, log=console.out)
+    console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
+                f"channels {'/est/' + r.version + '/...'} in their logs")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog import demo
 
@@ -202,6 +216,23 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List LAKE/runs/*: model, split, epochs, best validation loss.")
     s.add_argument("--lake", required=True, help="the lake folder")
     s.set_defaults(func=_cmd_runs)
+
+    s = sub.add_parser("infer", help="estimate poses with a run or a baseline, into the logs",
+                       description="Recursive sliding-window inference from the ground-truth "
+                                   "pose at the first sample only; writes /est/RUN/... channels "
+                                   "into each sequence's log and rows into "
+                                   "LAKE/tables/estimates/RUN/. RUN is a run's version or a "
+                                   "baseline: stationary, strapdown, pdr.")
+    s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
+                                              "strapdown, pdr")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.add_argument("--split", help="estimate the sequences of this split's --part")
+    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    s.add_argument("--log", nargs="+", metavar="LOG.mcap", help="or estimate these logs")
+    s.add_argument("--passes", type=int, default=3,
+                   help="refinement passes a window (default 3)")
+    s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.set_defaults(func=_cmd_infer)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "
