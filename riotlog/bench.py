@@ -91,6 +91,12 @@ def bench_ingest(rows: int) -> dict:
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
         device: str = "auto", as_json: bool = False) -> int:
+    if what == "infer":
+        from riotlog.train.bench import bench_infer, format_infer
+
+        result = bench_infer(model)
+        console.out(json.dumps(result) if as_json else "\n".join(format_infer(result)))
+        return 0
     if what == "train":
         from riotlog.train.bench import bench_train, format_result
 

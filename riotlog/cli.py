@@ -244,11 +244,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
-    s.add_argument("what", choices=["ingest", "train"], help="which stage")
+    s.add_argument("what", choices=["ingest", "train", "infer"], help="which stage")
     s.add_argument("--rows", type=int, default=1_000_000,
                    help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
     s.add_argument("--model", default="riot", choices=["riot", "ariot", "gru"],
-                   help="train: which model, in the paper's configuration (default riot)")
+                   help="train: which model, in the paper's configuration; infer: in the "
+                        "small one (default riot)")
     s.add_argument("--steps", type=int, default=10, help="train: timed steps (default 10)")
     s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
     s.add_argument("--json", action="store_true", help="print one JSON object")

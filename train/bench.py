@@ -176,4 +176,77 @@ def format_result(r: dict[str, Any]) -> list[str]:
     ]
 
 
-__all__ = ["TARGET_LOADER_RATIO", "bench_train", "format_result"]
+__all__ = ["TARGET_INFER_SPEEDUP", "TARGET_LOADER_RATIO", "bench_infer", "bench_train", "format_infer",
+           "format_result"]
+
+
+# -- riotlog bench infer --------------------------------------------------------------------------
+
+TARGET_INFER_SPEEDUP = 5.0
+
+
+def bench_infer(model_kind: str = "riot", *, sequences: int = 8, minutes: float = 1.0,
+                passes: int = 3, seed: int = 0) -> dict[str, Any]:
+    """Recursive inference of ``sequences`` synthetic sequences, batched across sequences as
+    ``riotlog infer`` does, and in the same run one sequence at a time (the floor).
+
+    The model is the small configuration of ``model_kind`` with its initial weights: the
+    time of a forward pass does not depend on what the weights are. Returns model,
+    sequences, windows, windows_per_s (batched), floor_windows_per_s (one at a time),
+    speedup and target_speedup.
+    """
+    import tempfile
+    import time
+
+    import numpy as np
+    import torch
+
+    from riotlog.ingest import oxiod, synth
+    from riotlog.ingest.convert import to_recording
+    from riotlog.schemas import names
+    from riotlog.train.config import builtin_config
+    from riotlog.train.data import NormStats
+    from riotlog.train.infer import _starts, recursive_estimate
+    from riotlog.train.models import build_model
+
+    cfg = builtin_config(f"{model_kind}-small")
+    torch.manual_seed(seed)
+    model = build_model(cfg.model).eval()
+    window, stride = cfg.model.window, cfg.model.window // 2
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-infer-") as tmp:
+        synth.synthesize(Path(tmp), seed=seed, sequences=sequences, minutes=minutes)
+        feats = []
+        for src in oxiod.discover(Path(tmp)).sequences:
+            rec = to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
+                               oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
+            feats.append(np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1))
+    x = np.concatenate(feats)
+    norm = NormStats(names.FEATURES_IMU9, tuple(x.mean(0).tolist()), tuple(x.std(0).tolist()))
+    n_windows = sum(len(_starts(f.shape[0], window, stride)) for f in feats)
+    recursive_estimate(model, norm, [feats[0][: window * 2]], window=window, stride=stride,
+                       passes=passes)  # warm-up
+    t0 = time.perf_counter()
+    recursive_estimate(model, norm, feats, window=window, stride=stride, passes=passes)
+    batched = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for f in feats:
+        recursive_estimate(model, norm, [f], window=window, stride=stride, passes=passes)
+    alone = time.perf_counter() - t0
+    return {
+        "model": model_kind, "config": f"{model_kind}-small", "sequences": len(feats),
+        "windows": n_windows, "passes": passes, "torch_threads": torch.get_num_threads(),
+        "windows_per_s": round(n_windows / batched, 1),
+        "floor_windows_per_s": round(n_windows / alone, 1),
+        "speedup": round(alone / batched, 2), "target_speedup": TARGET_INFER_SPEEDUP,
+    }
+
+
+def format_infer(r: dict[str, Any]) -> list[str]:
+    ok = "meets" if r["speedup"] >= r["target_speedup"] else "MISSES"
+    return [
+        (f"infer {r['model']} ({r['config']}), {r['sequences']} sequences, {r['windows']} windows, "
+         f"{r['passes']} passes a window, {r['torch_threads']} threads"),
+        f"  batched across sequences  {r['windows_per_s']:10.1f} windows/s",
+        f"  one sequence at a time    {r['floor_windows_per_s']:10.1f} windows/s",
+        f"  speed-up {r['speedup']:.2f}  ({ok} the target >= {r['target_speedup']:g})",
+    ]
