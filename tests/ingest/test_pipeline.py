@@ -183,3 +183,23 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
     assert r.returncode == 0, r.stderr
     assert not [p for p in lake.rglob(".*")]
     check_lake_against_sources(root, lake)
+
+
+def test_synth_output_end_to_end_and_logs_grow_linearly(tmp_path):
+    from riotlog.ingest import synth
+
+    short, long = tmp_path / "short", tmp_path / "long"
+    synth.synthesize(short, seed=3, sequences=2, minutes=0.5)
+    synth.synthesize(long, seed=3, sequences=2, minutes=2.0)
+    sizes = {}
+    for root in (short, long):
+        lake = tmp_path / f"lake-{root.name}"
+        report = pipeline.ingest(root, lake)
+        assert not report.failed
+        check_lake_against_sources(root, lake)
+        seqs = tables.read_sequences(lake).to_pylist()
+        # the log without its attachments (the CSV sources), per sample
+        sizes[root.name] = sum(r["log_bytes"] for r in seqs) - sum(
+            p.stat().st_size for p in root.rglob("*.csv") if p.name.startswith(("imu", "vi")))
+        sizes[root.name] /= sum(r["n_samples"] for r in seqs)
+    assert 0.8 < sizes["long"] / sizes["short"] < 1.2, sizes
