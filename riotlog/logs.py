@@ -9,6 +9,7 @@ the two source CSV files as attachments.
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass
 from struct import error as struct_error
 from pathlib import Path
@@ -101,8 +102,10 @@ class LogInfo:
         return d
 
 
-def info(path: Path) -> LogInfo:
-    """Channels, schemas, counts, time range, metadata and attachments of a log."""
+@contextmanager
+def _reader(path: Path):
+    """An ``mcap`` reader with CRC checks, its header and summary; a missing, corrupt or
+    truncated file becomes a one-line RiotlogError."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -111,24 +114,33 @@ def info(path: Path) -> LogInfo:
         with open(path, "rb") as f:
             r = make_reader(f, validate_crcs=True)
             header = r.get_header()
-            s = r.get_summary()
-            if s is None:
-                raise RiotlogError(f"{path}: no summary section (not a complete MCAP file)")
-            counts = s.statistics.channel_message_counts if s.statistics else {}
-            chans = [ChannelInfo(c.id, c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
-                                 c.message_encoding, counts.get(c.id, 0))
-                     for c in sorted(s.channels.values(), key=lambda c: c.topic)]
-            meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
-            atts = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
-                    for a in r.iter_attachments()]
-            st = s.statistics
-            return LogInfo(str(path), path.stat().st_size, header.library, header.profile,
-                           st.message_start_time if st else 0, st.message_end_time if st else 0,
-                           st.message_count if st else 0, len(s.chunk_indexes), chans, meta, atts)
+            summary = r.get_summary()
+            if summary is None:
+                raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
+            yield r, header, summary
     except FileNotFoundError:
         raise RiotlogError(f"{path}: no such file") from None
-    except (McapError, ValueError, KeyError, EOFError) as e:
+    except RiotlogError:
+        raise
+    except (McapError, ValueError, KeyError, EOFError, struct_error) as e:
         raise RiotlogError(f"{path}: not a valid MCAP file ({type(e).__name__}: {e})") from e
+
+
+def info(path: Path) -> LogInfo:
+    """Channels, schemas, counts, time range, metadata and attachments of a log."""
+    path = Path(path)
+    with _reader(path) as (r, header, s):
+        counts = s.statistics.channel_message_counts if s.statistics else {}
+        chans = [ChannelInfo(c.id, c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
+                             c.message_encoding, counts.get(c.id, 0))
+                 for c in sorted(s.channels.values(), key=lambda c: c.topic)]
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+        atts = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
+                for a in r.iter_attachments()]
+        st = s.statistics
+        return LogInfo(str(path), path.stat().st_size, header.library, header.profile,
+                       st.message_start_time if st else 0, st.message_end_time if st else 0,
+                       st.message_count if st else 0, len(s.chunk_indexes), chans, meta, atts)
 
 
 # --- reading whole logs and rewriting them --------------------------------------------------------
@@ -158,33 +170,18 @@ class LogContents:
 
 def read_all(path: Path) -> LogContents:
     """Every record of a log, CRCs checked; a corrupt or truncated file is a RiotlogError."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            r = make_reader(f, validate_crcs=True)
-            header = r.get_header()
-            summary = r.get_summary()
-            if summary is None:
-                raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
-            chans = {cid: ChannelMessages(c, summary.schemas.get(c.schema_id), [], [], [], [])
-                     for cid, c in summary.channels.items()}
-            for _, channel, m in r.iter_messages(log_time_order=False):
-                c = chans[channel.id]
-                c.log_time.append(m.log_time)
-                c.publish_time.append(m.publish_time)
-                c.sequence.append(m.sequence)
-                c.data.append(m.data)
-            metadata = list(r.iter_metadata())
-            attachments = list(r.iter_attachments())
-    except FileNotFoundError:
-        raise RiotlogError(f"{path}: no such file") from None
-    except RiotlogError:
-        raise
-    except (McapError, ValueError, KeyError, EOFError, struct_error) as e:
-        raise RiotlogError(f"{path}: not a valid MCAP file ({type(e).__name__}: {e})") from e
+    with _reader(path) as (r, header, summary):
+        chans = {cid: ChannelMessages(c, summary.schemas.get(c.schema_id), [], [], [], [])
+                 for cid, c in summary.channels.items()}
+        for _, channel, m in r.iter_messages(log_time_order=False):
+            c = chans[channel.id]
+            c.log_time.append(m.log_time)
+            c.publish_time.append(m.publish_time)
+            c.sequence.append(m.sequence)
+            c.data.append(m.data)
+        metadata = list(r.iter_metadata())
+        attachments = list(r.iter_attachments())
     return LogContents(path, header.profile, chans, metadata, attachments)
 
 

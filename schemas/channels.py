@@ -47,23 +47,27 @@ IMU_FIELDS = (
 )
 
 
-def _imu_file() -> descriptor_pb2.FileDescriptorProto:
+def _message_file(message: str, fields: tuple, vector_types: bool = False
+                  ) -> descriptor_pb2.FileDescriptorProto:
+    """A proto3 file ``riotlog/<message>.proto`` holding ``message`` with ``fields``
+    ((number, name, type, doc) rows; types: string, uint32, double or a message type),
+    and the float vector types riotlog.Vector3f and riotlog.Quaternionf if asked."""
     f = descriptor_pb2.FileDescriptorProto(
-        name="riotlog/Imu.proto", package="riotlog", syntax="proto3",
+        name=f"riotlog/{message}.proto", package="riotlog", syntax="proto3",
         dependency=["google/protobuf/timestamp.proto"],
     )
     F = descriptor_pb2.FieldDescriptorProto
-    for type_name, fields in (("Vector3f", "xyz"), ("Quaternionf", "xyzw")):
-        m = f.message_type.add(name=type_name)
-        for i, c in enumerate(fields, start=1):
-            m.field.add(name=c, number=i, type=F.TYPE_FLOAT, label=F.LABEL_OPTIONAL)
-    imu = f.message_type.add(name="Imu")
-    for number, name, type_name, _doc in IMU_FIELDS:
-        field = imu.field.add(name=name, number=number, label=F.LABEL_OPTIONAL)
-        if type_name == "string":
-            field.type = F.TYPE_STRING
-        elif type_name == "uint32":
-            field.type = F.TYPE_UINT32
+    scalars = {"string": F.TYPE_STRING, "uint32": F.TYPE_UINT32, "double": F.TYPE_DOUBLE}
+    if vector_types:
+        for type_name, cs in (("Vector3f", "xyz"), ("Quaternionf", "xyzw")):
+            m = f.message_type.add(name=type_name)
+            for i, c in enumerate(cs, start=1):
+                m.field.add(name=c, number=i, type=F.TYPE_FLOAT, label=F.LABEL_OPTIONAL)
+    m = f.message_type.add(name=message)
+    for number, name, type_name, _doc in fields:
+        field = m.field.add(name=name, number=number, label=F.LABEL_OPTIONAL)
+        if type_name in scalars:
+            field.type = scalars[type_name]
         else:
             field.type = F.TYPE_MESSAGE
             field.type_name = type_name
@@ -79,23 +83,6 @@ ERROR_FIELDS = (
 )
 
 
-def _error_file() -> descriptor_pb2.FileDescriptorProto:
-    f = descriptor_pb2.FileDescriptorProto(
-        name="riotlog/PositionError.proto", package="riotlog", syntax="proto3",
-        dependency=["google/protobuf/timestamp.proto"],
-    )
-    F = descriptor_pb2.FieldDescriptorProto
-    m = f.message_type.add(name="PositionError")
-    for number, name, type_name, _doc in ERROR_FIELDS:
-        field = m.field.add(name=name, number=number, label=F.LABEL_OPTIONAL)
-        if type_name == "double":
-            field.type = F.TYPE_DOUBLE
-        else:
-            field.type = F.TYPE_MESSAGE
-            field.type_name = type_name
-    return f
-
-
 def _with_timestamp(f: descriptor_pb2.FileDescriptorProto) -> bytes:
     from google.protobuf import timestamp_pb2
 
@@ -106,12 +93,14 @@ def _with_timestamp(f: descriptor_pb2.FileDescriptorProto) -> bytes:
 
 @cache
 def error_schema() -> ChannelSchema:
-    return ChannelSchema(names.SCHEMA_ERROR, names.ENCODING_PROTOBUF, _with_timestamp(_error_file()))
+    data = _with_timestamp(_message_file("PositionError", ERROR_FIELDS))
+    return ChannelSchema(names.SCHEMA_ERROR, names.ENCODING_PROTOBUF, data)
 
 
 @cache
 def imu_schema() -> ChannelSchema:
-    return ChannelSchema(names.SCHEMA_IMU, names.ENCODING_PROTOBUF, _with_timestamp(_imu_file()))
+    data = _with_timestamp(_message_file("Imu", IMU_FIELDS, vector_types=True))
+    return ChannelSchema(names.SCHEMA_IMU, names.ENCODING_PROTOBUF, data)
 
 
 @cache
