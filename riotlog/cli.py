@@ -127,6 +127,38 @@ def _cmd_infer(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_eval(a: argparse.Namespace) -> int:
+    from riotlog import console, evaluate
+
+    with console.progress("eval", "sequences") as bar:
+        r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
+                              part=a.part, out=Path(a.out) if a.out else None,
+                              plots=not a.no_plots, progress=bar.update)
+    for line in evaluate.format_summary(r):
+        console.out(line)
+    return 0
+
+
+def _cmd_diff(a: argparse.Namespace) -> int:
+    from riotlog import console, diff
+
+    with console.progress("diff", "sequences") as bar:
+        r = diff.diff(Path(a.lake), a.version_a, a.version_b, tolerance_pct=a.tolerance,
+                      split=a.split, part=a.part, out=Path(a.out) if a.out else None,
+                      plots=not a.no_plots, progress=bar.update)
+    for line in diff.format_summary(r):
+        console.out(line)
+    return 1 if r.failed else 0
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from riotlog import console, export
+
+    n = export.export_tum(Path(a.log), a.version, Path(a.out))
+    console.out(f"wrote {n:,} poses of {a.version} to {a.out} (TUM: t tx ty tz qx qy qz qw)")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog import demo
 
@@ -233,6 +265,45 @@ def build_parser() -> argparse.ArgumentParser:
                    help="refinement passes a window (default 3)")
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     s.set_defaults(func=_cmd_infer)
+
+    s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",
+                       description="Per sequence ATE, RTE at 1 s, final drift and the error CDF "
+                                   "(x-y plane) of every version, from the logs; weighted "
+                                   "means; a Markdown report in the layout of the paper's "
+                                   "Table 1 with trajectory, CDF and error-time plots, and a "
+                                   "metrics Parquet table.")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.add_argument("--version", action="append", metavar="V",
+                   help="a version to evaluate (repeatable; default every version in the logs)")
+    s.add_argument("--split", help="only the sequences of this split's --part")
+    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
+    s.add_argument("--no-plots", action="store_true", help="tables only")
+    s.set_defaults(func=_cmd_eval)
+
+    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A",
+                       description="Per sequence and metric both versions and the change, the "
+                                   "sequences that got worse, a summary and plots; exit status "
+                                   "1 when any weighted metric of VB is worse than VA's by more "
+                                   "than --tolerance percent, so CI can gate on it.")
+    s.add_argument("version_a", metavar="VA", help="the reference version")
+    s.add_argument("version_b", metavar="VB", help="the version under test")
+    s.add_argument("--lake", required=True, help="the lake folder")
+    s.add_argument("--tolerance", type=float, default=5.0, metavar="PCT",
+                   help="allowed worsening of a weighted metric, percent (default 5)")
+    s.add_argument("--split", help="only the sequences of this split's --part")
+    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    s.add_argument("--out", help="report folder (default LAKE/reports/diff-VA-vs-VB)")
+    s.add_argument("--no-plots", action="store_true", help="tables only")
+    s.set_defaults(func=_cmd_diff)
+
+    s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
+                       description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
+    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("--version", required=True, help="an estimate version, or gt")
+    s.add_argument("--format", choices=["tum"], default="tum")
+    s.add_argument("out", metavar="OUT")
+    s.set_defaults(func=_cmd_export)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "

@@ -131,3 +131,31 @@ RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validatio
 #: input feature sets a run can train on (riotlog.train.data.FEATURE_SETS says what each holds)
 FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"
+
+# --- reports: evaluations, diffs and exports (riotlog.evaluate, riotlog.diff, riotlog.export)
+LAKE_REPORTS = "reports"  #: LAKE/reports/eval-<name>/ and LAKE/reports/diff-<A>-vs-<B>/
+REPORT_EVAL_PREFIX = "eval-"
+REPORT_METRICS = "metrics.parquet"  #: one row a (sequence, version): riotlog.metrics.METRICS_SCHEMA + note
+REPORT_MARKDOWN = "report.md"
+REPORT_CDF_PLOT = "cdf.png"  #: CDF of the 2D position error, every version over every sequence
+DIFF_MARKDOWN = "diff.md"
+DIFF_TABLE = "diff.parquet"  #: one row a (sequence or the weighted mean, metric)
+#: the estimate version that never moves from the first pose (riotlog.baselines.stationary):
+#: every evaluation shows it beside the models (OXIOD.md, "What the numbers mean")
+VERSION_STATIONARY = "stationary"
+#: riotlog.export.export_tum: this version name exports the ground truth (/gt/pose)
+EXPORT_GT = "gt"
+
+
+def report_diff_dir(version_a: str, version_b: str) -> str:
+    return f"diff-{version_a}-vs-{version_b}"
+
+
+def report_traj_plot(seq_id: str) -> str:
+    """Ground truth and every version: the whole path, the first and the last minute."""
+    return f"traj-{seq_id}.png"
+
+
+def report_error_time_plot(seq_id: str) -> str:
+    """The 2D position error of every version against time."""
+    return f"error-time-{seq_id}.png"
