@@ -1,8 +1,9 @@
 """``riotlog demo``: the main job on the built-in default, a synthetic OxIOD dataset.
 
 Synthesise a dataset in OxIOD's format, ingest it into a lake, build the ``by-sequence``
-split, train the small GRU and RIOT configurations, and report what was made and how to
-open a log in Foxglove. Later stages add themselves here.
+split, train the small GRU and RIOT configurations, estimate the test sequences with both
+runs and the baselines, evaluate them, diff the two learned versions, and report what was
+made and how to open a log in Foxglove.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ SEQUENCES = 6
 MINUTES = 2.0
 SPLIT = "by-sequence"
 MODELS = ("gru", "riot")  #: trained with their small configurations (gru-small, riot-small)
-STEPS = 4
+BASELINES = ("stationary", "pdr")
+STEPS = 7
 
 
 def run(out: Path, seed: int = 0) -> int:
@@ -60,7 +62,23 @@ def run(out: Path, seed: int = 0) -> int:
         summary = trainer.train_run(lake, SPLIT, kind, config=f"{kind}-small", name=version,
                                     log=console.out)
         versions.append((version, summary))
-    first = sorted((lake / "logs").glob("*.mcap"))[0]
+    from riotlog import diff, evaluate
+    from riotlog.train import infer
+
+    test_logs = []
+    for version in [v for v, _ in versions] + list(BASELINES):
+        console.out(f"5/{STEPS} infer {version} on the test sequences of {SPLIT}")
+        test_logs = infer.infer(version, lake, split=SPLIT, log=None).logs
+    console.out(f"6/{STEPS} eval")
+    ev = evaluate.evaluate(lake, split=SPLIT, out=lake / "reports" / "demo-eval")
+    for line in evaluate.format_summary(ev):
+        console.out("  " + line)
+    (va, _), (vb, _) = versions
+    console.out(f"7/{STEPS} diff {va} {vb} (riotlog diff exits 1 on a regression; the demo reports it)")
+    d = diff.diff(lake, va, vb, split=SPLIT, out=lake / "reports" / f"demo-diff-{va}-vs-{vb}")
+    for line in diff.format_summary(d):
+        console.out("  " + line)
+    first = test_logs[0]
     rows = sum(s.n_rows for s in made)
     console.out("")
     console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in {lake / 'logs'}, "
@@ -68,11 +86,13 @@ def run(out: Path, seed: int = 0) -> int:
     for version, summary in versions:
         console.out(f"run {version}: best validation loss {summary.best_val_loss:.5f} m^2 "
                     f"(epoch {summary.best_epoch} of {summary.epochs})")
+    console.out(f"the report:          {ev.paths['report']}")
+    console.out(f"the diff:            {d.paths['report']}")
     console.out(f"look inside a log:   riotlog info {first}")
     console.out(f"list splits, runs:   riotlog splits --lake {lake}; riotlog runs --lake {lake}")
     console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
                 f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
     console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or File > "
                 "Open local file in Foxglove or Lichtblick); add a 3D panel and tick /gt/trail, "
-                "/gt/pose and /tf")
+                f"/gt/pose, /tf and /est/{vb}/trail")
     return 0
