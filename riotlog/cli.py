@@ -159,6 +159,26 @@ def _cmd_export(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(a: argparse.Namespace) -> int:
+    from riotlog import console, replay
+
+    def ready(r) -> None:
+        for line in r.lines():
+            console.out(line)
+
+    replay.serve([Path(p) for p in a.logs], speed=a.speed, loop=a.loop, host=a.host,
+                 port=a.port, on_ready=ready)
+    return 0
+
+
+def _cmd_layout(a: argparse.Namespace) -> int:
+    from riotlog import console, layout
+
+    out = layout.write_layout(Path(a.out), a.version or [])
+    console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog import demo
 
@@ -304,6 +324,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--format", choices=["tum"], default="tum")
     s.add_argument("out", metavar="OUT")
     s.set_defaults(func=_cmd_export)
+
+    s = sub.add_parser("replay", help="serve logs live to Foxglove or Lichtblick (WebSocket)",
+                       description="A live WebSocket server (foxglove-sdk) that advertises "
+                                   "every channel of the logs and streams their messages paced "
+                                   "by log time; play, pause, seek and speed from the viewer. "
+                                   "Several logs merge into one timeline. Ctrl-C stops it.")
+    s.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    s.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    s.add_argument("--loop", action="store_true", help="start again at the end")
+    s.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
+    s.add_argument("--port", type=int, default=8765, help="port (default 8765; 0: any free)")
+    s.set_defaults(func=_cmd_replay)
+
+    s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
+                       description="A layout: a 3D panel with the ground-truth and estimate "
+                                   "trails and poses, IMU plots, a plot of each version's "
+                                   "position error over time, and raw messages.")
+    s.add_argument("--version", action="append", metavar="V",
+                   help="an estimate version to show (repeatable)")
+    s.add_argument("out", metavar="OUT.json")
+    s.set_defaults(func=_cmd_layout)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "

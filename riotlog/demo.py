@@ -78,6 +78,9 @@ def run(out: Path, seed: int = 0) -> int:
     d = diff.diff(lake, va, vb, split=SPLIT, out=lake / "reports" / f"demo-diff-{va}-vs-{vb}")
     for line in diff.format_summary(d):
         console.out("  " + line)
+    from riotlog import layout
+
+    layout_path = layout.write_layout(lake / "layout.json", [v for v, _ in versions])
     first = test_logs[0]
     rows = sum(s.n_rows for s in made)
     console.out("")
@@ -92,7 +95,7 @@ def run(out: Path, seed: int = 0) -> int:
     console.out(f"list splits, runs:   riotlog splits --lake {lake}; riotlog runs --lake {lake}")
     console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
                 f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
-    console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or File > "
-                "Open local file in Foxglove or Lichtblick); add a 3D panel and tick /gt/trail, "
-                f"/gt/pose, /tf and /est/{vb}/trail")
+    console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or open it "
+                f"in Foxglove or Lichtblick), then Layouts > Import from file: {layout_path}")
+    console.out(f"replay it live:      riotlog replay {first}")
     return 0

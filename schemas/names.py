@@ -159,3 +159,17 @@ def report_traj_plot(seq_id: str) -> str:
 def report_error_time_plot(seq_id: str) -> str:
     """The 2D position error of every version against time."""
     return f"error-time-{seq_id}.png"
+
+
+# --- replay and layouts (riotlog.replay, riotlog.layout) ----------------------------------
+#: loopback: a replay is seen from this machine only, unless told otherwise
+REPLAY_HOST = "127.0.0.1"
+REPLAY_PORT = 8765  #: the Foxglove WebSocket protocol's usual port
+#: the WebSocket subprotocol foxglove-sdk's server speaks; clients offering only the older
+#: ``foxglove.websocket.v1`` are refused
+WS_SUBPROTOCOL = "foxglove.sdk.v1"
+#: key of the METADATA_SEQUENCE record that names the sequence: several logs replayed at once
+#: prefix their topics with it
+SEQUENCE_ID_KEY = "seq_id"
+LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/layouts/<name>.json, the layouts the package ships
+LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version
