@@ -12,6 +12,7 @@ from pathlib import Path
 
 from riotlog import __version__
 from riotlog.errors import RiotlogError
+from riotlog.schemas import names
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
 
@@ -333,8 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("logs", nargs="+", metavar="LOG.mcap")
     s.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     s.add_argument("--loop", action="store_true", help="start again at the end")
-    s.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
-    s.add_argument("--port", type=int, default=8765, help="port (default 8765; 0: any free)")
+    s.add_argument("--host", default=names.REPLAY_HOST,
+                   help=f"address to bind (default {names.REPLAY_HOST}, loopback)")
+    s.add_argument("--port", type=int, default=names.REPLAY_PORT,
+                   help=f"port (default {names.REPLAY_PORT}; 0: any free)")
     s.set_defaults(func=_cmd_replay)
 
     s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",

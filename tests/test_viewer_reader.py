@@ -53,3 +53,27 @@ def test_ingested_log_reads_to_the_footer_and_decodes(node_reader, tmp_path):
     assert imu["sample"] == 1 and np.isclose(imu["linear_acceleration"]["z"], names.G, atol=0.5)
     assert len(out["decoded"][names.TOPIC_GT_TRAIL]["poses"]) >= 1
     assert out["decoded"][names.TOPIC_TF]["child_frame_id"] == names.FRAME_GT
+
+
+def test_log_rewritten_by_infer_reads_and_decodes(node_reader, tmp_path):
+    from riotlog.train import infer
+
+    write_pair(tmp_path / "root", "pocket/data1", 1, n=2000)
+    lake = tmp_path / "lake"
+    pipeline.ingest(tmp_path / "root", lake)
+    log = lake / "logs" / "pocket-data1-1.mcap"
+    infer.infer("stationary", lake, log_paths=[log], log=None)
+    infer.infer("pdr", lake, log_paths=[log], log=None)
+    v = "pdr"
+    topics = (names.TOPIC_GT_POSE, names.topic_est_pose(v), names.topic_est_trail(v),
+              names.topic_est_tf(v), names.topic_est_error(v), names.topic_est_pose("stationary"))
+    out = read_with_mcap_core(node_reader, log, *topics)
+    assert out["done"] is True and out["records"]["Attachment"] == 2
+    assert all(out["counts"][t] == 2000 for t in (names.TOPIC_GT_POSE, names.topic_est_pose(v),
+                                                  names.topic_est_error(v)))
+    assert out["decoded"][names.topic_est_tf(v)]["child_frame_id"] == names.frame_est(v)
+    err = out["decoded"][names.topic_est_error(v)]
+    assert set(err) >= {"timestamp", "error_m", "dx_m", "dy_m"}
+    pose = out["decoded"][names.topic_est_pose("stationary")]["pose"]["position"]
+    first = out["decoded"][names.TOPIC_GT_POSE]["pose"]["position"]
+    assert np.isclose(pose["y"], 1.5, atol=0.01) and np.isclose(first["y"], 1.5, atol=0.01)
