@@ -15,6 +15,17 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
+MODELS = ("riot", "ariot", "gru")  #: riotlog.train.config.MODEL_KINDS, without importing it
+
+
+def _lake(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--lake", required=True, help="the lake folder")
+
+
+def _selection(s: argparse.ArgumentParser, what: str) -> None:
+    """--split and --part: the sequences a command works on."""
+    s.add_argument("--split", help=what)
+    s.add_argument("--part", default="test", help="which part of the split (default test)")
 
 
 def _cmd_synth(a: argparse.Namespace) -> int:
@@ -237,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(seq_id, win, split). Built-ins: paper, by-sequence, "
                                    "leave-one-out (--param column=user --param value=user2).")
     s.add_argument("name", metavar="NAME", help="the split's name (a built-in runs by its name)")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     g = s.add_mutually_exclusive_group()
     g.add_argument("--sql", metavar="FILE", help="a file holding the query")
     g.add_argument("--query", metavar="SQL", help="the query itself")
@@ -248,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
                        description="List LAKE/splits/*.parquet: labels, counts, leakage.")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     s.set_defaults(func=_cmd_splits)
 
     s = sub.add_parser("train", help="train RIOT, ARIOT or the GRU on a split",
@@ -256,9 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "own estimates; the best checkpoint, config, hashes and "
                                    "loss history go to LAKE/runs/VERSION/. Runs under torchrun "
                                    "(DistributedDataParallel) as it is.")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     s.add_argument("--split", required=True, help="a split made with riotlog split")
-    s.add_argument("--model", required=True, choices=["riot", "ariot", "gru"])
+    s.add_argument("--model", required=True, choices=MODELS)
     s.add_argument("--config", help="a JSON config, or a shipped one by name (riot-small, "
                                     "riot-paper, ...; default MODEL-small)")
     s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
@@ -267,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("runs", help="list the trained runs of a lake",
                        description="List LAKE/runs/*: model, split, epochs, best validation loss.")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     s.set_defaults(func=_cmd_runs)
 
     s = sub.add_parser("infer", help="estimate poses with a run or a baseline, into the logs",
@@ -278,9 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "baseline: stationary, strapdown, pdr.")
     s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
                                               "strapdown, pdr")
-    s.add_argument("--lake", required=True, help="the lake folder")
-    s.add_argument("--split", help="estimate the sequences of this split's --part")
-    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    _lake(s)
+    _selection(s, "estimate the sequences of this split's --part")
     s.add_argument("--log", nargs="+", metavar="LOG.mcap", help="or estimate these logs")
     s.add_argument("--passes", type=int, default=3,
                    help="refinement passes a window (default 3)")
@@ -293,13 +303,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "means; a Markdown report in the layout of the paper's "
                                    "Table 1 with trajectory, CDF and error-time plots, and a "
                                    "metrics Parquet table.")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     s.add_argument("--version", action="append", metavar="V",
                    help="a version to evaluate (repeatable; default every version in the logs)")
-    s.add_argument("--split", help="only the sequences of this split's --part")
-    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
-    s.add_argument("--no-plots", action="store_true", help="tables only")
+    s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     s.set_defaults(func=_cmd_eval)
 
     s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A",
@@ -309,13 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "than --tolerance percent, so CI can gate on it.")
     s.add_argument("version_a", metavar="VA", help="the reference version")
     s.add_argument("version_b", metavar="VB", help="the version under test")
-    s.add_argument("--lake", required=True, help="the lake folder")
+    _lake(s)
     s.add_argument("--tolerance", type=float, default=5.0, metavar="PCT",
                    help="allowed worsening of a weighted metric, percent (default 5)")
-    s.add_argument("--split", help="only the sequences of this split's --part")
-    s.add_argument("--part", default="test", help="which part of the split (default test)")
+    _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/diff-VA-vs-VB)")
-    s.add_argument("--no-plots", action="store_true", help="tables only")
+    s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     s.set_defaults(func=_cmd_diff)
 
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
@@ -362,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("what", choices=["ingest", "train", "infer"], help="which stage")
     s.add_argument("--rows", type=int, default=1_000_000,
                    help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
-    s.add_argument("--model", default="riot", choices=["riot", "ariot", "gru"],
+    s.add_argument("--model", default="riot", choices=MODELS,
                    help="train: which model, in the paper's configuration; infer: in the "
                         "small one (default riot)")
     s.add_argument("--steps", type=int, default=10, help="train: timed steps (default 10)")

@@ -55,3 +55,10 @@ def test_errors_are_one_line_with_exit_status_1(tmp_path):
     r = _run("ingest", str(tmp_path / "nowhere"), "--lake", str(tmp_path / "lake"))
     assert r.returncode == 1 and "not a folder" in r.stderr
     assert not (tmp_path / "lake").exists()
+
+
+def test_the_cli_knows_the_models_the_trainer_knows():
+    from riotlog.cli import MODELS
+    from riotlog.train.config import MODEL_KINDS
+
+    assert tuple(MODEL_KINDS) == MODELS
