@@ -1,4 +1,4 @@
-"""From the two ``syn/`` CSV arrays to a :class:`~riotlog.recording.Recording` in SI units.
+"""From the two ``syn/`` CSV arrays to a :class:`~riotlog.lake.recording.Recording` in SI units.
 
 Units are converted here and nowhere else: G to m/s^2 (x 9.80665), the iOS specific force
 -(gravity + user acceleration), row index to nanoseconds, Vicon (x, y, z, w) quaternions to
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from riotlog import geometry
+from riotlog.odometry import geometry
 from riotlog.errors import InputError
-from riotlog.recording import Recording
+from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 
 from . import quality

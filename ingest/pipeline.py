@@ -20,7 +20,9 @@ from concurrent.futures import (FIRST_COMPLETED, Future, ProcessPoolExecutor,
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from riotlog import atomic, logs, tables
+from riotlog import atomic
+from riotlog.lake import logs
+from riotlog.lake import tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 

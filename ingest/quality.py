@@ -1,14 +1,14 @@
 """Quality checks of OxIOD's quirks: each is flagged per sample and counted per sequence.
 
 Nothing is repaired or dropped here: the flags let later stages choose a policy (metrics
-repair single-frame Vicon jumps; see riotlog.metrics) while the log keeps the original.
+repair single-frame Vicon jumps; see riotlog.eval.metrics) while the log keeps the original.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from riotlog.recording import Quality
+from riotlog.lake.recording import Quality
 from riotlog.schemas import names
 
 

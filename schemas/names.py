@@ -113,7 +113,7 @@ ACTIVITIES = ("walking", "slow walking", "running")
 #: scenes whose folders do not name the attachment: the phone was held in the hand
 HANDHELD_SCENES = ("slow walking", "running", "multi devices")
 
-# --- splits (riotlog.splits) ----------------------------------------------------------------
+# --- splits (riotlog.lake.splits) ----------------------------------------------------------------
 #: the labels a trainer knows; a split may use any other label too
 SPLIT_TRAIN = "train"
 SPLIT_VAL = "val"
@@ -121,7 +121,7 @@ SPLIT_TEST = "test"
 SPLIT_LABELS = (SPLIT_TRAIN, SPLIT_VAL, SPLIT_TEST)
 SPLIT_SUFFIX = ".parquet"  #: splits/<name>.parquet, one row a labelled window
 SPLIT_METADATA_KEY = "riotlog.split"  #: Parquet key-value metadata: the split's JSON record
-SPLITS_SQL_PACKAGE_DIR = "splits_sql"  #: riotlog/splits_sql/<name>.sql, the built-in splits
+SPLITS_SQL_PACKAGE_DIR = "splits_sql"  #: riotlog/lake/splits_sql/<name>.sql, the built-in splits
 
 # --- runs (riotlog.train: LAKE/runs/<version>/) -------------------------------------------
 RUN_CHECKPOINT = "checkpoint.pt"  #: the latest state (weights, optimizer, step, RNG): --resume reads it
@@ -132,18 +132,18 @@ RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validatio
 FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"
 
-# --- reports: evaluations, diffs and exports (riotlog.evaluate, riotlog.diff, riotlog.export)
+# --- reports: evaluations, diffs and exports (riotlog.eval.evaluate, riotlog.eval.diff, riotlog.eval.export)
 LAKE_REPORTS = "reports"  #: LAKE/reports/eval-<name>/ and LAKE/reports/diff-<A>-vs-<B>/
 REPORT_EVAL_PREFIX = "eval-"
-REPORT_METRICS = "metrics.parquet"  #: one row a (sequence, version): riotlog.metrics.METRICS_SCHEMA + note
+REPORT_METRICS = "metrics.parquet"  #: one row a (sequence, version): riotlog.eval.metrics.METRICS_SCHEMA + note
 REPORT_MARKDOWN = "report.md"
 REPORT_CDF_PLOT = "cdf.png"  #: CDF of the 2D position error, every version over every sequence
 DIFF_MARKDOWN = "diff.md"
 DIFF_TABLE = "diff.parquet"  #: one row a (sequence or the weighted mean, metric)
-#: the estimate version that never moves from the first pose (riotlog.baselines.stationary):
+#: the estimate version that never moves from the first pose (riotlog.odometry.baselines.stationary):
 #: every evaluation shows it beside the models (OXIOD.md, "What the numbers mean")
 VERSION_STATIONARY = "stationary"
-#: riotlog.export.export_tum: this version name exports the ground truth (/gt/pose)
+#: riotlog.eval.export.export_tum: this version name exports the ground truth (/gt/pose)
 EXPORT_GT = "gt"
 
 
@@ -161,7 +161,7 @@ def report_error_time_plot(seq_id: str) -> str:
     return f"error-time-{seq_id}.png"
 
 
-# --- replay and layouts (riotlog.replay, riotlog.layout) ----------------------------------
+# --- replay and layouts (riotlog.view.replay, riotlog.view.layout) ----------------------------------
 #: loopback: a replay is seen from this machine only, unless told otherwise
 REPLAY_HOST = "127.0.0.1"
 REPLAY_PORT = 8765  #: the Foxglove WebSocket protocol's usual port
@@ -171,5 +171,5 @@ WS_SUBPROTOCOL = "foxglove.sdk.v1"
 #: key of the METADATA_SEQUENCE record that names the sequence: several logs replayed at once
 #: prefix their topics with it
 SEQUENCE_ID_KEY = "seq_id"
-LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/layouts/<name>.json, the layouts the package ships
+LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/view/layouts/<name>.json, the layouts the package ships
 LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version

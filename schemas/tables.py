@@ -85,3 +85,84 @@ SEQUENCES = pa.schema([
     _f("log_path", pa.string(), doc="the sequence's MCAP log, relative to the lake"),
     _f("log_bytes", pa.int64()),
 ])
+
+
+# --- splits, runs, estimates and reports -------------------------------------------------
+#: One row a labelled window of a saved split, sorted by (seq_id, win).
+SPLIT_SCHEMA = pa.schema([
+    pa.field("seq_id", pa.string(), nullable=False),
+    pa.field("win", pa.int32(), nullable=False,
+             metadata={"doc": "window index within the sequence"}),
+    pa.field("start", pa.int32(), nullable=False, metadata={"doc": "first sample of the window"}),
+    pa.field("split", pa.string(), nullable=False, metadata={"doc": "the window's label"}),
+])
+
+
+#: ``LAKE/runs/<version>/history.parquet``: one row an epoch. ``cycle`` 0 is ARIOT's attitude stage (losses in
+#: radians, the quaternion loss), 1 trains with true position priors, 2 with the model's
+#: own estimated priors (losses in m^2, the paper's position MSE). ``val_loss`` is, in
+#: cycles 1 and 2 alike, the loss with estimated priors (the one the best checkpoint is
+#: chosen by); ``val_loss_true_prior`` the loss with true priors.
+HISTORY_SCHEMA = pa.schema([
+    pa.field("epoch", pa.int32(), nullable=False),
+    pa.field("cycle", pa.int32(), nullable=False),
+    pa.field("train_loss", pa.float64(), nullable=False),
+    pa.field("val_loss", pa.float64(), nullable=False),
+    pa.field("val_loss_true_prior", pa.float64()),
+    pa.field("steps", pa.int64(), nullable=False),
+    pa.field("seconds", pa.float64(), nullable=False),
+])
+
+
+#: ``LAKE/tables/estimates/<version>/<seq_id>.parquet``: one row an estimated sample.
+ESTIMATES_SCHEMA = pa.schema([
+    _f("seq_id", pa.string()),
+    _f("sample", pa.int32(), doc="sample index in the sequence"),
+    _f("t_ns", pa.int64(), "ns", "time from the first sample"),
+    *_xyz("pos", F64, "m", "estimated position, world frame"),
+    *_wxyz("quat", F64, "estimated attitude of the phone in the world (w, x, y, z)"),
+])
+
+
+#: the metrics of an estimate of a sequence (riotlog.eval.metrics.metrics_table)
+METRICS_SCHEMA = pa.schema([
+    pa.field("seq_id", pa.string(), nullable=False),
+    pa.field("version", pa.string(), nullable=False),
+    pa.field("n_samples", pa.int64(), nullable=False),
+    pa.field("duration_s", pa.float64(), nullable=False, metadata={"unit": "s"}),
+    pa.field("distance_m", pa.float64(), nullable=False,
+             metadata={"unit": "m", "doc": "2D ground-truth path length"}),
+    pa.field("ate_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
+    pa.field("rte_m", pa.float64(), nullable=False,
+             metadata={"unit": "m", "doc": "relative trajectory error at Δt = 1 s"}),
+    pa.field("drift", pa.float64(), nullable=False,
+             metadata={"doc": "final 2D error over distance_m"}),
+    pa.field("mean_error_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
+    pa.field("median_error_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
+    pa.field("p90_error_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
+    pa.field("repaired_rows", pa.int64(), nullable=False),
+])
+
+
+#: metrics.parquet: the metrics table with a note a row (why a row's metrics are NaN)
+EVAL_SCHEMA = METRICS_SCHEMA.append(
+    pa.field("note", pa.string(), nullable=False,
+             metadata={"doc": "empty, or why this row has no metrics (NaN)"}))
+
+
+#: ``diff.parquet`` of ``riotlog diff``: one row a (sequence, metric) and the weighted means.
+DIFF_SCHEMA = pa.schema([
+    pa.field("seq_id", pa.string(), nullable=False,
+             metadata={"doc": "the sequence; empty on the weighted-mean rows"}),
+    pa.field("weighted", pa.bool_(), nullable=False,
+             metadata={"doc": "true: the sample-weighted mean over the sequences"}),
+    pa.field("metric", pa.string(), nullable=False,
+             metadata={"doc": "a field of riotlog.eval.metrics.SequenceMetrics: ate_m, rte_m, drift"}),
+    pa.field("a", pa.float64(), nullable=False, metadata={"doc": "version A's value"}),
+    pa.field("b", pa.float64(), nullable=False, metadata={"doc": "version B's value"}),
+    pa.field("change", pa.float64(), nullable=False, metadata={"doc": "b - a, the metric's unit"}),
+    pa.field("change_pct", pa.float64(), nullable=False,
+             metadata={"unit": "%", "doc": "(b - a) / a * 100"}),
+    pa.field("worse", pa.bool_(), nullable=False,
+             metadata={"doc": "change_pct above the tolerance"}),
+])

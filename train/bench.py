@@ -1,15 +1,15 @@
 """Training throughput through the data loader, against a floor measured in the same run.
 
-:func:`bench_train` builds a synthetic lake in a temporary folder (``synthesize`` ->
-``ingest`` -> the ``by-sequence`` split), reads its train windows with
+:func:`bench_train` takes a lake and a split (``riotlog bench train`` makes a synthetic one in
+a temporary folder: ``synthesize`` -> ``ingest`` -> the ``by-sequence`` split), reads its train windows with
 :func:`riotlog.train.data.read_windows`, and times training steps of the PAPER configuration
 of a model (``<kind>-paper.json``, at ``batch_size``) two ways, interleaved step by step so
 that drift in the machine's speed hits both alike:
 
 * loader: batch from :class:`~riotlog.train.data.WindowLoader` (a shuffled index_select of
   the train windows), :func:`~riotlog.train.data.model_inputs` (standardise, re-reference,
-  shift the priors), then :func:`~riotlog.train.trainer.train_step` — what training does;
-* floor: :func:`~riotlog.train.trainer.train_step` on model inputs made beforehand, already
+  shift the priors), then :func:`~riotlog.train.steps.train_step` — what training does;
+* floor: :func:`~riotlog.train.steps.train_step` on model inputs made beforehand, already
   on the device.
 
 Same model, optimizer, batch size and number of steps; ``warmup`` steps (alternating the
@@ -22,7 +22,6 @@ windows from Parquet into memory happens once a run, not once a step: it is repo
 
 from __future__ import annotations
 
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -41,10 +40,11 @@ def _forever(loader, start_epoch: int = 0) -> Iterator:  # type: ignore[no-untyp
         epoch += 1
 
 
-def bench_train(model_kind: str = "riot", *, steps: int = 10, warmup: int = 5, batch_size: int | None = None,
-                device: str = "auto", cycle: int = 1, sequences: int = 4, minutes: float = 2.0,
+def bench_train(lake: Path, split: str, model_kind: str = "riot", *, steps: int = 10, warmup: int = 5,
+                batch_size: int | None = None, device: str = "auto", cycle: int = 1,
                 seed: int = 0) -> dict[str, Any]:
-    """Time ``steps`` training steps through the loader and ``steps`` on in-memory tensors.
+    """Time ``steps`` training steps through the loader and ``steps`` on in-memory tensors,
+    on the train windows of ``split`` of ``lake`` (ingested with the paper's window).
 
     ``batch_size``: default 64 on the CPU (a paper-size step takes about 1.5 s there), the
     paper config's 256 on CUDA. Returns model, device, batch_size, steps, warmup, cycle,
@@ -55,23 +55,21 @@ def bench_train(model_kind: str = "riot", *, steps: int = 10, warmup: int = 5, b
     """
     import dataclasses
 
-    from riotlog.ingest import synth
-    from riotlog.ingest.pipeline import ingest
     from riotlog.schemas import names
     from riotlog.train.config import MODEL_KINDS, builtin_config
     from riotlog.train.data import NormStats, WindowLoader, model_inputs, read_windows
     from riotlog.train.models import build_model
-    from riotlog.train.trainer import (
+    from riotlog.train.distributed import resolve_device
+    from riotlog.train.steps import (
         STAGE_POSITION,
         attitude_frozen,
         make_optimizer,
-        resolve_device,
         set_train_mode,
         train_step,
         trainable,
     )
 
-    from riotlog import splits
+    from riotlog.lake import splits
 
     if model_kind not in MODEL_KINDS:
         raise ValueError(f"model_kind must be one of {MODEL_KINDS}, got {model_kind!r}")
@@ -87,20 +85,15 @@ def bench_train(model_kind: str = "riot", *, steps: int = 10, warmup: int = 5, b
         if dev.type == "cuda":
             torch.cuda.synchronize(dev)
 
-    with tempfile.TemporaryDirectory(prefix="riotlog-bench-train-") as tmp:
-        root, lake = Path(tmp) / "oxiod", Path(tmp) / "lake"
-        synth.synthesize(root, seed=seed, sequences=sequences, minutes=minutes)
-        ingest(root, lake, window=cfg.model.window, stride=names.DEFAULT_STRIDE)
-        splits.make_split(lake, BENCH_SPLIT, builtin="by-sequence")
-        t0 = time.perf_counter()
-        labels, _ = splits.load_split(lake, BENCH_SPLIT)
-        train = read_windows(lake, labels, names.SPLIT_TRAIN, quat=model_kind == "ariot")
-        norm = NormStats.from_windows(train)
-        loader = WindowLoader(train, b, shuffle=True, seed=seed, drop_last=True, device=dev)  # full batches
-        sync()
-        load_seconds = time.perf_counter() - t0
-        if len(loader) == 0:
-            raise ValueError(f"{len(train)} train windows make no batch of {b}: give more minutes or a smaller batch")
+    t0 = time.perf_counter()
+    labels, _ = splits.load_split(lake, split)
+    train = read_windows(lake, labels, names.SPLIT_TRAIN, quat=model_kind == "ariot")
+    norm = NormStats.from_windows(train)
+    loader = WindowLoader(train, b, shuffle=True, seed=seed, drop_last=True, device=dev)  # full batches
+    sync()
+    load_seconds = time.perf_counter() - t0
+    if len(loader) == 0:
+        raise ValueError(f"{len(train)} train windows make no batch of {b}: give more minutes or a smaller batch")
 
     torch.manual_seed(cfg.train.seed)
     model = build_model(cfg.model).to(dev)
@@ -185,41 +178,30 @@ __all__ = ["TARGET_INFER_SPEEDUP", "TARGET_LOADER_RATIO", "bench_infer", "bench_
 TARGET_INFER_SPEEDUP = 5.0
 
 
-def bench_infer(model_kind: str = "riot", *, sequences: int = 8, minutes: float = 1.0,
-                passes: int = 3, seed: int = 0) -> dict[str, Any]:
-    """Recursive inference of ``sequences`` synthetic sequences, batched across sequences as
-    ``riotlog infer`` does, and in the same run one sequence at a time (the floor).
+def bench_infer(feats: list, model_kind: str = "riot", *, passes: int = 3,
+                seed: int = 0) -> dict[str, Any]:
+    """Recursive inference of sequences given as their (n, 9) IMU features (gyro, accel,
+    mag), batched across sequences as ``riotlog infer`` does, and in the same run one
+    sequence at a time (the floor).
 
     The model is the small configuration of ``model_kind`` with its initial weights: the
     time of a forward pass does not depend on what the weights are. Returns model,
     sequences, windows, windows_per_s (batched), floor_windows_per_s (one at a time),
     speedup and target_speedup.
     """
-    import tempfile
-    import time
-
     import numpy as np
     import torch
 
-    from riotlog.ingest import oxiod, synth
-    from riotlog.ingest.convert import to_recording
     from riotlog.schemas import names
     from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
-    from riotlog.train.infer import _starts, recursive_estimate
+    from riotlog.train.estimator import _starts, recursive_estimate
     from riotlog.train.models import build_model
 
     cfg = builtin_config(f"{model_kind}-small")
     torch.manual_seed(seed)
     model = build_model(cfg.model).eval()
     window, stride = cfg.model.window, cfg.model.window // 2
-    with tempfile.TemporaryDirectory(prefix="riotlog-bench-infer-") as tmp:
-        synth.synthesize(Path(tmp), seed=seed, sequences=sequences, minutes=minutes)
-        feats = []
-        for src in oxiod.discover(Path(tmp)).sequences:
-            rec = to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
-                               oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
-            feats.append(np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1))
     x = np.concatenate(feats)
     norm = NormStats(names.FEATURES_IMU9, tuple(x.mean(0).tolist()), tuple(x.std(0).tolist()))
     n_windows = sum(len(_starts(f.shape[0], window, stride)) for f in feats)

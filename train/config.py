@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 from riotlog.errors import InputError, RiotlogError
+from riotlog.schemas import names
 
 ModelKind = Literal["riot", "ariot", "gru"]
 MODEL_KINDS: tuple[str, ...] = typing.get_args(ModelKind)
@@ -324,3 +325,35 @@ __all__ = [
     "builtin_config_names",
     "load_config",
 ]
+
+
+# --- what a config implies -----------------------------------------------------------------
+def schedule(cfg: RunConfig) -> list[int]:
+    """The cycle of every epoch: ``[0] * epochs_attitude`` (ARIOT only) + ``[1] * ...`` + ``[2] * ...``."""
+    t = cfg.train
+    attitude = t.epochs_attitude if cfg.model.kind == "ariot" else 0
+    return [0] * attitude + [1] * t.epochs_cycle1 + [2] * t.epochs_cycle2
+
+
+def input_features(cfg: RunConfig) -> str:
+    """The run's input feature set (riotlog.train.data.FEATURE_SETS): ``train.features`` if the
+    config has that field, else ``imu9``."""
+    return str(getattr(cfg.train, "features", names.FEATURES_IMU9))
+
+
+def resolve_config(model_kind: str, config: RunConfig | Path | str | None) -> RunConfig:
+    """``config``: a RunConfig, a JSON file, a built-in's name ("riot-small"), or None for
+    ``<model_kind>-small``. Its model kind must be ``model_kind``."""
+    if config is None:
+        cfg, source = builtin_config(f"{model_kind}-small"), f"built-in {model_kind}-small"
+    elif isinstance(config, RunConfig):
+        cfg, source = config, "the given config"
+    else:
+        path = Path(config)
+        if isinstance(config, Path) or path.suffix == ".json" or path.exists():
+            cfg, source = load_config(path), str(path)
+        else:
+            cfg, source = builtin_config(str(config)), f"built-in {config}"
+    if cfg.model.kind != model_kind:
+        raise RiotlogError(f"{source}: a config for model {cfg.model.kind!r}, not {model_kind!r}")
+    return cfg

@@ -44,7 +44,7 @@ from riotlog.schemas import names
 from riotlog.schemas.tables import WINDOW_IMU_FEATURES
 from torch import Tensor
 
-from riotlog import tables
+from riotlog.lake import tables
 from riotlog.errors import RiotlogError
 
 #: What each input feature set concatenates, in order: windows-table tensor columns.

@@ -26,30 +26,20 @@ from __future__ import annotations
 import io
 import json
 import re
+import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 from riotlog.schemas import names
+from riotlog.schemas.tables import HISTORY_SCHEMA
 
+import riotlog
 from riotlog import atomic
+from riotlog.train.config import RunConfig, schedule
 from riotlog.errors import RiotlogError
-
-#: history.parquet: one row an epoch. ``cycle`` 0 is ARIOT's attitude stage (losses in
-#: radians, the quaternion loss), 1 trains with true position priors, 2 with the model's
-#: own estimated priors (losses in m^2, the paper's position MSE). ``val_loss`` is, in
-#: cycles 1 and 2 alike, the loss with estimated priors (the one the best checkpoint is
-#: chosen by); ``val_loss_true_prior`` the loss with true priors.
-HISTORY_SCHEMA = pa.schema([
-    pa.field("epoch", pa.int32(), nullable=False),
-    pa.field("cycle", pa.int32(), nullable=False),
-    pa.field("train_loss", pa.float64(), nullable=False),
-    pa.field("val_loss", pa.float64(), nullable=False),
-    pa.field("val_loss_true_prior", pa.float64()),
-    pa.field("steps", pa.int64(), nullable=False),
-    pa.field("seconds", pa.float64(), nullable=False),
-])
 
 _VERSION_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
@@ -188,3 +178,62 @@ __all__ = [
     "write_json",
     "write_pt",
 ]
+
+
+# --- resuming a run ------------------------------------------------------------------------------
+#: TrainConfig fields that may change on --resume: the rest must equal the run's.
+RESUMABLE_CHANGES = ("epochs_cycle1", "epochs_cycle2", "epochs_attitude", "device", "num_workers")
+
+
+def _first_difference(a: Any, b: Any, prefix: str = "") -> tuple[str, Any, Any] | None:
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        for key in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(key), b.get(key), f"{prefix}{key}.")
+            if d is not None:
+                return d
+        return None
+    return None if a == b else (prefix[:-1], a, b)
+
+
+def check_resumable(saved: RunConfig, new: RunConfig, done_cycles: list[int], where: Path) -> None:
+    """A config may resume a run if only epochs, device or num_workers differ and its
+    schedule starts with the cycles of the epochs already done."""
+    old, now = saved.to_dict(), new.to_dict()
+    for key in RESUMABLE_CHANGES:
+        old["train"].pop(key, None)
+        now["train"].pop(key, None)
+    diff = _first_difference(old, now)
+    if diff is not None:
+        key, a, b = diff
+        raise RiotlogError(f"{where}: cannot resume with this config: {key} is {b!r}, the run's is {a!r} "
+                           f"(only {', '.join('train.' + k for k in RESUMABLE_CHANGES)} may change)")
+    plan = schedule(new)
+    if plan[: len(done_cycles)] != done_cycles:
+        raise RiotlogError(f"{where}: cannot resume with this config: the run has done {len(done_cycles)} "
+                           f"epochs of cycles {_runs_of(done_cycles)}, and the config's schedule is "
+                           f"{_runs_of(plan)}")
+
+
+def _runs_of(cycles: list[int]) -> str:
+    """``[1, 1, 2]`` -> ``"[cycle 1 x 2, cycle 2 x 1]"``."""
+    from itertools import groupby
+
+    return "[" + ", ".join(f"cycle {c} x {len(list(g))}" for c, g in groupby(cycles)) + "]"
+
+
+# --- provenance ---------------------------------------------------------------------------------
+def git_commit() -> str | None:
+    """The commit of the source tree riotlog is imported from, if git tracks it (an editable
+    install of a checkout); None for an installed package, or where git is missing."""
+    here = Path(riotlog.__file__).resolve().parent
+    try:
+        tracked = subprocess.run(["git", "ls-files", "--error-unmatch", "__init__.py"], cwd=here,
+                                 capture_output=True, text=True, timeout=5, check=False)
+        if tracked.returncode != 0:
+            return None
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                           timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    out = r.stdout.strip()
+    return out if r.returncode == 0 and out else None

@@ -48,52 +48,38 @@ all-reduced, rank 0 alone writes the run folder while the others wait on a barri
 the process group is destroyed at the end. Every rank holds the whole train part in memory
 (see :mod:`riotlog.train.data`). Dropout is seeded ``seed + rank`` on rank ``rank`` > 0.
 
-Run as a module for torchrun::
+Under torchrun, through the one CLI::
 
-    torchrun --standalone --nproc_per_node 2 -m riotlog.train.trainer \\
+    torchrun --standalone --nproc_per_node 2 -m riotlog train \\
         --lake LAKE --split NAME --model riot [--config FILE|BUILTIN] [--name V] [--resume]
 """
 
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import torch
-from riotlog.schemas import names
-from riotlog.train import runs
-from riotlog.train.config import MODEL_KINDS, RunConfig, builtin_config, load_config
-from riotlog.train.data import (
-    ModelInputs,
-    NormStats,
-    WindowLoader,
-    model_inputs,
-    n_features,
-    part_labels,
-    read_windows,
-    shift_prior,
-)
-from riotlog.train.losses import position_loss, quaternion_loss_sign_invariant
-from riotlog.train.models import OdometryModel, build_model
-from torch import Tensor, nn
+from torch import nn
 
 import riotlog
 from riotlog.errors import RiotlogError
+from riotlog.schemas import names
+from riotlog.train import runs
+from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
+from riotlog.train.data import (NormStats, WindowLoader, model_inputs, n_features, part_labels,
+                                read_windows)
+from riotlog.train.distributed import Distributed, resolve_device
+from riotlog.train.models import build_model
+from riotlog.train.steps import (STAGE_ATTITUDE, STAGE_POSITION, attitude_frozen, evaluate,
+                                 make_optimizer, set_train_mode, train_step, trainable)
 
-STAGE_ATTITUDE = "attitude"  #: cycle 0: ARIOT's attitude network on the quaternion loss
-STAGE_POSITION = "position"  #: cycles 1 and 2: the position loss
 CHECKPOINT_FORMAT = 1
-
-#: TrainConfig fields that may change on --resume: the rest must equal the run's.
-RESUMABLE_CHANGES = ("epochs_cycle1", "epochs_cycle2", "epochs_attitude", "device", "num_workers")
 
 Progress = Callable[[int, int], None]
 
@@ -116,275 +102,6 @@ class RunSummary:
     device: str = "cpu"
     n_train: int = 0
     n_val: int = 0
-
-
-# -- the schedule and its steps -------------------------------------------------------------------
-
-
-def schedule(cfg: RunConfig) -> list[int]:
-    """The cycle of every epoch: ``[0] * epochs_attitude`` (ARIOT only) + ``[1] * ...`` + ``[2] * ...``."""
-    t = cfg.train
-    attitude = t.epochs_attitude if cfg.model.kind == "ariot" else 0
-    return [0] * attitude + [1] * t.epochs_cycle1 + [2] * t.epochs_cycle2
-
-
-def input_features(cfg: RunConfig) -> str:
-    """The run's input feature set (riotlog.train.data.FEATURE_SETS): ``train.features`` if the
-    config has that field, else ``imu9``."""
-    return str(getattr(cfg.train, "features", names.FEATURES_IMU9))
-
-
-def attitude_frozen(cfg: RunConfig) -> bool:
-    """ARIOT's attitude network is frozen in cycles 1 and 2 when it had a stage of its own."""
-    return cfg.model.kind == "ariot" and cfg.train.epochs_attitude > 0
-
-
-def set_train_mode(model: OdometryModel, frozen_attitude: bool) -> None:
-    model.train()
-    if frozen_attitude:
-        model.attitude.eval()  # type: ignore[union-attr]
-
-
-@torch.no_grad()
-def estimated_prior(model: OdometryModel, inp: ModelInputs, frozen_attitude: bool = False) -> Tensor:
-    """Cycle 2's priors: the model once on the true priors, eval mode, detached, shifted a step."""
-    was_training = model.training
-    model.eval()
-    est = model(inp.imu, inp.prior)["pos"]  # (B, T, 3)
-    if was_training:
-        set_train_mode(model, frozen_attitude)
-    return shift_prior(est)  # (B, T, 3)
-
-
-def step_loss(net: nn.Module, model: OdometryModel, inp: ModelInputs, cycle: int,
-              frozen_attitude: bool = False) -> Tensor:
-    """The training loss of one batch. ``net`` is what the gradient flows through (``model``,
-    ``model.attitude`` in cycle 0, or a DDP wrapper of either); ``model`` the bare model."""
-    if cycle == 0:
-        assert inp.quat is not None, "cycle 0 needs the ground-truth attitude"
-        return quaternion_loss_sign_invariant(net(inp.imu), inp.quat)  # rad
-    prior = inp.prior if cycle == 1 else estimated_prior(model, inp, frozen_attitude)
-    return position_loss(net(inp.imu, prior)["pos"], inp.target)  # m^2
-
-
-def train_step(net: nn.Module, model: OdometryModel, opt: torch.optim.Optimizer, inp: ModelInputs,
-               cycle: int, *, grad_clip: float = 0.0, frozen_attitude: bool = False) -> Tensor:
-    """One optimizer step; returns the batch's loss, detached (no host sync)."""
-    loss = step_loss(net, model, inp, cycle, frozen_attitude)
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip > 0.0:
-        nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], grad_clip)
-    opt.step()
-    return loss.detach()
-
-
-def trainable(model: OdometryModel, stage: str, frozen_attitude: bool) -> nn.Module:
-    """The module a stage trains; sets ``requires_grad`` accordingly."""
-    if stage == STAGE_ATTITUDE:
-        model.requires_grad_(False)
-        model.attitude.requires_grad_(True)  # type: ignore[union-attr]
-        return model.attitude  # type: ignore[return-value]
-    model.requires_grad_(True)
-    if frozen_attitude:
-        model.attitude.requires_grad_(False)  # type: ignore[union-attr]
-    return model
-
-
-def make_optimizer(module: nn.Module, cfg: RunConfig) -> torch.optim.Adam:
-    params = [p for p in module.parameters() if p.requires_grad]
-    return torch.optim.Adam(params, lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
-
-
-@torch.no_grad()
-def evaluate(model: OdometryModel, loader: WindowLoader, norm: NormStats, cycle: int) -> tuple[Tensor, Tensor, Tensor]:
-    """Sums over this rank's batches: (loss x windows, true-prior loss x windows, windows).
-
-    Cycle 0: the quaternion loss (and NaN for the second). Cycles 1 and 2: the position loss
-    with estimated priors, then with true priors.
-    """
-    was_training = model.training
-    model.eval()
-    device = loader.device
-    total = torch.zeros((), dtype=torch.float64, device=device)
-    total_true = torch.zeros((), dtype=torch.float64, device=device)
-    count = 0
-    for batch in loader.batches(0):
-        inp = model_inputs(batch, norm)
-        b = len(inp)
-        if cycle == 0:
-            assert inp.quat is not None
-            total += quaternion_loss_sign_invariant(model.attitude(inp.imu), inp.quat).double() * b  # type: ignore[operator]
-            total_true += float("nan")
-        else:
-            est = model(inp.imu, inp.prior)["pos"]  # (B, T, 3)
-            total_true += position_loss(est, inp.target).double() * b
-            total += position_loss(model(inp.imu, shift_prior(est))["pos"], inp.target).double() * b
-        count += b
-    if was_training:
-        model.train()
-    return total, total_true, torch.tensor(float(count), dtype=torch.float64, device=device)
-
-
-# -- distributed ---------------------------------------------------------------------------------
-
-
-@dataclass
-class _Dist:
-    """This process's place in a torchrun job (world 1 when not under one)."""
-
-    rank: int = 0
-    world: int = 1
-    local_rank: int = 0
-    owned: bool = False
-    reduce_device: torch.device = field(default_factory=lambda: torch.device("cpu"))
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    @classmethod
-    def from_env(cls, device_spec: str) -> _Dist:
-        world = int(os.environ.get("WORLD_SIZE", "1"))
-        if world <= 1:
-            return cls()
-        import torch.distributed as dist
-
-        rank = int(os.environ.get("RANK", "0"))
-        local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-        cuda = _wants_cuda(device_spec)
-        owned = False
-        if not dist.is_initialized():
-            if cuda:
-                torch.cuda.set_device(local_rank)
-            dist.init_process_group(backend="nccl" if cuda else "gloo")
-            owned = True
-        red = torch.device("cuda", local_rank) if dist.get_backend() == "nccl" else torch.device("cpu")
-        return cls(rank=rank, world=dist.get_world_size(), local_rank=local_rank, owned=owned, reduce_device=red)
-
-    def sum(self, *values: Tensor) -> list[float]:
-        t = torch.stack([v.to(self.reduce_device, torch.float64) for v in values])
-        if self.world > 1:
-            import torch.distributed as dist
-
-            dist.all_reduce(t, op=dist.ReduceOp.SUM)
-        return [float(v) for v in t.tolist()]
-
-    def barrier(self) -> None:
-        if self.world > 1:
-            import torch.distributed as dist
-
-            dist.barrier()
-
-    def wrap(self, module: nn.Module, device: torch.device) -> nn.Module:
-        if self.world <= 1:
-            return module
-        from torch.nn.parallel import DistributedDataParallel as DDP
-
-        ids = [device.index] if device.type == "cuda" else None
-        # the only buffers are the constant position encodings: nothing to broadcast
-        return DDP(module, device_ids=ids)
-
-    def close(self) -> None:
-        if self.owned:
-            import torch.distributed as dist
-
-            dist.destroy_process_group()
-            self.owned = False
-
-
-def _wants_cuda(spec: str) -> bool:
-    return (spec == "auto" and torch.cuda.is_available()) or spec.startswith("cuda")
-
-
-def resolve_device(spec: str, local_rank: int = 0) -> torch.device:
-    """``auto`` -> CUDA if available, else CPU; a bare ``cuda`` -> ``cuda:LOCAL_RANK``."""
-    if spec == "auto":
-        spec = "cuda" if torch.cuda.is_available() else "cpu"
-    try:
-        device = torch.device(spec)
-    except RuntimeError as exc:
-        raise RiotlogError(f"config train.device {spec!r}: not a torch device ({exc})") from exc
-    if device.type == "cuda":
-        if not torch.cuda.is_available():
-            raise RiotlogError(f"config train.device {spec!r}: CUDA is not available here")
-        if device.index is None:
-            device = torch.device("cuda", local_rank)
-    return device
-
-
-# -- configs and resume checks ---------------------------------------------------------------------
-
-
-def resolve_config(model_kind: str, config: RunConfig | Path | str | None) -> RunConfig:
-    """``config``: a RunConfig, a JSON file, a built-in's name ("riot-small"), or None for
-    ``<model_kind>-small``. Its model kind must be ``model_kind``."""
-    if config is None:
-        cfg, source = builtin_config(f"{model_kind}-small"), f"built-in {model_kind}-small"
-    elif isinstance(config, RunConfig):
-        cfg, source = config, "the given config"
-    else:
-        path = Path(config)
-        if isinstance(config, Path) or path.suffix == ".json" or path.exists():
-            cfg, source = load_config(path), str(path)
-        else:
-            cfg, source = builtin_config(str(config)), f"built-in {config}"
-    if cfg.model.kind != model_kind:
-        raise RiotlogError(f"{source}: a config for model {cfg.model.kind!r}, not {model_kind!r}")
-    return cfg
-
-
-def _first_difference(a: Any, b: Any, prefix: str = "") -> tuple[str, Any, Any] | None:
-    if isinstance(a, Mapping) and isinstance(b, Mapping):
-        for key in sorted(set(a) | set(b)):
-            d = _first_difference(a.get(key), b.get(key), f"{prefix}{key}.")
-            if d is not None:
-                return d
-        return None
-    return None if a == b else (prefix[:-1], a, b)
-
-
-def check_resumable(saved: RunConfig, new: RunConfig, done_cycles: list[int], where: Path) -> None:
-    """A config may resume a run if only epochs, device or num_workers differ and its
-    schedule starts with the cycles of the epochs already done."""
-    old, now = saved.to_dict(), new.to_dict()
-    for key in RESUMABLE_CHANGES:
-        old["train"].pop(key, None)
-        now["train"].pop(key, None)
-    diff = _first_difference(old, now)
-    if diff is not None:
-        key, a, b = diff
-        raise RiotlogError(f"{where}: cannot resume with this config: {key} is {b!r}, the run's is {a!r} "
-                           f"(only {', '.join('train.' + k for k in RESUMABLE_CHANGES)} may change)")
-    plan = schedule(new)
-    if plan[: len(done_cycles)] != done_cycles:
-        raise RiotlogError(f"{where}: cannot resume with this config: the run has done {len(done_cycles)} "
-                           f"epochs of cycles {_runs_of(done_cycles)}, and the config's schedule is "
-                           f"{_runs_of(plan)}")
-
-
-def _runs_of(cycles: list[int]) -> str:
-    """``[1, 1, 2]`` -> ``"[cycle 1 x 2, cycle 2 x 1]"``."""
-    from itertools import groupby
-
-    return "[" + ", ".join(f"cycle {c} x {len(list(g))}" for c, g in groupby(cycles)) + "]"
-
-
-def git_commit() -> str | None:
-    """The commit of the source tree riotlog is imported from, if git tracks it (an editable
-    install of a checkout); None for an installed package, or where git is missing."""
-    here = Path(riotlog.__file__).resolve().parent
-    try:
-        tracked = subprocess.run(["git", "ls-files", "--error-unmatch", "__init__.py"], cwd=here,
-                                 capture_output=True, text=True, timeout=5, check=False)
-        if tracked.returncode != 0:
-            return None
-        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                           timeout=5, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    out = r.stdout.strip()
-    return out if r.returncode == 0 and out else None
 
 
 def _now() -> str:
@@ -433,7 +150,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
             raise RiotlogError(f"{cpath}: run {version} was trained on split {ckpt.get('split')!r}, not {split!r}")
         saved = RunConfig.from_dict(ckpt["config"], source=cpath)
         cfg = saved if config is None else resolve_config(model_kind, config)
-        check_resumable(saved, cfg, [int(r["cycle"]) for r in ckpt["history"]], cpath)
+        runs.check_resumable(saved, cfg, [int(r["cycle"]) for r in ckpt["history"]], cpath)
     else:
         if rdir.exists():
             raise RiotlogError(f"run {version} exists ({rdir}); use --resume or another --name")
@@ -447,7 +164,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
     if not any(c > 0 for c in plan):
         raise RiotlogError("nothing to train: config train.epochs_cycle1 + train.epochs_cycle2 is 0")
 
-    from riotlog import splits
+    from riotlog.lake import splits
 
     meta = splits.verify_split(lake, split)
     labels, _ = splits.load_split(lake, split)
@@ -458,7 +175,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
             raise RiotlogError(f"split {split} of {lake}: no window is labelled {part!r}; "
                                f"training needs {names.SPLIT_TRAIN} and {names.SPLIT_VAL} windows")
 
-    dist = _Dist.from_env(cfg.train.device)
+    dist = Distributed.from_env(cfg.train.device)
     try:
         return _Trainer(lake, split, version, cfg, features, meta, labels, ckpt, dist,
                         progress, log).run()
@@ -470,7 +187,7 @@ class _Trainer:
     """The state of one train_run call once its inputs are checked."""
 
     def __init__(self, lake: Path, split: str, version: str, cfg: RunConfig, features: str,
-                 meta: dict[str, Any], labels: Any, ckpt: dict[str, Any] | None, dist: _Dist,
+                 meta: dict[str, Any], labels: Any, ckpt: dict[str, Any] | None, dist: Distributed,
                  progress: Progress | None, log: Callable[[str], None] | None) -> None:
         self.lake, self.split, self.version, self.cfg = lake, split, version, cfg
         self.features, self.meta, self.ckpt, self.dist = features, meta, ckpt, dist
@@ -527,7 +244,7 @@ class _Trainer:
         elif not dist.main:
             torch.manual_seed(t.seed + dist.rank)
         self.resumed_from = self.epoch
-        self.commit = git_commit()
+        self.commit = runs.git_commit()
 
     # -- the loop --
 
@@ -541,7 +258,7 @@ class _Trainer:
         elif self.progress is not None:
             self._loop(self.progress, total_steps)
         else:
-            from riotlog import console
+            from riotlog.app import console
 
             with console.progress(f"train {self.version}", "steps") as bar:
                 self._loop(bar.update, total_steps)
@@ -660,52 +377,3 @@ class _Trainer:
         return RunSummary(self.version, self.rdir, self.kind, self.split, self.epoch, len(self.plan),
                           self.best_val, self.best_epoch, list(self.history), self.resumed_from,
                           self.dist.world, str(self.device), self.n_train, self.n_val)
-
-
-# -- python -m riotlog.train.trainer (for torchrun) --------------------------------------------
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m riotlog.train.trainer",
-                                description="Train a model on a split (torchrun-ready; see riotlog train).")
-    p.add_argument("--lake", required=True)
-    p.add_argument("--split", required=True)
-    p.add_argument("--model", required=True, choices=list(MODEL_KINDS))
-    p.add_argument("--config", default=None, help="a JSON config file or a built-in's name (riot-small)")
-    p.add_argument("--name", default=None, help="the run's version (default MODEL-SPLIT)")
-    p.add_argument("--resume", action="store_true", help="continue the run's checkpoint.pt")
-    a = p.parse_args(argv)
-    try:
-        s = train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name, resume=a.resume)
-    except RiotlogError as e:
-        print(f"riotlog: error: {e}", file=sys.stderr)
-        return 1
-    if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
-        best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} m2 (epoch {s.best_epoch})"
-        print(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss {best}, in {s.run_dir}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-
-
-__all__ = [
-    "RunSummary",
-    "attitude_frozen",
-    "check_resumable",
-    "estimated_prior",
-    "evaluate",
-    "input_features",
-    "make_optimizer",
-    "resolve_config",
-    "resolve_device",
-    "schedule",
-    "set_train_mode",
-    "step_loss",
-    "train_run",
-    "train_step",
-    "trainable",
-]

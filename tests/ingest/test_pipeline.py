@@ -14,7 +14,8 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
-from riotlog import logs, tables
+from riotlog.lake import logs
+from riotlog.lake import tables
 from riotlog.ingest import oxiod, pipeline
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
@@ -22,7 +23,7 @@ from tests.conftest import imu_rows, write_pair, write_rows
 
 
 def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "riotlog.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "riotlog.app.cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -162,7 +163,7 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
         write_pair(root, "handheld/data1", k, n=20000, seed=k)
     lake = tmp_path / "lake"
     for sig in (signal.SIGKILL, signal.SIGINT):
-        proc = subprocess.Popen([sys.executable, "-m", "riotlog.cli", "ingest", str(root),
+        proc = subprocess.Popen([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
                                  "--lake", str(lake), "--force"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         deadline = time.time() + 60

@@ -25,7 +25,8 @@ from riotlog.train.data import (
     tensor_column,
 )
 
-from riotlog import splits, tables
+from riotlog.lake import splits
+from riotlog.lake import tables
 from riotlog.errors import RiotlogError
 from tests.conftest import imu_rows, vicon_rows, write_pair, write_rows
 

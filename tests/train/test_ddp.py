@@ -17,7 +17,7 @@ from riotlog.train import runs
 from riotlog.train.config import RunConfig, builtin_config
 from riotlog.train.models import build_model
 
-from riotlog import splits
+from riotlog.lake import splits
 from tests.conftest import write_pair
 
 WINDOW = 20
@@ -46,7 +46,7 @@ def trainer_cmd(*args: str, nproc: int | None = None) -> list[str]:
     head = [sys.executable]
     if nproc is not None:
         head += ["-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc)]
-    return [*head, "-m", "riotlog.train.trainer", *args]
+    return [*head, "-m", "riotlog", "train", *args]
 
 
 def env() -> dict[str, str]:

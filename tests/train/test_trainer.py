@@ -18,14 +18,11 @@ from riotlog.train import runs
 from riotlog.train.config import RunConfig, builtin_config
 from riotlog.train.data import NormStats, read_windows
 from riotlog.train.models import build_model
-from riotlog.train.trainer import (
-    STAGE_POSITION,
-    schedule,
-    train_run,
-    trainable,
-)
+from riotlog.train.config import schedule
+from riotlog.train.steps import STAGE_POSITION, trainable
+from riotlog.train.trainer import train_run
 
-from riotlog import splits
+from riotlog.lake import splits
 from riotlog.errors import RiotlogError
 from tests.conftest import write_pair
 
@@ -247,14 +244,3 @@ def test_a_copied_checkpoint_of_another_kind_is_refused(lake: Path, tmp_path: Pa
         train_run(lake, "seq", "riot", name="looks-riot", resume=True, log=None)
     with pytest.raises(RiotlogError, match="no run 'nothing-here'"):
         runs.load_run(lake, "nothing-here")
-
-
-def test_bench_train_reports_loader_and_floor() -> None:
-    from riotlog.train.bench import TARGET_LOADER_RATIO, bench_train, format_result
-
-    r = bench_train("gru", steps=2, warmup=1, batch_size=4, device="cpu", minutes=0.5)
-    assert r["model"] == "gru" and r["batch_size"] == 4 and r["target_ratio"] == TARGET_LOADER_RATIO
-    assert r["samples_per_s"] > 0 and r["floor_samples_per_s"] > 0
-    assert r["ratio"] == pytest.approx(r["floor_samples_per_s"] / r["samples_per_s"], rel=1e-3)
-    assert r["config"]["model"]["gru_hidden"] == 200  # the paper configuration
-    assert len(format_result(r)) == 5

@@ -1,0 +1,168 @@
+"""``riotlog bench``: a stage timed against a floor measured in the same run.
+
+``train`` and ``infer``: see :mod:`riotlog.train.bench`; this module makes their synthetic
+data (``synthesize`` -> ``ingest`` -> a split) and hands it over.
+
+``ingest``: a synthetic corpus of at least ``rows`` IMU rows is ingested with ``--jobs 1``
+in a fresh process (its peak RSS is that process's); the floor is ``polars.read_csv`` of
+the same CSV files, timed before and after the ingest, the faster of the two kept.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from riotlog.app import console
+
+TARGET_INGEST_RATIO = 4.0
+TARGET_INGEST_RSS_MB = 1500.0
+ROWS_PER_SEQUENCE = 50_000
+
+
+def _ingest_child(root: str, lake: str, conn) -> None:
+    from riotlog.ingest import pipeline
+
+    t0 = time.perf_counter()
+    report = pipeline.ingest(Path(root), Path(lake), jobs=1, force=True)
+    seconds = time.perf_counter() - t0
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    conn.send((seconds, rss_kb, [r.error for r in report.failed]))
+
+
+def _floor(files: list[Path]) -> float:
+    """polars.read_csv of every file, all columns as Float64 (what ingest needs)."""
+    import polars as pl
+
+    schemas = {}
+    for f in files:
+        with open(f) as fh:
+            n = fh.readline().count(",") + 1
+        schemas[f] = {f"c{i}": pl.Float64 for i in range(n)}
+    t0 = time.perf_counter()
+    for f in files:
+        pl.read_csv(f, has_header=False, schema=schemas[f])
+    return time.perf_counter() - t0
+
+
+def bench_ingest(rows: int) -> dict:
+    from riotlog.ingest import synth
+
+    sequences = max(1, math.ceil(rows / ROWS_PER_SEQUENCE))
+    minutes = rows / sequences / 6000.0
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-") as tmp:
+        root, lake = Path(tmp) / "oxiod", Path(tmp) / "lake"
+        made = synth.synthesize(root, seed=1, sequences=sequences, minutes=minutes)
+        n_rows = sum(s.n_rows for s in made)
+        files = sorted(root.rglob("*.csv"))
+        files = [f for f in files if f.name.startswith(("imu", "vi"))]
+        floor_a = _floor(files)
+        ctx = multiprocessing.get_context("spawn")
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_ingest_child, args=(str(root), str(lake), child))
+        proc.start()
+        seconds, rss_kb, errors = parent.recv()
+        proc.join()
+        if errors:
+            raise RuntimeError(f"ingest failed during the benchmark: {errors[0]}")
+        floor_b = _floor(files)
+        floor = min(floor_a, floor_b)
+        log_bytes = sum(p.stat().st_size for p in (lake / "logs").glob("*.mcap"))
+        csv_bytes = sum(f.stat().st_size for f in files)
+    return {
+        "rows": n_rows,
+        "sequences": sequences,
+        "seconds": round(seconds, 3),
+        "floor_seconds": round(floor, 3),
+        "rows_per_s": round(n_rows / seconds),
+        "floor_rows_per_s": round(n_rows / floor),
+        "ratio": round(seconds / floor, 3),
+        "target_ratio": TARGET_INGEST_RATIO,
+        "mcap_bytes_per_sample": round(log_bytes / n_rows, 1),
+        "attachment_bytes_per_sample": round(csv_bytes / n_rows, 1),
+        "peak_rss_mb": round(rss_kb / 1024.0, 1),
+        "target_peak_rss_mb": TARGET_INGEST_RSS_MB,
+    }
+
+
+BENCH_SPLIT = "bench"
+TRAIN_SEQUENCES, TRAIN_MINUTES = 4, 2.0
+INFER_SEQUENCES, INFER_MINUTES = 8, 1.0
+
+
+def bench_train(model: str, steps: int = 10, device: str = "auto", *, seed: int = 0,
+                sequences: int = TRAIN_SEQUENCES, minutes: float = TRAIN_MINUTES, **options) -> dict:
+    """A synthetic lake, ingested with the paper configuration's window, and its
+    ``by-sequence`` split, timed by :func:`riotlog.train.bench.bench_train` (``options``:
+    its warmup, batch_size and cycle)."""
+    from riotlog.ingest import pipeline, synth
+    from riotlog.lake import splits
+    from riotlog.schemas import names
+    from riotlog.train import bench
+    from riotlog.train.config import builtin_config
+
+    window = builtin_config(f"{model}-paper").model.window
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-train-") as tmp:
+        root, lake = Path(tmp) / "oxiod", Path(tmp) / "lake"
+        synth.synthesize(root, seed=seed, sequences=sequences, minutes=minutes)
+        pipeline.ingest(root, lake, window=window, stride=names.DEFAULT_STRIDE)
+        splits.make_split(lake, BENCH_SPLIT, builtin="by-sequence")
+        return bench.bench_train(lake, BENCH_SPLIT, model, steps=steps, device=device, seed=seed,
+                                 **options)
+
+
+def bench_infer(model: str, seed: int = 0) -> dict:
+    """Synthetic sequences read as ingest reads them, timed by
+    :func:`riotlog.train.bench.bench_infer`."""
+    import numpy as np
+
+    from riotlog.ingest import convert, oxiod, synth
+    from riotlog.train import bench
+
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-infer-") as tmp:
+        synth.synthesize(Path(tmp), seed=seed, sequences=INFER_SEQUENCES, minutes=INFER_MINUTES)
+        feats = []
+        for src in oxiod.discover(Path(tmp)).sequences:
+            rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
+                                       oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
+            feats.append(np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1))
+    return bench.bench_infer(feats, model, seed=seed)
+
+
+def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
+        device: str = "auto", as_json: bool = False) -> int:
+    from riotlog.train.bench import format_infer, format_result
+
+    if what == "infer":
+        result = bench_infer(model)
+        console.out(json.dumps(result) if as_json else "\n".join(format_infer(result)))
+        return 0
+    if what == "train":
+        result = bench_train(model, steps=steps, device=device)
+        if as_json:
+            console.out(json.dumps({k: v for k, v in result.items() if k != "config"}))
+        else:
+            for line in format_result(result):
+                console.out(line)
+        return 0
+    result = bench_ingest(rows)
+    if as_json:
+        console.out(json.dumps(result))
+        return 0
+    r = result
+    console.out(f"ingest of {r['rows']:,} IMU rows in {r['sequences']} sequences, --jobs 1")
+    console.out(f"  ingest  {r['seconds']:8.2f} s  {r['rows_per_s']:>12,} rows/s")
+    console.out(f"  floor   {r['floor_seconds']:8.2f} s  {r['floor_rows_per_s']:>12,} rows/s  "
+                "(polars.read_csv of the same files)")
+    ok = "meets" if r["ratio"] <= TARGET_INGEST_RATIO else "MISSES"
+    console.out(f"  ratio ingest/floor {r['ratio']:.2f}  ({ok} the target <= {TARGET_INGEST_RATIO:g})")
+    ok = "meets" if r["peak_rss_mb"] <= TARGET_INGEST_RSS_MB else "MISSES"
+    console.out(f"  peak RSS {r['peak_rss_mb']:.0f} MB  ({ok} the target < {TARGET_INGEST_RSS_MB:g} MB)")
+    console.out(f"  MCAP {r['mcap_bytes_per_sample']:.0f} bytes/sample, of which the source CSV "
+                f"attachments are {r['attachment_bytes_per_sample']:.0f}")
+    return 0

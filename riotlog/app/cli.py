@@ -1,0 +1,404 @@
+"""The ``riotlog`` command: parses arguments and calls one library function per command.
+
+Heavy modules are imported inside the commands so that ``riotlog --help`` is instant.
+A :class:`riotlog.errors.RiotlogError` becomes one line on stderr and exit status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from riotlog import __version__
+from riotlog.errors import RiotlogError
+from riotlog.schemas import names
+
+DEFAULT_DEMO_DIR = "riotlog-demo"
+MODELS = ("riot", "ariot", "gru")  #: riotlog.train.config.MODEL_KINDS, without importing it
+
+
+def _lake(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--lake", required=True, help="the lake folder")
+
+
+def _selection(s: argparse.ArgumentParser, what: str) -> None:
+    """--split and --part: the sequences a command works on."""
+    s.add_argument("--split", help=what)
+    s.add_argument("--part", default="test", help="which part of the split (default test)")
+
+
+def _cmd_synth(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.ingest import synth
+
+    with console.progress("synth", "sequences") as bar:
+        made = synth.synthesize(Path(a.out), seed=a.seed, sequences=a.sequences,
+                                minutes=a.minutes, progress=bar.update)
+    rows = sum(s.n_rows for s in made)
+    console.out(f"wrote {len(made)} sequences ({rows:,} rows at 100 Hz) under {a.out}")
+    return 0
+
+
+def _cmd_ingest(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.ingest import pipeline
+
+    with console.progress("ingest", "sequences") as bar:
+        report = pipeline.ingest(Path(a.root), Path(a.lake), jobs=a.jobs, window=a.window,
+                                 stride=a.stride, force=a.force,
+                                 on_progress=lambda r, done, total: bar.update(done, total))
+    console.print_ingest_report(report)
+    return 1 if report.failed or report.interrupted else 0
+
+
+def _cmd_info(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import logs
+
+    result = logs.info(Path(a.log))
+    if a.json:
+        import json
+
+        console.out(json.dumps(result.to_dict(), indent=2))
+    else:
+        console.print_log_info(result)
+    return 0
+
+
+def _cmd_split(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import splits
+
+    info = splits.make_split(Path(a.lake), a.name, sql=a.query,
+                             sql_file=Path(a.sql) if a.sql else None, builtin=a.builtin,
+                             params=splits.parse_params(a.param))
+    console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits([info]),
+                       title=f"split {info.name} -> {info.path}")
+    leaked = sum(info.leakage.values())
+    if leaked:
+        console.out(f"leakage: {leaked} non-train windows share samples with a train window")
+    return 0
+
+
+def _cmd_splits(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import splits
+
+    infos = splits.list_splits(Path(a.lake))
+    if not infos:
+        console.out(f"no splits in {a.lake} (make one with riotlog split)")
+        return 0
+    console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits(infos),
+                       title=f"splits of {a.lake}")
+    return 0
+
+
+def _cmd_train(a: argparse.Namespace) -> int:
+    import os
+
+    from riotlog.app import console
+    from riotlog.train import trainer
+
+    s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
+                          resume=a.resume, log=console.out)
+    if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
+        best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
+        console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
+                    f"{best}, in {s.run_dir}")
+    return 0
+
+
+def _cmd_runs(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.train import runs
+
+    rows = runs.list_runs(Path(a.lake))
+    if not rows:
+        console.out(f"no runs in {a.lake} (train one with riotlog train)")
+        return 0
+    cols = ("version", "model", "split", "epochs", "best val loss", "created")
+
+    def cells(r: dict) -> tuple:
+        best = r.get("best_val_loss")
+        return (r["version"], r["model"], r["split"], f"{r['epochs']}/{r['epochs_planned']}",
+                "" if best is None else f"{best:.5f} (epoch {r['best_epoch']})", r["created"])
+
+    console.print_rows(cols, [cells(r) for r in rows], title=f"runs of {a.lake}")
+    return 0
+
+
+def _cmd_infer(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.app import estimators
+
+    if bool(a.split) == bool(a.log):
+        raise RiotlogError("give either --split NAME [--part test] or --log LOG.mcap ...")
+    r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
+                         log_paths=[Path(p) for p in a.log] if a.log else None,
+                         passes=a.passes, device=a.device, log=console.out)
+    console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
+                f"channels {'/est/' + r.version + '/...'} in their logs")
+    return 0
+
+
+def _cmd_eval(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.eval import evaluate
+
+    with console.progress("eval", "sequences") as bar:
+        r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
+                              part=a.part, out=Path(a.out) if a.out else None,
+                              plots=not a.no_plots, progress=bar.update)
+    for line in evaluate.format_summary(r):
+        console.out(line)
+    return 0
+
+
+def _cmd_diff(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.eval import diff
+
+    with console.progress("diff", "sequences") as bar:
+        r = diff.diff(Path(a.lake), a.version_a, a.version_b, tolerance_pct=a.tolerance,
+                      split=a.split, part=a.part, out=Path(a.out) if a.out else None,
+                      plots=not a.no_plots, progress=bar.update)
+    for line in diff.format_summary(r):
+        console.out(line)
+    return 1 if r.failed else 0
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.eval import export
+
+    n = export.export_tum(Path(a.log), a.version, Path(a.out))
+    console.out(f"wrote {n:,} poses of {a.version} to {a.out} (TUM: t tx ty tz qx qy qz qw)")
+    return 0
+
+
+def _cmd_replay(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.view import replay
+
+    def ready(r) -> None:
+        for line in r.lines():
+            console.out(line)
+
+    replay.serve([Path(p) for p in a.logs], speed=a.speed, loop=a.loop, host=a.host,
+                 port=a.port, on_ready=ready)
+    return 0
+
+
+def _cmd_layout(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.view import layout
+
+    out = layout.write_layout(Path(a.out), a.version or [])
+    console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
+    return 0
+
+
+def _cmd_demo(a: argparse.Namespace) -> int:
+    from riotlog.app import demo
+
+    return demo.run(Path(a.out), seed=a.seed)
+
+
+def _cmd_bench(a: argparse.Namespace) -> int:
+    from riotlog.app import bench
+
+    return bench.run(a.what, rows=a.rows, model=a.model, steps=a.steps, device=a.device,
+                     as_json=a.json)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="riotlog",
+        description="OxIOD recordings to MCAP logs and Parquet tables, for deep inertial "
+                    "odometry: ingest, inspect, replay, train, compare.")
+    p.add_argument("--version", action="version", version=f"riotlog {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("synth", help="write a synthetic dataset in OxIOD's on-disk format",
+                       description="Simulate pedestrians carrying phones and write their IMU "
+                                   "and Vicon files exactly as OxIOD lays them out.")
+    s.add_argument("out", metavar="OUT", help="folder to write the dataset into")
+    s.add_argument("--seed", type=int, default=0, help="random seed; same seed, same bytes")
+    s.add_argument("--sequences", type=int, default=4, help="how many sequences (default 4)")
+    s.add_argument("--minutes", type=float, default=1.0,
+                   help="length of each sequence in minutes (default 1)")
+    s.set_defaults(func=_cmd_synth)
+
+    s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",
+                       description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
+                                   "and the tables under LAKE/tables/. Unchanged sequences are "
+                                   "skipped; exit status 1 if any sequence failed.")
+    s.add_argument("root", metavar="ROOT", help="the dataset root (any name, any depth)")
+    s.add_argument("--lake", required=True, help="the lake folder to write into")
+    s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
+    s.add_argument("--window", type=int, default=100, help="window length in samples (100)")
+    s.add_argument("--stride", type=int, default=50, help="window stride in samples (50)")
+    s.add_argument("--force", action="store_true", help="rebuild unchanged sequences too")
+    s.set_defaults(func=_cmd_ingest)
+
+    s = sub.add_parser("info", help="show a log's channels, counts, metadata and attachments",
+                       description="Read an MCAP log (validating CRCs) and describe it.")
+    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("--json", action="store_true", help="one JSON object instead of tables")
+    s.set_defaults(func=_cmd_info)
+
+    s = sub.add_parser("split", help="label windows train/val/test with a SQL query (DuckDB)",
+                       description="Run a DuckDB query over the views sequences, samples and "
+                                   "windows and save LAKE/splits/NAME.parquet: a label per "
+                                   "window, with the SQL, its hash, the tables' hashes, counts "
+                                   "and a leakage report. The query returns (seq_id, split) or "
+                                   "(seq_id, win, split). Built-ins: paper, by-sequence, "
+                                   "leave-one-out (--param column=user --param value=user2).")
+    s.add_argument("name", metavar="NAME", help="the split's name (a built-in runs by its name)")
+    _lake(s)
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--sql", metavar="FILE", help="a file holding the query")
+    g.add_argument("--query", metavar="SQL", help="the query itself")
+    g.add_argument("--builtin", metavar="NAME", help="a built-in split under another name")
+    s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a ${KEY} parameter of the SQL (repeatable)")
+    s.set_defaults(func=_cmd_split)
+
+    s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
+                       description="List LAKE/splits/*.parquet: labels, counts, leakage.")
+    _lake(s)
+    s.set_defaults(func=_cmd_splits)
+
+    s = sub.add_parser("train", help="train RIOT, ARIOT or the GRU on a split",
+                       description="Cycle 1 with true position priors, cycle 2 with the model's "
+                                   "own estimates; the best checkpoint, config, hashes and "
+                                   "loss history go to LAKE/runs/VERSION/. Runs under torchrun "
+                                   "(DistributedDataParallel) as it is.")
+    _lake(s)
+    s.add_argument("--split", required=True, help="a split made with riotlog split")
+    s.add_argument("--model", required=True, choices=MODELS)
+    s.add_argument("--config", help="a JSON config, or a shipped one by name (riot-small, "
+                                    "riot-paper, ...; default MODEL-small)")
+    s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
+    s.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    s.set_defaults(func=_cmd_train)
+
+    s = sub.add_parser("runs", help="list the trained runs of a lake",
+                       description="List LAKE/runs/*: model, split, epochs, best validation loss.")
+    _lake(s)
+    s.set_defaults(func=_cmd_runs)
+
+    s = sub.add_parser("infer", help="estimate poses with a run or a baseline, into the logs",
+                       description="Recursive sliding-window inference from the ground-truth "
+                                   "pose at the first sample only; writes /est/RUN/... channels "
+                                   "into each sequence's log and rows into "
+                                   "LAKE/tables/estimates/RUN/. RUN is a run's version or a "
+                                   "baseline: stationary, strapdown, pdr.")
+    s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
+                                              "strapdown, pdr")
+    _lake(s)
+    _selection(s, "estimate the sequences of this split's --part")
+    s.add_argument("--log", nargs="+", metavar="LOG.mcap", help="or estimate these logs")
+    s.add_argument("--passes", type=int, default=3,
+                   help="refinement passes a window (default 3)")
+    s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.set_defaults(func=_cmd_infer)
+
+    s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",
+                       description="Per sequence ATE, RTE at 1 s, final drift and the error CDF "
+                                   "(x-y plane) of every version, from the logs; weighted "
+                                   "means; a Markdown report in the layout of the paper's "
+                                   "Table 1 with trajectory, CDF and error-time plots, and a "
+                                   "metrics Parquet table.")
+    _lake(s)
+    s.add_argument("--version", action="append", metavar="V",
+                   help="a version to evaluate (repeatable; default every version in the logs)")
+    _selection(s, "only the sequences of this split's --part")
+    s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
+    s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    s.set_defaults(func=_cmd_eval)
+
+    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A",
+                       description="Per sequence and metric both versions and the change, the "
+                                   "sequences that got worse, a summary and plots; exit status "
+                                   "1 when any weighted metric of VB is worse than VA's by more "
+                                   "than --tolerance percent, so CI can gate on it.")
+    s.add_argument("version_a", metavar="VA", help="the reference version")
+    s.add_argument("version_b", metavar="VB", help="the version under test")
+    _lake(s)
+    s.add_argument("--tolerance", type=float, default=5.0, metavar="PCT",
+                   help="allowed worsening of a weighted metric, percent (default 5)")
+    _selection(s, "only the sequences of this split's --part")
+    s.add_argument("--out", help="report folder (default LAKE/reports/diff-VA-vs-VB)")
+    s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    s.set_defaults(func=_cmd_diff)
+
+    s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
+                       description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
+    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("--version", required=True, help="an estimate version, or gt")
+    s.add_argument("--format", choices=["tum"], default="tum")
+    s.add_argument("out", metavar="OUT")
+    s.set_defaults(func=_cmd_export)
+
+    s = sub.add_parser("replay", help="serve logs live to Foxglove or Lichtblick (WebSocket)",
+                       description="A live WebSocket server (foxglove-sdk) that advertises "
+                                   "every channel of the logs and streams their messages paced "
+                                   "by log time; play, pause, seek and speed from the viewer. "
+                                   "Several logs merge into one timeline. Ctrl-C stops it.")
+    s.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    s.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    s.add_argument("--loop", action="store_true", help="start again at the end")
+    s.add_argument("--host", default=names.REPLAY_HOST,
+                   help=f"address to bind (default {names.REPLAY_HOST}, loopback)")
+    s.add_argument("--port", type=int, default=names.REPLAY_PORT,
+                   help=f"port (default {names.REPLAY_PORT}; 0: any free)")
+    s.set_defaults(func=_cmd_replay)
+
+    s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
+                       description="A layout: a 3D panel with the ground-truth and estimate "
+                                   "trails and poses, IMU plots, a plot of each version's "
+                                   "position error over time, and raw messages.")
+    s.add_argument("--version", action="append", metavar="V",
+                   help="an estimate version to show (repeatable)")
+    s.add_argument("out", metavar="OUT.json")
+    s.set_defaults(func=_cmd_layout)
+
+    s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
+                       description="Synthesise a dataset, ingest it, and say what was made and "
+                                   "how to open it in Foxglove.")
+    s.add_argument("--out", default=DEFAULT_DEMO_DIR, help=f"folder (default {DEFAULT_DEMO_DIR})")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the synthetic data")
+    s.set_defaults(func=_cmd_demo)
+
+    s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
+                       description="Measure a stage and, in the same run, the floor it is "
+                                   "compared with.")
+    s.add_argument("what", choices=["ingest", "train", "infer"], help="which stage")
+    s.add_argument("--rows", type=int, default=1_000_000,
+                   help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
+    s.add_argument("--model", default="riot", choices=MODELS,
+                   help="train: which model, in the paper's configuration; infer: in the "
+                        "small one (default riot)")
+    s.add_argument("--steps", type=int, default=10, help="train: timed steps (default 10)")
+    s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except RiotlogError as e:
+        print(f"riotlog: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("riotlog: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""``riotlog demo``: the main job on the built-in default, a synthetic OxIOD dataset.
+
+Synthesise a dataset in OxIOD's format, ingest it into a lake, build the ``by-sequence``
+split, train the small GRU and RIOT configurations, estimate the test sequences with both
+runs and the baselines, evaluate them, diff the two learned versions, and report what was
+made and how to open a log in Foxglove.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from riotlog.app import console
+from riotlog.errors import RiotlogError
+
+MARKER = ".riotlog-demo"
+SEQUENCES = 6
+MINUTES = 2.0
+SPLIT = "by-sequence"
+MODELS = ("gru", "riot")  #: trained with their small configurations (gru-small, riot-small)
+BASELINES = ("stationary", "pdr")
+STEPS = 7
+
+
+def run(out: Path, seed: int = 0) -> int:
+    from riotlog.ingest import pipeline, synth
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists():
+        raise RiotlogError(f"{out} exists and was not made by riotlog demo; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("made by riotlog demo\n")
+    data = out / "oxiod"
+    lake = out / "lake"
+    if data.exists():
+        shutil.rmtree(data)  # made by an earlier demo (the marker says so): regenerate
+    console.out(f"1/{STEPS} synth: {SEQUENCES} sequences of {MINUTES:g} min in OxIOD's format "
+                f"-> {data}")
+    with console.progress("synth", "sequences") as bar:
+        made = synth.synthesize(data, seed=seed, sequences=SEQUENCES, minutes=MINUTES,
+                                progress=bar.update)
+    console.out(f"2/{STEPS} ingest -> {lake}")
+    with console.progress("ingest", "sequences") as bar:
+        report = pipeline.ingest(data, lake, jobs=2,
+                                 on_progress=lambda r, done, total: bar.update(done, total))
+    console.print_ingest_report(report)
+    if report.failed:
+        return 1
+    from riotlog.lake import splits
+    from riotlog.train import runs, trainer
+
+    info = splits.make_split(lake, SPLIT)
+    console.out(f"3/{STEPS} split {SPLIT}: " + ", ".join(f"{k} {v}" for k, v in info.counts.items())
+                + " windows")
+    versions = []
+    for kind in MODELS:
+        version = f"demo-{kind}"
+        if runs.run_dir(lake, version).exists():
+            shutil.rmtree(runs.run_dir(lake, version))  # made by an earlier demo: train again
+        console.out(f"4/{STEPS} train {kind} ({kind}-small) -> {runs.run_dir(lake, version)}")
+        summary = trainer.train_run(lake, SPLIT, kind, config=f"{kind}-small", name=version,
+                                    log=console.out)
+        versions.append((version, summary))
+    from riotlog.eval import diff
+    from riotlog.eval import evaluate
+    from riotlog.app import estimators
+
+    test_logs = []
+    for version in [v for v, _ in versions] + list(BASELINES):
+        console.out(f"5/{STEPS} infer {version} on the test sequences of {SPLIT}")
+        test_logs = estimators.infer(version, lake, split=SPLIT, log=None).logs
+    console.out(f"6/{STEPS} eval")
+    ev = evaluate.evaluate(lake, split=SPLIT, out=lake / "reports" / "demo-eval")
+    for line in evaluate.format_summary(ev):
+        console.out("  " + line)
+    (va, _), (vb, _) = versions
+    console.out(f"7/{STEPS} diff {va} {vb} (riotlog diff exits 1 on a regression; the demo reports it)")
+    d = diff.diff(lake, va, vb, split=SPLIT, out=lake / "reports" / f"demo-diff-{va}-vs-{vb}")
+    for line in diff.format_summary(d):
+        console.out("  " + line)
+    from riotlog.view import layout
+
+    layout_path = layout.write_layout(lake / "layout.json", [v for v, _ in versions])
+    first = test_logs[0]
+    rows = sum(s.n_rows for s in made)
+    console.out("")
+    console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in {lake / 'logs'}, "
+                f"tables in {lake / 'tables'}")
+    for version, summary in versions:
+        console.out(f"run {version}: best validation loss {summary.best_val_loss:.5f} m^2 "
+                    f"(epoch {summary.best_epoch} of {summary.epochs})")
+    console.out(f"the report:          {ev.paths['report']}")
+    console.out(f"the diff:            {d.paths['report']}")
+    console.out(f"look inside a log:   riotlog info {first}")
+    console.out(f"list splits, runs:   riotlog splits --lake {lake}; riotlog runs --lake {lake}")
+    console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
+                f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
+    console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or open it "
+                f"in Foxglove or Lichtblick), then Layouts > Import from file: {layout_path}")
+    console.out(f"replay it live:      riotlog replay {first}")
+    return 0

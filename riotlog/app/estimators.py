@@ -1,0 +1,29 @@
+"""Which estimator a name means: a baseline of :mod:`riotlog.odometry.baselines`, or a run
+of the lake trained by :mod:`riotlog.train`. The one place that wires the two together."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from riotlog.odometry import baselines
+from riotlog.odometry import infer as odometry_infer
+from riotlog.odometry.estimator import Estimator
+from riotlog.schemas import names
+
+
+def estimator_for(name: str, lake: Path, *, passes: int | None = None,
+                  device: str = "cpu") -> Estimator:
+    """The baseline ``name`` (stationary, strapdown, pdr), else the run ``LAKE/runs/<name>/``."""
+    if name in baselines.BASELINES:
+        return baselines.BaselineEstimator(name)
+    from riotlog.train.estimator import DEFAULT_PASSES, RunEstimator
+
+    return RunEstimator(Path(lake), name, passes=passes or DEFAULT_PASSES, device=device)
+
+
+def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.SPLIT_TEST,
+          log_paths: list[Path] | None = None, passes: int | None = None, device: str = "cpu",
+          log=print) -> odometry_infer.InferReport:
+    """``riotlog infer NAME``: estimate with the estimator ``name`` means, into the logs."""
+    return odometry_infer.infer(estimator_for(name, lake, passes=passes, device=device),
+                                Path(lake), split=split, part=part, log_paths=log_paths, log=log)

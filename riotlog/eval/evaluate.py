@@ -1,0 +1,300 @@
+"""Evaluation: every estimate version in a lake's logs against the logs' ground truth.
+
+For each sequence of the lake (or each with windows labelled ``part`` in a split), the
+sequence's log is read whole: its ground truth ``/gt/pose``, the quality flags of ``/imu``
+and each version's ``/est/V/pose``. An estimate is matched to the ground truth sample by
+sample on its timestamps (an estimate may cover part of the sequence, e.g. from the end of
+its first window; every estimate time must be a ground-truth time). The metrics are
+:func:`riotlog.eval.metrics.evaluate_sequence` on the matched samples: x-y plane, the ground
+truth first repaired by :func:`riotlog.eval.metrics.repair_jumps` with the ``/imu`` flags (the
+log keeps the original). Weighted means over sequences weigh each by its number of
+samples, as the RIOT paper's "sequence length weighted" means.
+
+The output folder (default ``LAKE/reports/eval-<name or UTC time>/``) gets
+``metrics.parquet`` (one row a sequence and version: :data:`EVAL_SCHEMA`), plots
+(:mod:`riotlog.eval.report`) and ``report.md``, written last: a folder with a ``report.md`` is
+complete. Files are replaced atomically; files of an earlier run that this one does not
+write (the plots of sequences no longer evaluated) are left as they are.
+
+The stationary baseline (version ``names.VERSION_STATIONARY``) is shown whenever a log
+has it, asked for or not: in a 3 x 5.5 m room it is the floor every model must beat.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from riotlog import atomic
+from riotlog.lake import logs
+from riotlog.eval import metrics, report
+from riotlog.lake import splits, tables
+from riotlog.errors import RiotlogError
+from riotlog.schemas import channels as ch
+from riotlog.schemas import names
+from riotlog.schemas.tables import EVAL_SCHEMA
+from riotlog.eval.results import (WEIGHTED_FIELDS, EvalResult, SequenceEval,
+                                  SequenceInfo, Trajectory)
+
+# --- what is evaluated ------------------------------------------------------------------------
+# --- choosing sequences and versions --------------------------------------------------------------
+def select_sequences(lake: Path, split: str | None = None,
+                     part: str = names.SPLIT_TEST) -> list[SequenceInfo]:
+    """The lake's sequences, or those with at least one window labelled ``part`` in ``split``
+    (the whole sequence is evaluated all the same: recursive inference runs over whole
+    sequences)."""
+    lake = Path(lake)
+    seqs = tables.read_sequences(lake)
+    if seqs.num_rows == 0:
+        raise RiotlogError(f"{lake}: no sequences ({tables.sequences_path(lake)} is missing or "
+                           "empty; run riotlog ingest first)")
+    in_part: dict[str, int] | None = None
+    if split is not None:
+        in_part = splits.part_windows(lake, split, part, known=seqs["seq_id"].to_pylist())
+    out = []
+    for r in seqs.to_pylist():
+        if in_part is not None and r["seq_id"] not in in_part:
+            continue
+        out.append(SequenceInfo(r["seq_id"], r["user"], r["attachment"], r["activity"],
+                                r["device"], lake / r["log_path"], int(r.get("n_windows") or 0),
+                                None if in_part is None else in_part[r["seq_id"]]))
+    return out
+
+
+def resolve_versions(seqs: list[SequenceInfo], versions: list[str] | None, *,
+                     add_stationary: bool = True) -> tuple[list[str], dict[str, list[str]]]:
+    """(versions in report order, seq_id -> the versions its log has).
+
+    ``versions`` None: every version any log has. Asked-for versions must be in every log:
+    one missing is a RiotlogError naming the log and the versions it has. The stationary
+    baseline is put first wherever any log has it (``add_stationary``).
+    """
+    present = {s.seq_id: logs.log_versions(s.log) for s in seqs}
+    found = sorted({v for vs in present.values() for v in vs})
+    if versions is None:
+        chosen = found
+        if not chosen:
+            raise RiotlogError(f"no estimate versions (/est/<version>/pose) in the "
+                               f"{len(seqs)} logs evaluated (first: {seqs[0].log}); "
+                               "write estimates into the logs first")
+    else:
+        chosen = list(dict.fromkeys(versions))
+        if not chosen:
+            raise RiotlogError("no versions asked for")
+        for v in chosen:
+            lacking = [s for s in seqs if v not in present[s.seq_id]]
+            if lacking:
+                s = lacking[0]
+                has = ", ".join(present[s.seq_id]) or "none"
+                more = f" (and {len(lacking) - 1} more of the {len(seqs)} logs lack it)" \
+                    if len(lacking) > 1 else ""
+                raise RiotlogError(f"{s.log}: no estimate version {v!r} "
+                                   f"({names.topic_est_pose(v)}); the log has versions: "
+                                   f"{has}{more}")
+    st = names.VERSION_STATIONARY
+    if add_stationary and st in found and st not in chosen:
+        chosen = [st, *chosen]
+    if st in chosen:
+        chosen = [st, *(v for v in chosen if v != st)]
+    return chosen, present
+
+
+# --- one log -----------------------------------------------------------------------------------
+def _imu_flags(contents: logs.LogContents, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """(n,) FLAG_* bits of the ground-truth samples from /imu; zeros and a note without it."""
+    imu = contents.topic(names.TOPIC_IMU)
+    flags = np.zeros(t_gt.shape[0], dtype=np.int64)
+    if imu is None or not imu.data:
+        return flags, (f"no {names.TOPIC_IMU} channel: the ground truth was repaired "
+                       "from its positions alone (no quality flags)")
+    decode = ch.decoder(imu.schema.name, imu.schema.data)
+    f = np.fromiter((decode(raw).flags for raw in imu.data), dtype=np.int64, count=len(imu.data))
+    t = np.asarray(imu.log_time, dtype=np.int64)
+    if t.shape == t_gt.shape and np.array_equal(t, t_gt):
+        return f, None
+    order = np.argsort(t, kind="stable")
+    t, f = t[order], f[order]
+    idx = np.clip(np.searchsorted(t, t_gt), 0, max(t.shape[0] - 1, 0))
+    hit = t[idx] == t_gt
+    flags[hit] = f[idx[hit]]
+    return flags, None
+
+
+def _no_metrics(seq_id: str, version: str, t_ns: np.ndarray) -> metrics.SequenceMetrics:
+    nan = float("nan")
+    dur = float(t_ns[-1] - t_ns[0]) / names.NS_PER_S if t_ns.size else 0.0
+    return metrics.SequenceMetrics(seq_id, version, int(t_ns.shape[0]), dur, nan, nan, nan, nan,
+                                   nan, nan, nan, 0)
+
+
+def _match(log: Path, version: str, t_est: np.ndarray, t_gt: np.ndarray) -> np.ndarray:
+    """Indices into the ground truth of each estimate time; every one must be there."""
+    idx = np.clip(np.searchsorted(t_gt, t_est), 0, max(t_gt.shape[0] - 1, 0))
+    ok = t_gt[idx] == t_est if t_gt.size else np.zeros(t_est.shape, dtype=bool)
+    if not ok.all():
+        k = int(np.flatnonzero(~ok)[0])
+        raise RiotlogError(f"{log}: {names.topic_est_pose(version)}: {int((~ok).sum())} of "
+                           f"{t_est.shape[0]} estimate times are not ground-truth sample times "
+                           f"(first: {int(t_est[k])} ns); estimates must be on the log's clock")
+    return idx
+
+
+def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
+    """Metrics of each of ``versions`` in ``seq``'s log; a version the log lacks, or a log
+    without ground truth, gives a row of NaNs and a note."""
+    contents = logs.read_all(seq.log)
+    info: dict[str, dict[str, str]] = {}
+    for m in contents.metadata:
+        if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") in versions:
+            info[m.metadata["version"]] = {k: v for k, v in m.metadata.items() if k != "version"}
+    est: dict[str, Trajectory] = {}
+    for v in versions:
+        c = contents.topic(names.topic_est_pose(v))
+        if c is not None:
+            t, pos, _ = logs.decode_poses(c)
+            order = np.argsort(t, kind="stable")
+            est[v] = Trajectory(t[order], pos[order])
+    result = SequenceEval(seq, None, est, {}, [], estimate_info=info)
+    gt_msgs = contents.topic(names.TOPIC_GT_POSE)
+    if gt_msgs is None or not gt_msgs.data:
+        result.notes.append(f"no ground truth ({names.TOPIC_GT_POSE}) in the log: no metrics")
+        for v in versions:
+            t = est[v].t_ns if v in est else np.zeros(0, dtype=np.int64)
+            result.metrics.append(_no_metrics(seq.seq_id, v, t))
+            result.row_notes[v] = "no ground truth"
+        return result
+    t_gt, gt_raw, _ = logs.decode_poses(gt_msgs)
+    order = np.argsort(t_gt, kind="stable")
+    t_gt, gt_raw = t_gt[order], gt_raw[order]
+    flags, note = _imu_flags(contents, t_gt)
+    if note:
+        result.notes.append(note)
+    track = metrics.repair_jumps(gt_raw, flags)
+    result.gt = Trajectory(t_gt, track.pos)
+    for v in versions:
+        if v not in est:
+            result.metrics.append(_no_metrics(seq.seq_id, v, np.zeros(0, dtype=np.int64)))
+            result.row_notes[v] = f"no {names.topic_est_pose(v)} in the log"
+            result.notes.append(f"version {v!r} is not in this log")
+            continue
+        e = est[v]
+        idx = _match(seq.log, v, e.t_ns, t_gt)
+        full = idx.shape[0] == t_gt.shape[0]
+        g, f = (gt_raw, flags) if full else (gt_raw[idx], flags[idx])
+        result.metrics.append(metrics.evaluate_sequence(seq.seq_id, v, e.t_ns, e.pos, g, f))
+        repaired = track.pos if full else metrics.repair_jumps(g, f).pos
+        result.errors[v] = metrics.position_errors(e.pos, repaired)
+        if not full:
+            result.notes.append(f"{v}: estimates for {idx.shape[0]} of the {t_gt.shape[0]} "
+                                "samples; its metrics cover those only")
+    return result
+
+
+# --- the whole evaluation -----------------------------------------------------------------------
+def weighted(ms: list[metrics.SequenceMetrics], versions: list[str]) -> dict[str, dict[str, float]]:
+    return {v: {f: metrics.weighted_mean([m for m in ms if m.version == v], f)
+                for f in WEIGHTED_FIELDS} for v in versions}
+
+
+def reports_dir(lake: Path) -> Path:
+    return Path(lake) / names.LAKE_REPORTS
+
+
+def default_out(lake: Path, name: str | None, now: datetime) -> Path:
+    return reports_dir(lake) / f"{names.REPORT_EVAL_PREFIX}{name or now.strftime('%Y%m%d-%H%M%S')}"
+
+
+def eval_table(ms: list[metrics.SequenceMetrics], row_notes: dict[tuple[str, str], str]) -> pa.Table:
+    t = metrics.metrics_table(ms)
+    notes = pa.array([row_notes.get((m.seq_id, m.version), "") for m in ms], pa.string())
+    return t.append_column(EVAL_SCHEMA.field("note"), notes)
+
+
+def write_parquet(path: Path, table: pa.Table) -> None:
+    import io
+
+    import pyarrow.parquet as pq
+
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
+             part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
+             plots: bool = True,
+             progress: Callable[[int, int], None] | None = None) -> EvalResult:
+    """Evaluate ``versions`` (None: every version in the logs) over the lake's sequences, or
+    those with windows labelled ``part`` in ``split``; write the report to ``out`` (default
+    ``LAKE/reports/eval-<name or UTC time>/``). ``plots=False`` writes no PNGs. Calls
+    ``progress(done, total)`` after each sequence."""
+    lake = Path(lake)
+    now = datetime.now(UTC)
+    seqs = select_sequences(lake, split, part)
+    chosen, _ = resolve_versions(seqs, versions)
+    out = Path(out) if out is not None else default_out(lake, name, now)
+    out.mkdir(parents=True, exist_ok=True)
+    styles = report.version_styles(chosen)
+    all_metrics: list[metrics.SequenceMetrics] = []
+    notes: dict[str, list[str]] = {}
+    row_notes: dict[tuple[str, str], str] = {}
+    est_info: dict[str, dict[str, str]] = {}
+    errors: dict[str, list[np.ndarray]] = {v: [] for v in chosen}
+    plot_paths: list[Path] = []
+    no_gt: list[str] = []
+    for i, seq in enumerate(seqs):
+        ev = evaluate_log(seq, chosen)
+        all_metrics.extend(ev.metrics)
+        if ev.gt is None:
+            no_gt.append(seq.seq_id)
+        if seq.windows_in_part is not None and seq.windows and seq.windows_in_part < seq.windows:
+            ev.notes.append(f"only {seq.windows_in_part} of its {seq.windows} windows are "
+                            f"labelled {part!r} in split {split!r}; the whole sequence is "
+                            "evaluated")
+        if ev.notes:
+            notes[seq.seq_id] = ev.notes
+        row_notes.update({(seq.seq_id, v): n for v, n in ev.row_notes.items()})
+        for v, d in ev.estimate_info.items():
+            est_info.setdefault(v, d)
+        for v, e in ev.errors.items():
+            errors[v].append(e)
+        if plots:
+            plot_paths.extend(report.sequence_plots(out, ev, styles))
+        if progress:
+            progress(i + 1, len(seqs))
+    result = EvalResult(lake, out, chosen, all_metrics, weighted(all_metrics, chosen), seqs,
+                        notes, row_notes, est_info, split, part,
+                        names.VERSION_STATIONARY in chosen, {}, plot_paths,
+                        now.isoformat(timespec="seconds"), no_gt)
+    if plots:
+        cdf = out / names.REPORT_CDF_PLOT
+        pooled = {v: np.concatenate(e) if e else np.zeros(0) for v, e in errors.items()}
+        report.cdf_figure(cdf, pooled, styles)
+        result.paths["cdf"] = cdf
+        plot_paths.append(cdf)
+    result.paths["metrics"] = out / names.REPORT_METRICS
+    write_parquet(result.paths["metrics"], eval_table(all_metrics, row_notes))
+    result.paths["report"] = out / names.REPORT_MARKDOWN
+    atomic.write_bytes(result.paths["report"], report.evaluation_markdown(result).encode())
+    return result
+
+
+def format_summary(result: EvalResult) -> list[str]:
+    """Lines for the CLI: what was evaluated, the weighted means, where the report is."""
+    n_seq = len(result.sequences)
+    where = f"split {result.split!r}, part {result.part!r}" if result.split else "the whole lake"
+    lines = [f"evaluated {len(result.versions)} versions on {n_seq} sequences ({where})"]
+    lines += report.weighted_lines(result.versions, result.weighted)
+    if not result.stationary:
+        lines.append(f"note: no {names.VERSION_STATIONARY!r} baseline in the logs; "
+                     "the numbers have no floor to compare with")
+    no_gt = result.no_ground_truth
+    if no_gt:
+        lines.append(f"note: {len(no_gt)} of the sequences have no ground truth: "
+                     f"{', '.join(no_gt[:5])}{' ...' if len(no_gt) > 5 else ''}")
+    lines.append(f"report: {result.report}")
+    return lines

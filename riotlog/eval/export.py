@@ -1,0 +1,60 @@
+"""Export a trajectory of a log for other tools.
+
+TUM format (the TUM RGB-D benchmark's, read by evo and most SLAM tools): one line a pose,
+``timestamp tx ty tz qx qy qz qw``, separated by single spaces; the timestamp in seconds
+(the log's time, from the sequence's first sample) with 9 decimals, exact to the
+nanosecond; positions in metres in the world frame; the quaternion x, y, z, w. Numbers are
+written so that they read back to the same doubles.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from riotlog import atomic
+from riotlog.lake import logs
+from riotlog.errors import RiotlogError
+from riotlog.schemas import names
+
+
+def _seconds(t_ns: int) -> str:
+    sign = "-" if t_ns < 0 else ""
+    s, ns = divmod(abs(int(t_ns)), names.NS_PER_S)
+    return f"{sign}{s}.{ns:09d}"
+
+
+def tum_lines(t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray) -> list[str]:
+    """TUM lines of poses: ``t_ns`` (n,) int64 ns, ``pos`` (n, 3) m, ``quat_wxyz`` (n, 4)."""
+    lines = []
+    for t, p, q in zip(t_ns.tolist(), pos.tolist(), quat_wxyz.tolist()):
+        w, x, y, z = q
+        lines.append(" ".join([_seconds(t), *(repr(float(v)) for v in (*p, x, y, z, w))]))
+    return lines
+
+
+def export_tum(log: Path, version: str, out: Path) -> int:
+    """Write ``version``'s poses in ``log`` (``names.EXPORT_GT``: the ground truth) to
+    ``out`` as TUM text, atomically; returns the number of poses."""
+    log = Path(log)
+    contents = logs.read_all(log)
+    if version == names.EXPORT_GT:
+        topic = names.TOPIC_GT_POSE
+        msgs = contents.topic(topic)
+        if msgs is None:
+            raise RiotlogError(f"{log}: no ground truth ({topic}) to export")
+    else:
+        topic = names.topic_est_pose(version)
+        msgs = contents.topic(topic)
+        if msgs is None:
+            have = ", ".join(logs.versions(contents.topics)) or "none"
+            gt = f" (and {names.EXPORT_GT!r}, the ground truth)" \
+                if contents.topic(names.TOPIC_GT_POSE) is not None else ""
+            raise RiotlogError(f"{log}: no estimate version {version!r} ({topic}); the log "
+                               f"has versions: {have}{gt}")
+    t, pos, quat = logs.decode_poses(msgs)
+    order = np.argsort(t, kind="stable")
+    lines = tum_lines(t[order], pos[order], quat[order])
+    atomic.write_bytes(Path(out), ("".join(line + "\n" for line in lines)).encode())
+    return len(lines)

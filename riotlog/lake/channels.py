@@ -1,0 +1,115 @@
+"""Bulk encoders of a log's channels: columns in, :class:`riotlog.mcap.protobulk.Encoded` out.
+
+One encoder a message type of :mod:`riotlog.schemas.channels` (its schemas, field numbers
+and decoders): arrays are one element a message, in SI units; quaternions are given
+(w, x, y, z) and written in protobuf's (x, y, z, w) field order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from riotlog.mcap import protobulk as pb
+from riotlog.schemas import names
+
+
+def _timestamp(field: int, t_ns: np.ndarray) -> pb.Encoded:
+    t = np.asarray(t_ns, dtype=np.int64)
+    if t.size and t.min() < 0:
+        raise ValueError("timestamps before the epoch are not supported")
+    body = pb.concat(
+        pb.field_varint(1, t // names.NS_PER_S), pb.field_varint(2, t % names.NS_PER_S)
+    )
+    return pb.field_message(field, body)
+
+
+def _vec(field: int, xyz: np.ndarray, double: bool = True) -> pb.Encoded:
+    enc = pb.fields_double if double else pb.fields_float
+    return pb.field_message(field, enc(1, xyz))
+
+
+def _quat_wxyz(field: int, wxyz: np.ndarray, double: bool = True) -> pb.Encoded:
+    """A quaternion given (w, x, y, z), written in protobuf's (x, y, z, w) field order."""
+    enc = pb.fields_double if double else pb.fields_float
+    return pb.field_message(field, enc(1, np.roll(wxyz, -1, axis=1)))
+
+
+def _pose(field: int, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:
+    return pb.field_message(field, pb.concat(_vec(1, pos), _quat_wxyz(2, quat_wxyz)))
+
+
+def encode_imu(
+    t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, gravity: np.ndarray,
+    user_accel: np.ndarray, mag: np.ndarray, attitude_wxyz: np.ndarray,
+    sample: np.ndarray, flags: np.ndarray,
+) -> pb.Encoded:
+    """riotlog.Imu messages; arrays are (n, 3) or (n, 4) in SI units, (n,) for the rest."""
+    n = len(t_ns)
+    return pb.concat(
+        _timestamp(1, t_ns),
+        pb.field_string(2, n, names.FRAME_IMU),
+        _vec(3, gyro, double=False),
+        _vec(4, accel, double=False),
+        _vec(5, gravity, double=False),
+        _vec(6, user_accel, double=False),
+        _vec(7, mag, double=False),
+        _quat_wxyz(8, attitude_wxyz, double=False),
+        pb.field_varint(9, sample),
+        pb.field_varint(10, flags),
+    )
+
+
+def encode_pose_in_frame(t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:
+    """foxglove.PoseInFrame in the world frame."""
+    n = len(t_ns)
+    return pb.concat(
+        _timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), _pose(3, pos, quat_wxyz)
+    )
+
+
+def encode_frame_transform(
+    t_ns: np.ndarray, child: str, pos: np.ndarray, quat_wxyz: np.ndarray
+) -> pb.Encoded:
+    """foxglove.FrameTransform world -> ``child``."""
+    n = len(t_ns)
+    return pb.concat(
+        _timestamp(1, t_ns),
+        pb.field_string(2, n, names.FRAME_WORLD),
+        pb.field_string(3, n, child),
+        _vec(4, pos),
+        _quat_wxyz(5, quat_wxyz),
+    )
+
+
+def encode_error(t_ns: np.ndarray, est: np.ndarray, gt: np.ndarray) -> pb.Encoded:
+    """riotlog.PositionError of estimates ``est`` against ground truth ``gt`` (n, >= 2)."""
+    d = est[:, :2] - gt[:, :2]
+    return pb.concat(_timestamp(1, t_ns),
+                     pb.fields_double(2, np.column_stack([np.hypot(d[:, 0], d[:, 1]), d])))
+
+
+def trail_indices(n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where trail messages go and which samples each one draws.
+
+    Returns ``at`` (m,) the sample index of each trail message, ``idx`` (m, k) the sample
+    indices of its poses, oldest first, and ``present`` (m, k) which of them exist (the
+    first trail messages of a sequence are shorter).
+    """
+    every = names.SYN_RATE_HZ // names.TRAIL_RATE_HZ
+    k = names.TRAIL_SPAN_S * names.SYN_RATE_HZ // names.TRAIL_STEP + 1
+    at = np.arange(0, n_samples, every, dtype=np.int64)
+    offsets = (np.arange(k, dtype=np.int64) - (k - 1)) * names.TRAIL_STEP  # (k,) <= 0
+    idx = at[:, None] + offsets[None, :]
+    present = idx >= 0
+    idx[~present] = 0
+    return at, idx, present
+
+
+def encode_trail(
+    t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray, idx: np.ndarray, present: np.ndarray
+) -> pb.Encoded:
+    """foxglove.PosesInFrame: message i holds the poses at sample indices ``idx[i]``."""
+    n = len(t_ns)
+    poses = [pb.optional(present[:, j], _pose(3, pos[idx[:, j]], quat_wxyz[idx[:, j]]))
+             for j in range(idx.shape[1])]
+    return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), *poses)

@@ -1,0 +1,168 @@
+"""A sequence's MCAP log: written from a Recording, read back for info and later stages.
+
+Channels (names in riotlog.schemas.names): ``/imu`` (riotlog.Imu), ``/gt/pose``
+(foxglove.PoseInFrame), ``/gt/trail`` (foxglove.PosesInFrame, the recent path), ``/tf``
+(foxglove.FrameTransform world -> phone_gt); a metadata record describing the sequence;
+the two source CSV files as attachments.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+import riotlog
+from riotlog.mcap import reader
+# a log is read through the one reader, riotlog.mcap.reader; re-exported for the lake's users
+from riotlog.mcap.reader import ChannelMessages, LogContents, info, read_all  # noqa: F401
+from riotlog.mcap.writer import LogWriter
+from riotlog.lake.recording import Recording
+from riotlog.lake import channels as enc
+from riotlog.schemas import channels as ch
+from riotlog.schemas.channels import ChannelSchema
+from riotlog.schemas import names
+
+LIBRARY = f"riotlog {riotlog.__version__}"
+
+
+def log_path(lake: Path, seq_id: str) -> Path:
+    return Path(lake) / names.LAKE_LOGS / f"{seq_id}{names.LOG_SUFFIX}"
+
+
+def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray, *,
+                      pose_topic: str, trail_topic: str, tf_topic: str, frame: str,
+                      extra: list[tuple[int, object]] | None = None) -> None:
+    """Pose, trail and transform channels of one trajectory (ground truth or an estimate).
+
+    ``extra`` channels, one message a sample, go into the same rows as the poses.
+    """
+    pose_id = w.add_channel(pose_topic, ch.foxglove_schema(names.SCHEMA_POSE))
+    tf_id = w.add_channel(tf_topic, ch.foxglove_schema(names.SCHEMA_TF))
+    trail_id = w.add_channel(trail_topic, ch.foxglove_schema(names.SCHEMA_POSES))
+    tf_at = np.arange(len(t_ns)) % (names.SYN_RATE_HZ // names.TF_RATE_HZ) == 0
+    w.add_rows(t_ns, [(pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)), *(extra or []),
+                      (tf_id, enc.encode_frame_transform(t_ns, frame, pos, quat), tf_at)])
+    at, idx, present = enc.trail_indices(len(t_ns))
+    w.add_messages(trail_id, t_ns[at], enc.encode_trail(t_ns[at], pos, quat, idx, present))
+
+
+def write_log(path: Path, rec: Recording, sources: list[tuple[str, bytes]],
+              extra_metadata: dict[str, str] | None = None) -> int:
+    """Write ``rec`` as an MCAP log at ``path`` (atomically); returns its size in bytes."""
+    w = LogWriter(path, library=LIBRARY, overwrite=True)
+    imu_id = w.add_channel(names.TOPIC_IMU, ch.imu_schema())
+    imu = enc.encode_imu(rec.t_ns, rec.gyro, rec.accel, rec.gravity, rec.user_accel, rec.mag,
+                        rec.attitude, np.arange(rec.n), rec.flags)
+    add_pose_channels(w, rec.t_ns, rec.pos, rec.quat, pose_topic=names.TOPIC_GT_POSE,
+                      trail_topic=names.TOPIC_GT_TRAIL, tf_topic=names.TOPIC_TF,
+                      frame=names.FRAME_GT,
+                      extra=[(imu_id, imu)])
+    meta = dict(rec.metadata)
+    meta.update({
+        "n_samples": str(rec.n), "rate_hz": str(names.SYN_RATE_HZ),
+        "duration_s": f"{rec.duration_s():.2f}", "distance_m": f"{rec.distance_m():.3f}",
+        "quality": json.dumps(rec.quality.__dict__), "written_by": LIBRARY,
+    })
+    meta.update(extra_metadata or {})
+    w.add_metadata(names.METADATA_SEQUENCE, meta)
+    for name, data in sources:
+        w.add_attachment(name, names.MEDIA_TYPE_CSV, data)
+    w.close()
+    return path.stat().st_size
+
+
+# --- rewriting a log -------------------------------------------------------------------------
+def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
+            keep_metadata_record=lambda record: True, add=None) -> int:
+    """Write ``contents`` back to its path atomically.
+
+    The channels and metadata records that ``keep_channel(topic)`` and
+    ``keep_metadata_record(record)`` accept are copied unchanged (ids, sequence numbers,
+    times, bytes); ``add(writer)`` adds the rest. Returns the new size in bytes.
+    """
+    w = LogWriter(contents.path, library=LIBRARY, profile=contents.profile, overwrite=True)
+    kept = [c for c in contents.channels.values() if keep_channel(c.channel.topic)]
+    for c in sorted(kept, key=lambda c: c.channel.id):
+        s = c.schema
+        schema = ChannelSchema(s.name, s.encoding, s.data) if s is not None else None
+        w.add_channel(c.channel.topic, schema, c.channel.message_encoding,
+                      dict(c.channel.metadata), channel_id=c.channel.id,
+                      schema_id=s.id if s is not None else None)
+    for c in kept:
+        if c.data:
+            order = np.argsort(np.asarray(c.log_time, dtype=np.int64), kind="stable")
+            w.add_raw_messages(c.channel.id, np.asarray(c.log_time, dtype=np.int64)[order],
+                               np.asarray(c.publish_time, dtype=np.int64)[order],
+                               np.asarray(c.sequence, dtype=np.int64)[order],
+                               [c.data[i] for i in order])
+    for m in contents.metadata:
+        if keep_metadata_record(m):
+            w.add_metadata(m.name, dict(m.metadata))
+    for a in contents.attachments:
+        w.add_attachment(a.name, a.media_type, a.data, log_time=a.log_time,
+                         create_time=a.create_time)
+    if add is not None:
+        add(w)
+    w.close()
+    return contents.path.stat().st_size
+
+
+def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel."""
+    decode = ch.decoder(msgs.schema.name, msgs.schema.data)
+    n = len(msgs.data)
+    pos = np.empty((n, 3))
+    quat = np.empty((n, 4))
+    for i, raw in enumerate(msgs.data):
+        p = decode(raw).pose
+        pos[i] = (p.position.x, p.position.y, p.position.z)
+        quat[i] = (p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z)
+    return np.asarray(msgs.log_time, dtype=np.int64), pos, quat
+
+
+def write_estimates(contents: LogContents, version: str, t_ns: np.ndarray, pos: np.ndarray,
+                    quat: np.ndarray, meta: dict[str, str], gt: np.ndarray | None = None) -> int:
+    """Replace version ``version``'s channels in the log with these estimates.
+
+    Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V) and, where
+    the ground truth ``gt`` (n, 3) is given, ``/est/V/error``; a ``riotlog.estimate``
+    metadata record says what made them. Every other record is kept unchanged.
+    """
+    prefix = names.est_prefix(version)
+
+    def add(w: LogWriter) -> None:
+        extra = []
+        if gt is not None:
+            eid = w.add_channel(names.topic_est_error(version), ch.error_schema())
+            extra.append((eid, enc.encode_error(t_ns, pos, gt)))
+        add_pose_channels(w, t_ns, pos, quat, pose_topic=names.topic_est_pose(version),
+                          trail_topic=names.topic_est_trail(version),
+                          tf_topic=names.topic_est_tf(version), frame=names.frame_est(version),
+                          extra=extra)
+        w.add_metadata(names.METADATA_ESTIMATE, {"version": version, **meta})
+
+    def keep_meta(m) -> bool:
+        return not (m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version)
+
+    return rewrite(contents, keep_channel=lambda topic: not topic.startswith(prefix),
+                   keep_metadata_record=keep_meta, add=add)
+
+
+def versions(topics) -> list[str]:
+    """The estimate versions among a log's channel ``topics`` (those with an
+    ``/est/V/pose`` channel)."""
+    suffix = names.topic_est_pose("")[len(names.EST_PREFIX):]  # "/pose"
+    out = set()
+    for t in topics:
+        if t.startswith(names.EST_PREFIX) and t.endswith(suffix):
+            v = t[len(names.EST_PREFIX):-len(suffix)]
+            if v and names.topic_est_pose(v) == t:
+                out.add(v)
+    return sorted(out)
+
+
+def log_versions(log: Path) -> list[str]:
+    """The estimate versions in a log, from its summary alone (no messages read)."""
+    return versions(reader.info(log).topics)

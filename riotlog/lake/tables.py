@@ -1,0 +1,132 @@
+"""The lake's tables: writing a sequence's rows, and reading the tables back.
+
+Layout under ``LAKE/tables/``: ``samples/<seq_id>.parquet`` and ``windows/<seq_id>.parquet``
+(one file a sequence, each holding its ``seq_id`` column), and ``sequences.parquet``.
+Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from riotlog import atomic
+from riotlog.lake.recording import Recording
+from riotlog.schemas import names
+from riotlog.schemas import tables as ts
+
+
+def tables_dir(lake: Path) -> Path:
+    return Path(lake) / names.LAKE_TABLES
+
+
+def samples_path(lake: Path, seq_id: str) -> Path:
+    return tables_dir(lake) / names.TABLE_SAMPLES / f"{seq_id}.parquet"
+
+
+def windows_path(lake: Path, seq_id: str) -> Path:
+    return tables_dir(lake) / names.TABLE_WINDOWS / f"{seq_id}.parquet"
+
+
+def sequences_path(lake: Path) -> Path:
+    return tables_dir(lake) / f"{names.TABLE_SEQUENCES}.parquet"
+
+
+def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
+    buf = io.BytesIO()
+    # dictionaries only where values repeat (float dictionaries cost time, then fall back);
+    # byte-stream-split floats compress better and faster
+    strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    pq.write_table(table, buf, compression=compression, use_dictionary=strings,
+                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+                   write_statistics=compression != "none")
+    data = buf.getvalue()
+    atomic.write_bytes(path, data)
+    return len(data)
+
+
+def samples_table(rec: Recording) -> pa.Table:
+    n = rec.n
+    cols: dict[str, np.ndarray] = {
+        "seq_id": pa.array([rec.seq_id] * n, pa.string()) if n else pa.array([], pa.string()),
+        "sample": np.arange(n, dtype=np.int32),
+        "t_ns": rec.t_ns,
+    }
+    for prefix, arr in (("gyro", rec.gyro), ("acc", rec.accel), ("grav", rec.gravity),
+                        ("uacc", rec.user_accel), ("mag", rec.mag)):
+        for i, c in enumerate("xyz"):
+            cols[f"{prefix}_{c}"] = arr[:, i]
+    for i, c in enumerate(("roll", "pitch", "yaw")):
+        cols[f"att_{c}"] = rec.attitude_rpy[:, i]
+    for i, c in enumerate("wxyz"):
+        cols[f"att_{c}"] = rec.attitude[:, i]
+    cols["vicon_frame"] = rec.vicon_frame
+    for i, c in enumerate("xyz"):
+        cols[f"pos_{c}"] = rec.pos[:, i]
+    for i, c in enumerate("wxyz"):
+        cols[f"quat_{c}"] = rec.quat[:, i]
+    cols["flags"] = rec.flags
+    return pa.Table.from_pydict({f.name: cols[f.name] for f in ts.SAMPLES}, schema=ts.SAMPLES)
+
+
+def window_starts(n: int, window: int, stride: int) -> np.ndarray:
+    """First sample of each full window: 0, stride, ... while start + window <= n."""
+    if n < window:
+        return np.zeros(0, dtype=np.int64)
+    return np.arange(0, n - window + 1, stride, dtype=np.int64)
+
+
+def _tensor(values: np.ndarray, starts: np.ndarray, window: int) -> pa.Array:
+    """(n, k) per-sample values -> fixed-size lists (m, window, k) of float32."""
+    k = values.shape[1]
+    idx = starts[:, None] + np.arange(window)[None, :]  # (m, window)
+    flat = np.ascontiguousarray(values[idx].astype(np.float32).reshape(-1))
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(flat), k)
+    return pa.FixedSizeListArray.from_arrays(inner, window)
+
+
+def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
+    starts = window_starts(rec.n, window, stride)
+    m = starts.shape[0]
+    flagged = np.concatenate([[0], np.cumsum(rec.flags != 0)])
+    imu = np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1)
+    schema = ts.windows_schema(window)
+    return pa.Table.from_arrays([
+        pa.array([rec.seq_id] * m, pa.string()),
+        pa.array(np.arange(m, dtype=np.int32)),
+        pa.array(starts.astype(np.int32)),
+        pa.array(rec.t_ns[starts] if m else np.zeros(0, np.int64)),
+        pa.array((flagged[starts + window] - flagged[starts]).astype(np.int32)),
+        _tensor(imu, starts, window),
+        _tensor(rec.attitude, starts, window),
+        _tensor(rec.pos, starts, window),
+        _tensor(rec.quat, starts, window),
+    ], schema=schema)
+
+
+def write_sequence_tables(lake: Path, rec: Recording, window: int, stride: int) -> int:
+    """Write the sequence's samples and windows; returns the number of windows."""
+    _write_table(samples_path(lake, rec.seq_id), samples_table(rec), compression="lz4")
+    win = windows_table(rec, window, stride)
+    # tensors of sensor floats hardly compress, and each sample is in two windows
+    _write_table(windows_path(lake, rec.seq_id), win, compression="none")
+    return win.num_rows
+
+
+def read_sequences(lake: Path) -> pa.Table:
+    path = sequences_path(lake)
+    if not path.exists():
+        return ts.SEQUENCES.empty_table()
+    return pq.read_table(path)
+
+
+def write_sequences(lake: Path, rows: list[dict]) -> None:
+    """Replace sequences.parquet with ``rows`` (one dict a sequence), sorted by id."""
+    rows = sorted(rows, key=lambda r: r["seq_id"])
+    table = pa.Table.from_pylist(rows, schema=ts.SEQUENCES)
+    _write_table(sequences_path(lake), table)

@@ -1,0 +1,248 @@
+"""The one MCAP reader every command goes through: CRCs checked, errors in one line.
+
+Built on the ``mcap`` package's public API. A missing, empty, corrupt or truncated file
+becomes a :class:`~riotlog.errors.RiotlogError` naming the path and what is wrong, never a
+traceback.
+
+- :func:`info`: channels, counts, time range, metadata and attachments, from the summary.
+- :func:`read_all`: every record of a log (for rewriting it or decoding whole channels).
+- :class:`OpenLog` / :func:`open_log`: a log kept open for lazy, time-ordered reading
+  (replay), every chunk's CRC checked when it is opened.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+from riotlog.errors import RiotlogError
+
+
+def _errors():
+    """The exceptions the mcap package (and zstd under it) raises for a bad file."""
+    import zstandard
+    from mcap.exceptions import McapError
+
+    return (McapError, ValueError, KeyError, EOFError, struct.error, zstandard.ZstdError)
+
+
+def invalid(path: Path, e: BaseException) -> RiotlogError:
+    """The one-line error for a file the mcap package could not read."""
+    detail = " ".join(str(e).split())
+    return RiotlogError(f"{path}: not a valid MCAP file "
+                        f"({type(e).__name__}{': ' + detail if detail else ''})")
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise RiotlogError(f"{path}: no such file")
+    if not path.is_file():
+        raise RiotlogError(f"{path}: not a file")
+    if path.stat().st_size == 0:
+        raise RiotlogError(f"{path}: not a valid MCAP file (empty)")
+
+
+@contextmanager
+def reading(path: Path):
+    """``(reader, header, summary)`` of an ``mcap`` seeking reader with CRC checks."""
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    _check_file(path)
+    try:
+        with open(path, "rb") as f:
+            r = make_reader(f, validate_crcs=True)
+            header = r.get_header()
+            summary = r.get_summary()
+            if summary is None:
+                raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
+            yield r, header, summary
+    except RiotlogError:
+        raise
+    except OSError as e:
+        raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
+    except _errors() as e:
+        raise invalid(path, e) from e
+
+
+def verify_chunks(path: Path, f: BinaryIO) -> None:
+    """Read ``f`` from the start record by record, one chunk in memory at a time, checking
+    every chunk's CRC (and the data section's)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
+    f.seek(0)
+    try:
+        for record in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                get_chunk_data_stream(record, validate_crc=True)
+    except _errors() as e:
+        raise invalid(path, e) from e
+
+
+# --- a summary of a log ---------------------------------------------------------------------------
+@dataclass
+class ChannelInfo:
+    id: int
+    topic: str
+    schema: str
+    encoding: str
+    messages: int
+
+
+@dataclass
+class LogInfo:
+    path: str
+    size_bytes: int
+    library: str
+    profile: str
+    start_ns: int
+    end_ns: int
+    messages: int
+    chunks: int
+    channels: list[ChannelInfo]
+    metadata: dict[str, dict[str, str]]
+    attachments: list[dict]
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["channels"] = [c.__dict__ for c in self.channels]
+        d["duration_s"] = (self.end_ns - self.start_ns) / 1e9
+        return d
+
+    @property
+    def topics(self) -> list[str]:
+        return [c.topic for c in self.channels]
+
+
+def info(path: Path) -> LogInfo:
+    """Channels, schemas, counts, time range, metadata and attachments of a log."""
+    path = Path(path)
+    with reading(path) as (r, header, s):
+        counts = s.statistics.channel_message_counts if s.statistics else {}
+        chans = [ChannelInfo(c.id, c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
+                             c.message_encoding, counts.get(c.id, 0))
+                 for c in sorted(s.channels.values(), key=lambda c: c.topic)]
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+        atts = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
+                for a in r.iter_attachments()]
+        st = s.statistics
+        return LogInfo(str(path), path.stat().st_size, header.library, header.profile,
+                       st.message_start_time if st else 0, st.message_end_time if st else 0,
+                       st.message_count if st else 0, len(s.chunk_indexes), chans, meta, atts)
+
+
+# --- every record of a log ------------------------------------------------------------------------
+@dataclass
+class ChannelMessages:
+    """Every message of one channel, in file order, as they are in the log."""
+
+    channel: object  # mcap.records.Channel
+    schema: object | None  # mcap.records.Schema
+    log_time: list[int]
+    publish_time: list[int]
+    sequence: list[int]
+    data: list[bytes]
+
+
+@dataclass
+class LogContents:
+    path: Path
+    profile: str
+    channels: dict[int, ChannelMessages]
+    metadata: list[object]  # mcap.records.Metadata
+    attachments: list[object]  # mcap.records.Attachment
+
+    def topic(self, topic: str) -> ChannelMessages | None:
+        return next((c for c in self.channels.values() if c.channel.topic == topic), None)
+
+    @property
+    def topics(self) -> list[str]:
+        return [c.channel.topic for c in self.channels.values()]
+
+
+def read_all(path: Path) -> LogContents:
+    """Every record of a log, CRCs checked; a corrupt or truncated file is a RiotlogError."""
+    path = Path(path)
+    with reading(path) as (r, header, summary):
+        chans = {cid: ChannelMessages(c, summary.schemas.get(c.schema_id), [], [], [], [])
+                 for cid, c in summary.channels.items()}
+        for _, channel, m in r.iter_messages(log_time_order=False):
+            c = chans[channel.id]
+            c.log_time.append(m.log_time)
+            c.publish_time.append(m.publish_time)
+            c.sequence.append(m.sequence)
+            c.data.append(m.data)
+        metadata = list(r.iter_metadata())
+        attachments = list(r.iter_attachments())
+    return LogContents(path, header.profile, chans, metadata, attachments)
+
+
+# --- a log kept open ------------------------------------------------------------------------------
+@dataclass
+class OpenLog:
+    """A log opened for lazy reading: its file, reader, summary and metadata records."""
+
+    path: Path
+    file: BinaryIO
+    reader: object  # mcap.reader.SeekingReader
+    summary: object  # mcap.records.Summary
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def time_range(self) -> tuple[int, int] | None:
+        """(first, last) message log time, ns, from the summary; None: no messages."""
+        st = self.summary.statistics
+        if st is not None:
+            if st.message_count == 0:
+                return None
+            return st.message_start_time, st.message_end_time
+        if self.summary.chunk_indexes:
+            return (min(ci.message_start_time for ci in self.summary.chunk_indexes),
+                    max(ci.message_end_time for ci in self.summary.chunk_indexes))
+        return None
+
+    def messages(self, start_ns: int = 0) -> Iterator[tuple[int, int, bytes]]:
+        """(log time, channel id, bytes) from ``start_ns`` on, in log-time order."""
+        try:
+            for _, channel, m in self.reader.iter_messages(starting_at=start_ns,
+                                                           log_time_order=True):
+                yield m.log_time, channel.id, m.data
+        except _errors() as e:
+            raise invalid(self.path, e) from e
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def open_log(path: Path) -> OpenLog:
+    """Open ``path`` for lazy reading after checking every chunk's CRC; the caller closes it."""
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    _check_file(path)
+    try:
+        f = open(path, "rb")
+    except OSError as e:
+        raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
+    try:
+        verify_chunks(path, f)
+        f.seek(0)
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        if summary is None:
+            raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    except RiotlogError:
+        f.close()
+        raise
+    except OSError as e:
+        f.close()
+        raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
+    except _errors() as e:
+        f.close()
+        raise invalid(path, e) from e
+    return OpenLog(path, f, reader, summary, meta)

@@ -1,0 +1,396 @@
+"""An MCAP writer for whole columns of messages at once, written atomically.
+
+The ``mcap`` package writes one message per Python call; at 100 Hz and several channels
+that call dominates ingest. This writer takes messages in bulk (a channel's messages as
+one :class:`~riotlog.mcap.protobulk.Encoded`, or several channels with one message each per
+row), builds the message records with numpy, interleaves them in log-time order, and
+cuts zstd chunks with their message indexes. The other records (header, schemas,
+channels, metadata, attachments, summary, footer) are the ``mcap`` package's own
+record types. CRCs of chunks, attachments and the summary are written; the data section's
+CRC is left 0 ("not computed"), as the mcap package's writer does by default: every byte of
+content is already under a chunk or attachment CRC.
+
+The file appears at its path only when :meth:`LogWriter.close` succeeds: until then it is
+a hidden temporary file in the same folder, removed if anything fails.
+"""
+
+from __future__ import annotations
+
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+from mcap.well_known import MessageEncoding
+
+from riotlog.mcap import protobulk as pb
+from riotlog.atomic import AtomicFile
+from riotlog.schemas.channels import ChannelSchema
+
+MAGIC = b"\x89MCAP0\r\n"
+CHUNK_SIZE = 1 << 20  #: uncompressed bytes per chunk, as foxglove-sdk and mcap default to
+ZSTD_LEVEL = 1
+COMPRESS_THREADS = 2
+
+_INDEX_ENTRY = np.dtype([("log", "<u8"), ("offset", "<u8")])
+
+
+@dataclass
+class _Block:
+    """Message records back to back, in log-time order, and where each one is."""
+
+    blob: memoryview
+    time: np.ndarray  # (m,) int64 log time of each message
+    channel: np.ndarray  # (m,) uint16
+    offset: np.ndarray  # (m,) int64 start of each record in blob
+    length: np.ndarray  # (m,) int64 record length in bytes (header included)
+
+
+@dataclass
+class _Stats:
+    count: dict[int, int] = field(default_factory=dict)
+    start: int | None = None
+    end: int | None = None
+
+
+def _record(record) -> bytes:
+    b = RecordBuilder()
+    record.write(b)
+    return bytes(b.end())
+
+
+class LogWriter:
+    """Writes one MCAP file; use as a context manager or call :meth:`close`.
+
+    Messages given to one writer must not go back in time within a channel; messages of
+    different calls are merged by log time when the file is closed.
+    """
+
+    def __init__(self, path: Path, *, library: str, profile: str = "", overwrite: bool = False,
+                 chunk_size: int = CHUNK_SIZE) -> None:
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            from riotlog.errors import RiotlogError
+
+            raise RiotlogError(f"{self.path} exists already, not overwriting")
+        self._library = library
+        self._profile = profile
+        self._chunk_size = chunk_size
+        self._schemas: dict[int, Schema] = {}
+        self._schema_ids: dict[tuple[str, str, bytes], int] = {}
+        self._channels: dict[int, Channel] = {}
+        self._blocks: list[_Block] = []
+        self._sequence: dict[int, int] = {}
+        self._metadata: list[Metadata] = []
+        self._attachments: list[Attachment] = []
+        self._closed = False
+
+    # --- declaring -----------------------------------------------------------------------
+    def add_schema(self, schema: ChannelSchema, schema_id: int | None = None) -> int:
+        """Declare a schema once; ``schema_id`` keeps the id of a schema being copied."""
+        key = (schema.name, schema.encoding, bytes(schema.data))
+        if key not in self._schema_ids:
+            sid = schema_id if schema_id is not None else max(self._schemas, default=0) + 1
+            if sid in self._schemas:
+                raise ValueError(f"schema id {sid} declared twice")
+            self._schemas[sid] = Schema(id=sid, name=schema.name, encoding=schema.encoding,
+                                        data=bytes(schema.data))
+            self._schema_ids[key] = sid
+        return self._schema_ids[key]
+
+    def add_channel(self, topic: str, schema: ChannelSchema | None,
+                    message_encoding: str = MessageEncoding.Protobuf,
+                    metadata: dict[str, str] | None = None, channel_id: int | None = None,
+                    schema_id: int | None = None) -> int:
+        """Declare a channel; ``channel_id`` and ``schema_id`` keep the ids of a copy."""
+        if any(c.topic == topic for c in self._channels.values()):
+            raise ValueError(f"channel {topic} declared twice")
+        cid = channel_id if channel_id is not None else max(self._channels, default=0) + 1
+        if cid in self._channels:
+            raise ValueError(f"channel id {cid} declared twice")
+        sid = self.add_schema(schema, schema_id) if schema is not None else 0
+        self._channels[cid] = Channel(id=cid, schema_id=sid, topic=topic,
+                                      message_encoding=message_encoding, metadata=metadata or {})
+        self._sequence[cid] = 0
+        return cid
+
+    def add_metadata(self, name: str, values: dict[str, str]) -> None:
+        self._metadata.append(Metadata(name=name, metadata=dict(values)))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        self._attachments.append(Attachment(log_time=log_time, create_time=create_time,
+                                            name=name, media_type=media_type, data=bytes(data)))
+
+    # --- messages ------------------------------------------------------------------------
+    def add_rows(self, log_time: np.ndarray, channels: list[tuple],
+                 publish_time: np.ndarray | None = None, sequence: np.ndarray | None = None) -> None:
+        """Row i holds one message of each channel, all at ``log_time[i]`` (ns).
+
+        ``channels`` holds ``(channel_id, Encoded)`` pairs, or ``(channel_id, Encoded,
+        present)`` for a channel with a message only in the rows where ``present`` (n,) is
+        true. Sequence numbers count up per channel unless ``sequence`` gives them.
+        """
+        t = np.ascontiguousarray(log_time, dtype=np.int64)
+        n = t.shape[0]
+        if n == 0:
+            return
+        if np.any(np.diff(t) < 0):
+            raise ValueError("log times of one call must not decrease")
+        pub = t if publish_time is None else np.ascontiguousarray(publish_time, dtype=np.int64)
+        parts = []
+        masks = []
+        for cid, enc, *rest in channels:
+            if enc.n != n:
+                raise ValueError(f"channel {cid}: {enc.n} messages for {n} rows")
+            present = np.ones(n, dtype=bool) if not rest else np.asarray(rest[0], dtype=bool)
+            count = int(present.sum())
+            seq0 = self._sequence[cid]
+            if sequence is None:
+                seq = np.zeros(n, dtype=np.int64)
+                seq[present] = np.arange(seq0, seq0 + count, dtype=np.int64)
+            else:
+                seq = np.asarray(sequence, dtype=np.int64)
+            self._sequence[cid] = max(seq0, int(seq[present].max()) + 1 if count else seq0)
+            rec = pb.record(cid, seq % (1 << 32), t, pub, enc)
+            parts.append(rec if not rest else pb.optional(present, rec))
+            masks.append(present)
+        blob, _, records = pb.concat(*parts).run()
+        there = np.stack(masks, axis=1).reshape(-1)  # (n * k,) row-major, like records
+        ids = np.array([c[0] for c in channels], dtype=np.uint16)
+        self._blocks.append(_Block(
+            blob=blob,
+            time=np.repeat(t, len(channels))[there],
+            channel=np.tile(ids, n)[there],
+            offset=records[:, :, 0].reshape(-1)[there],
+            length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[there],
+        ))
+
+    def add_messages(self, channel_id: int, log_time: np.ndarray, data: pb.Encoded,
+                     publish_time: np.ndarray | None = None) -> None:
+        """Messages of one channel at ``log_time`` (ns)."""
+        self.add_rows(log_time, [(channel_id, data)], publish_time)
+
+    def add_raw_messages(self, channel_id: int, log_time: np.ndarray, publish_time: np.ndarray,
+                         sequence: np.ndarray, payloads: list[bytes]) -> None:
+        """Messages given as encoded payloads, keeping their sequence numbers (a copy)."""
+        if payloads:
+            self.add_rows(log_time, [(channel_id, pb.from_payloads(payloads))], publish_time,
+                          sequence=np.asarray(sequence))
+
+    # --- writing -------------------------------------------------------------------------
+    def __enter__(self) -> LogWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        self._closed = True
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        with AtomicFile(self.path) as f:
+            _FileAssembler(f, self).write()
+
+
+class _FileAssembler:
+    """Lays out one file: header, schemas and channels, chunks, attachments, metadata, summary."""
+
+    def __init__(self, f: BinaryIO, w: LogWriter) -> None:
+        self.f = f
+        self.w = w
+        self.pos = 0
+        self.stats = _Stats()
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.attachment_indexes: list[AttachmentIndex] = []
+        self.metadata_indexes: list[MetadataIndex] = []
+
+    def put(self, data: bytes) -> int:
+        start = self.pos
+        self.f.write(data)
+        self.pos += len(data)
+        return start
+
+    def write(self) -> None:
+        w = self.w
+        self.put(MAGIC)
+        self.put(_record(Header(profile=w._profile, library=w._library)))
+        for s in w._schemas.values():
+            self.put(_record(s))
+        for c in w._channels.values():
+            self.put(_record(c))
+        self._write_chunks()
+        for a in w._attachments:
+            rec = _record(a)
+            start = self.put(rec)
+            self.attachment_indexes.append(AttachmentIndex(
+                offset=start, length=len(rec), log_time=a.log_time, create_time=a.create_time,
+                data_size=len(a.data), name=a.name, media_type=a.media_type))
+        for m in w._metadata:
+            rec = _record(m)
+            start = self.put(rec)
+            self.metadata_indexes.append(MetadataIndex(offset=start, length=len(rec), name=m.name))
+        data_end = _record(DataEnd(data_section_crc=0))
+        self.put(data_end)
+        self._write_summary()
+
+    def _merged(self) -> tuple[_Block, np.ndarray] | None:
+        """All messages in log-time order, and the block each one is in."""
+        blocks = self.w._blocks
+        if not blocks:
+            return None
+        time = np.concatenate([b.time for b in blocks])
+        order = np.argsort(time, kind="stable")
+        which = np.concatenate([np.full(b.time.shape[0], i, dtype=np.int64) for i, b in enumerate(blocks)])
+        return _Block(
+            blob=memoryview(b""),  # not used: records are gathered per chunk from their blocks
+            time=time[order],
+            channel=np.concatenate([b.channel for b in blocks])[order],
+            offset=np.concatenate([b.offset for b in blocks])[order],
+            length=np.concatenate([b.length for b in blocks])[order],
+        ), which[order]
+
+    def _write_chunks(self) -> None:
+        merged = self._merged()
+        if merged is None:
+            return
+        m, which = merged
+        blobs = [b.blob for b in self.w._blocks]
+        out_end = np.cumsum(m.length)
+        out_start = out_end - m.length
+        # cut before the message that would take a chunk past chunk_size
+        cuts = [0]
+        target = self.w._chunk_size
+        while True:
+            i = int(np.searchsorted(out_end, out_start[cuts[-1]] + target, "right"))
+            i = max(i, cuts[-1] + 1)
+            if i >= m.time.shape[0]:
+                break
+            cuts.append(i)
+        cuts.append(m.time.shape[0])
+        # runs: consecutive messages that lie back to back in the same block
+        contiguous = np.zeros(m.time.shape[0], dtype=bool)
+        contiguous[1:] = (which[1:] == which[:-1]) & (m.offset[1:] == m.offset[:-1] + m.length[:-1])
+        cut_mask = np.zeros_like(contiguous)
+        cut_mask[np.array(cuts[:-1])] = True
+        run_starts = np.flatnonzero(~contiguous | cut_mask)
+        def gather(a: int, b: int) -> bytes:
+            r0 = int(np.searchsorted(run_starts, a))
+            r1 = int(np.searchsorted(run_starts, b))
+            starts = run_starts[r0:r1]
+            ends = np.append(starts[1:], b)
+            pieces = []
+            for s, e in zip(starts.tolist(), ends.tolist()):
+                o0 = int(m.offset[s])
+                o1 = int(m.offset[e - 1] + m.length[e - 1])
+                pieces.append(blobs[which[s]][o0:o1])
+            return b"".join(pieces)
+
+        def pack(span: tuple[int, int]) -> tuple[int, int, int, bytes]:
+            records = gather(*span)
+            compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+            return len(records), zlib.crc32(records), span[0], compressor.compress(records)
+
+        # zstd and crc32 run without the GIL: compress chunks on two threads, write in order
+        spans = list(zip(cuts[:-1], cuts[1:]))
+        with ThreadPoolExecutor(max_workers=COMPRESS_THREADS) as pool:
+            for (a, b), (size, crc, _, compressed) in zip(spans, pool.map(pack, spans)):
+                self._write_chunk(size, crc, compressed, m.time[a:b], m.channel[a:b],
+                                  out_start[a:b] - out_start[a])
+
+    def _write_chunk(self, size: int, crc: int, compressed: bytes, time: np.ndarray,
+                     channel: np.ndarray, offset: np.ndarray) -> None:
+        t0, t1 = int(time.min()), int(time.max())
+        head = RecordBuilder()
+        head.start_record(Opcode.CHUNK)
+        head.write8(t0)
+        head.write8(t1)
+        head.write8(size)
+        head.write4(crc)
+        head.write_prefixed_string("zstd")
+        head.write8(len(compressed))
+        # the record length covers the data too: patch it after the fact
+        prefix = bytearray(head.end())
+        body_len = len(prefix) - 9 + len(compressed)
+        prefix[1:9] = body_len.to_bytes(8, "little")
+        chunk_start = self.put(bytes(prefix))
+        self.put(compressed)
+        chunk_length = self.pos - chunk_start
+        index_offsets: dict[int, int] = {}
+        index_start = self.pos
+        for cid in np.unique(channel).tolist():
+            sel = channel == cid
+            entries = np.zeros(int(sel.sum()), dtype=_INDEX_ENTRY)
+            entries["log"] = time[sel]
+            entries["offset"] = offset[sel]
+            body = entries.tobytes()
+            rec = (bytes([Opcode.MESSAGE_INDEX]) + (2 + 4 + len(body)).to_bytes(8, "little")
+                   + int(cid).to_bytes(2, "little") + len(body).to_bytes(4, "little") + body)
+            index_offsets[int(cid)] = self.put(rec)
+            self.stats.count[int(cid)] = self.stats.count.get(int(cid), 0) + int(sel.sum())
+        self.stats.start = t0 if self.stats.start is None else min(self.stats.start, t0)
+        self.stats.end = t1 if self.stats.end is None else max(self.stats.end, t1)
+        self.chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=chunk_start,
+            chunk_length=chunk_length, message_index_offsets=index_offsets,
+            message_index_length=self.pos - index_start, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=size))
+
+    def _write_summary(self) -> None:
+        w = self.w
+        summary_start = self.pos
+        groups: list[tuple[int, list]] = [
+            (Opcode.SCHEMA, list(w._schemas.values())),
+            (Opcode.CHANNEL, list(w._channels.values())),
+            (Opcode.STATISTICS, [Statistics(
+                message_count=sum(self.stats.count.values()), schema_count=len(w._schemas),
+                channel_count=len(w._channels), attachment_count=len(w._attachments),
+                metadata_count=len(w._metadata), chunk_count=len(self.chunk_indexes),
+                message_start_time=self.stats.start or 0, message_end_time=self.stats.end or 0,
+                channel_message_counts=dict(sorted(self.stats.count.items())))]),
+            (Opcode.CHUNK_INDEX, self.chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self.attachment_indexes),
+            (Opcode.METADATA_INDEX, self.metadata_indexes),
+        ]
+        summary = bytearray()
+        offsets = []
+        for opcode, records in groups:
+            if not records:
+                continue
+            start = len(summary)
+            for r in records:
+                summary += _record(r)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                         group_length=len(summary) - start))
+        summary_offset_start = summary_start + len(summary)
+        for o in offsets:
+            summary += _record(o)
+        footer_head = (bytes([Opcode.FOOTER]) + (8 + 8 + 4).to_bytes(8, "little")
+                       + summary_start.to_bytes(8, "little")
+                       + summary_offset_start.to_bytes(8, "little"))
+        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
+        self.put(bytes(summary))
+        self.put(_record(Footer(summary_start=summary_start,
+                                summary_offset_start=summary_offset_start, summary_crc=crc)))
+        self.put(MAGIC)

@@ -1,0 +1,305 @@
+"""Methods that learn nothing, to show beside every model: standing still, strapdown
+integration and pedestrian dead reckoning.
+
+Each is a function with the one honest signature of :data:`Baseline`::
+
+    (t_ns, gyro, accel, mag, attitude, pos0, quat0) -> (pos (n, 3), quat (n, 4))
+
+``t_ns`` (n,) int64 ns; ``gyro`` (n, 3) rad/s; ``accel`` (n, 3) specific force m/s^2
+(points up at rest); ``mag`` (n, 3) µT; ``attitude`` (n, 4) CoreMotion quaternion (w, x, y,
+z), body -> CoreMotion's reference frame, whose yaw reference is arbitrary; ``pos0`` (3,) m
+and ``quat0`` (4,) (w, x, y, z) the ground-truth pose (Vicon marker, world frame) at the
+first sample. That first pose is all a baseline sees of the ground truth: the signature
+has no room for more. Outputs are in the ground truth's terms: positions of the marker in
+the world frame (m) and the marker's attitude (w, x, y, z, w >= 0), so they compare
+directly with ``pos`` and ``quat`` of the samples table. Inputs are never modified.
+None of the three uses ``gyro`` or ``mag`` (CoreMotion's attitude already fuses the gyro);
+they are in the signature because every honest estimator is given them.
+
+**World alignment.** CoreMotion's reference frame has z up (its gravity is good) but an
+arbitrary yaw; the Vicon world also has z up. The phone's world attitude at t0 is the
+marker's, ``quat0``, with the constant phone -> marker rotation taken off (OxIOD.md: about
+172° about z plus about 3° of tilt, :data:`PHONE_TO_MARKER_YAW_DEG`); the rotation from
+CoreMotion's frame to the world is that times ``attitude[0]*``, of which only the rotation
+about z (its twist about z) is kept: the tilt comes from CoreMotion itself. The same
+alignment is then applied at every sample; CoreMotion's yaw drift is not corrected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from riotlog.odometry import geometry
+from riotlog.odometry.estimator import Estimate, SequenceInput
+from riotlog.errors import RiotlogError
+from riotlog.schemas import names
+
+#: The signature every baseline (and every honest estimator) has.
+Baseline = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                     np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+# --- constants -----------------------------------------------------------------------------
+#: Rotation about z, degrees, from the phone's body frame to the Vicon marker frame: the
+#: marker's attitude is ``q_phone * Rz(PHONE_TO_MARKER_YAW_DEG)`` (as in
+#: riotlog.ingest.synth). A dataset-level constant, not per-sequence ground truth:
+#: OxIOD.md gives about 172° plus about 3° of tilt, fitted from the gyro against the Vicon
+#: body rates (per-sequence fits spread 157-195°, the motion being mostly yaw). The tilt
+#: is left out: only yaw is aligned. A check on the real sample's handheld sequences
+#: (gravity direction of phone against marker, well conditioned at 20-35° of tilt) gives
+#: 168°, within the spread; 172° is kept as the dataset's figure.
+PHONE_TO_MARKER_YAW_DEG = 172.0
+
+#: PDR: the forward direction in the phone's body frame, halfway between its top (+y) and
+#: its back (-z). Its horizontal part points ahead for a phone held in front, from flat
+#: (top ahead) to upright with the screen towards the walker (back ahead), and it is never
+#: vertical in between, so the heading has no gimbal lock there. Placements that carry the
+#: phone otherwise (sideways in a pocket, in a bag, on a trolley) get a constant heading
+#: offset: the first pose says how the phone lies, not where the walker goes.
+PDR_FORWARD_BODY = np.array([0.0, 1.0, -1.0]) / np.sqrt(2.0)
+#: PDR: Hann window (s) low-passing the specific-force magnitude (half power near 3 Hz,
+#: above walking's and running's step rates of 1.3-2.8 Hz).
+PDR_LOWPASS_S = 0.25
+#: PDR: least time between two steps, s.
+PDR_MIN_STEP_S = 0.3
+#: PDR: a step is a peak of the low-passed magnitude at least this far above G, m/s^2 ...
+PDR_PEAK_MIN = 0.25
+#: ... with a peak-to-trough swing (a_max - a_min over the step) at least this big, m/s^2.
+#: Both chosen on the synthetic generator so that slow walking (0.5 m/s, the weakest
+#: bounce) still counts within 5% while a trolley's rolling vibration (4-14 Hz, removed by
+#: the low-pass) gives none.
+PDR_SWING_MIN = 0.6
+#: PDR: a step after a longer pause than this (s) is taken to start this long before its peak.
+PDR_MAX_STEP_S = 1.0
+#: PDR: Weinberg's step length model, L = K (a_max - a_min)^(1/4), a in m/s^2, L in m.
+#: K is fitted once, on the synthetic generator (riotlog.ingest.synth_motion), never on a
+#: sequence being evaluated: the phone's 2D path length over the sum of swing^(1/4) of the
+#: steps :func:`detect_steps` finds, handheld walking, 8 simulated walks of 3 min (random
+#: streams [s, 1234], s = 0..7): 0.420 (0.41-0.43 per walk; pocket 0.37, handbag 0.44,
+#: running 0.46). Literature values for a in m/s^2 are about 0.4-0.5.
+#: tests/test_baselines.py::test_weinberg_k_on_synth refits it on shorter walks.
+WEINBERG_K = 0.42
+
+
+# --- shared pieces ---------------------------------------------------------------------------
+def _check(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
+           attitude: np.ndarray, pos0: np.ndarray, quat0: np.ndarray) -> int:
+    t = np.asarray(t_ns)
+    n = t.shape[0] if t.ndim == 1 else -1
+    if n < 1:
+        raise RiotlogError(f"t_ns: expected shape (n,) with n >= 1, got {t.shape}")
+    for name, a, k in (("gyro", gyro, 3), ("accel", accel, 3), ("mag", mag, 3),
+                       ("attitude", attitude, 4)):
+        if np.shape(a) != (n, k):
+            raise RiotlogError(f"{name}: expected shape ({n}, {k}), got {np.shape(a)}")
+    if np.shape(pos0) != (3,) or np.shape(quat0) != (4,):
+        raise RiotlogError(f"pos0 and quat0: expected shapes (3,) and (4,), got "
+                           f"{np.shape(pos0)} and {np.shape(quat0)}")
+    if n > 1 and np.any(np.diff(t) <= 0):
+        raise RiotlogError("t_ns: timestamps must increase")
+    return n
+
+
+def phone_to_marker() -> np.ndarray:
+    """(4,) the rotation q with ``q_marker = q_phone * q`` (:data:`PHONE_TO_MARKER_YAW_DEG`)."""
+    return geometry.axis_angle_quat("z", np.radians(PHONE_TO_MARKER_YAW_DEG))
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def world_yaw(attitude0: np.ndarray, quat0: np.ndarray) -> float:
+    """The yaw (rad) of CoreMotion's reference frame in the world at t0: the twist about z
+    of ``quat0 * phone_to_marker()* * attitude0*``."""
+    q_phone0 = geometry.quat_mul(_unit(quat0), geometry.quat_conj(phone_to_marker()))
+    q = geometry.quat_mul(q_phone0, geometry.quat_conj(_unit(attitude0)))
+    w, z = float(q[0]), float(q[3])
+    if abs(w) < 1e-12 and abs(z) < 1e-12:
+        return 0.0  # CoreMotion's z upside down against the world's: no twist to speak of
+    return 2.0 * float(np.arctan2(z, w))
+
+
+def world_attitude(attitude: np.ndarray, quat0: np.ndarray) -> np.ndarray:
+    """(n, 4) the phone's attitude body -> world: CoreMotion's ``attitude`` (n, 4) turned
+    about z by :func:`world_yaw` at t0."""
+    att = _unit(attitude)
+    yaw = world_yaw(att[0], quat0)
+    return geometry.quat_mul(geometry.axis_angle_quat("z", yaw), att)
+
+
+def marker_attitude(q_world_phone: np.ndarray) -> np.ndarray:
+    """(n, 4) the marker's attitude for the phone's, canonical (w >= 0)."""
+    return geometry.canonical(geometry.quat_mul(q_world_phone, phone_to_marker()))[0]
+
+
+def _seconds(t_ns: np.ndarray) -> np.ndarray:
+    t = np.asarray(t_ns, dtype=np.int64)
+    return (t - t[0]).astype(np.float64) / names.NS_PER_S
+
+
+def _cumtrapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Trapezoidal running integral of y (n, k) over t (n,) s, 0 at t[0]."""
+    out = np.zeros_like(y)
+    if y.shape[0] > 1:
+        dt = np.diff(t)[:, None]
+        np.cumsum(0.5 * dt * (y[1:] + y[:-1]), axis=0, out=out[1:])
+    return out
+
+
+# --- the baselines ---------------------------------------------------------------------------
+def stationary(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
+               attitude: np.ndarray, pos0: np.ndarray,
+               quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Never moves: the first pose at every sample. In OxIOD's small looped arena this
+    scores an ATE near 3 m, better than most honest IMU-only methods, and an RTE at 1 s
+    equal to the walking speed (OXIOD.md)."""
+    n = _check(t_ns, gyro, accel, mag, attitude, pos0, quat0)
+    q0 = geometry.canonical(np.asarray(quat0, dtype=np.float64))[0]  # as given, sign aside
+    return (np.tile(np.asarray(pos0, dtype=np.float64), (n, 1)), np.tile(q0, (n, 1)))
+
+
+def strapdown(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
+              attitude: np.ndarray, pos0: np.ndarray,
+              quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Strapdown inertial navigation: the specific force rotated into the world by the
+    aligned CoreMotion attitude, minus gravity (G = 9.80665 m/s^2, up), integrated twice
+    with the trapezoidal rule from rest at ``pos0`` (every OxIOD sequence starts at rest).
+    Sensor bias and attitude error make it diverge quadratically in time; that is what it
+    is here to show. No correction of any kind is applied. The gyro is not used: the
+    attitude is CoreMotion's, which already fuses it."""
+    _check(t_ns, gyro, accel, mag, attitude, pos0, quat0)
+    q = world_attitude(attitude, quat0)
+    acc = geometry.rotate(q, np.asarray(accel, dtype=np.float64))  # (n, 3) m/s^2, world
+    acc[:, 2] -= names.G
+    t = _seconds(t_ns)
+    vel = _cumtrapz(acc, t)  # (n, 3) m/s, from rest
+    pos = np.asarray(pos0, dtype=np.float64) + _cumtrapz(vel, t)
+    return pos, marker_attitude(q)
+
+
+def _lowpass(x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Zero-phase Hann-window moving average over PDR_LOWPASS_S, ends padded by reflection."""
+    period = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0 / names.SYN_RATE_HZ
+    half = max(1, round(0.5 * PDR_LOWPASS_S / period))
+    win = np.hanning(2 * half + 3)[1:-1]
+    win /= win.sum()
+    if x.shape[0] <= half:
+        return np.full_like(x, x.mean())
+    padded = np.pad(x, half, mode="reflect")
+    return np.convolve(padded, win, mode="valid")
+
+
+def detect_steps(t_ns: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Steps in the specific force (n, 3) m/s^2: ``(peaks, swing)``, the sample index of
+    each step's peak and its a_max - a_min (m/s^2).
+
+    The magnitude |accel| is low-passed (:data:`PDR_LOWPASS_S`); a step is a local maximum
+    at least :data:`PDR_PEAK_MIN` above G, taken greedily by height with no two closer
+    than :data:`PDR_MIN_STEP_S`; its swing is the peak minus the lowest value since the
+    previous step (at most PDR_MAX_STEP_S back), and steps swinging less than
+    :data:`PDR_SWING_MIN` are dropped (sway, not steps).
+    """
+    t = _seconds(t_ns)
+    a = np.linalg.norm(np.asarray(accel, dtype=np.float64), axis=1)
+    n = a.shape[0]
+    if n < 3:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    smooth = _lowpass(a, t)
+    peak = np.zeros(n, dtype=bool)
+    peak[1:-1] = (smooth[1:-1] > smooth[:-2]) & (smooth[1:-1] >= smooth[2:])
+    peak &= smooth > names.G + PDR_PEAK_MIN
+    cand = np.flatnonzero(peak)
+    taken: list[int] = []
+    blocked = np.full(n, False)
+    for i in cand[np.argsort(-smooth[cand], kind="stable")]:
+        if blocked[i]:
+            continue
+        taken.append(int(i))
+        lo = np.searchsorted(t, t[i] - PDR_MIN_STEP_S, side="right")
+        hi = np.searchsorted(t, t[i] + PDR_MIN_STEP_S, side="left")
+        blocked[lo:hi] = True
+    steps = np.sort(np.array(taken, dtype=np.int64))
+    swing = np.zeros(steps.shape[0])
+    for s, i in enumerate(steps):
+        back = np.searchsorted(t, t[i] - PDR_MAX_STEP_S, side="left")
+        start = max(int(back), int(steps[s - 1]) if s else 0)
+        swing[s] = smooth[i] - smooth[start:i + 1].min()
+    keep = swing >= PDR_SWING_MIN
+    return steps[keep], swing[keep]
+
+
+def heading(q_world_phone: np.ndarray) -> np.ndarray:
+    """(n,) rad: the heading in the world x-y plane of :data:`PDR_FORWARD_BODY`, from the
+    rotation itself (no Euler angles, so no gimbal lock with the phone upright)."""
+    q = np.asarray(q_world_phone, dtype=np.float64)
+    fwd = geometry.rotate(q, np.broadcast_to(PDR_FORWARD_BODY, q.shape[:-1] + (3,)))
+    return np.arctan2(fwd[:, 1], fwd[:, 0])
+
+
+def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
+        attitude: np.ndarray, pos0: np.ndarray,
+        quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pedestrian dead reckoning: steps from the specific-force magnitude
+    (:func:`detect_steps`), each of Weinberg's length ``WEINBERG_K * swing^(1/4)`` m along
+    the mean heading (:func:`heading` of the aligned CoreMotion attitude) over the step.
+    Position moves linearly from one step's peak to the next (a step after a pause starts
+    PDR_MAX_STEP_S before its peak) and holds between steps; height stays at ``pos0``'s.
+    The attitude output is CoreMotion's, aligned to the world, as the marker's."""
+    n = _check(t_ns, gyro, accel, mag, attitude, pos0, quat0)
+    q = world_attitude(attitude, quat0)
+    t = _seconds(t_ns)
+    peaks, swing = detect_steps(t_ns, accel)
+    h = heading(q)
+    c, s = np.cos(h), np.sin(h)
+    # a step spans (start, peak]: from the previous peak, or PDR_MAX_STEP_S before after a pause
+    starts = np.searchsorted(t, t[peaks] - PDR_MAX_STEP_S, side="left")
+    if peaks.size:
+        starts = np.maximum(starts, np.r_[0, peaks[:-1]])
+    length = WEINBERG_K * swing ** 0.25  # (steps,) m
+    cc, cs = np.r_[0.0, np.cumsum(c)], np.r_[0.0, np.cumsum(s)]
+    dirs = np.stack([cc[peaks + 1] - cc[starts + 1], cs[peaks + 1] - cs[starts + 1]], axis=1)
+    norm = np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs = np.where(norm > 0, dirs / np.where(norm > 0, norm, 1.0), 0.0)  # circular mean
+    disp = length[:, None] * dirs  # (steps, 2) m
+    # each step's displacement spread evenly over the samples (start, peak], then summed
+    inc = np.zeros((n, 2))
+    for a, b, d in zip(starts.tolist(), peaks.tolist(), disp):
+        if b > a:
+            inc[a + 1:b + 1] += d / (b - a)
+        else:
+            inc[b] += d
+    xy = np.cumsum(inc, axis=0)
+    pos = np.empty((n, 3))
+    pos[:, :2] = np.asarray(pos0, dtype=np.float64)[:2] + xy
+    pos[:, 2] = float(pos0[2])
+    return pos, marker_attitude(q)
+
+
+#: Every baseline by name.
+BASELINES: dict[str, Baseline] = {"stationary": stationary, "strapdown": strapdown, "pdr": pdr}
+
+
+class BaselineEstimator:
+    """A baseline behind the :class:`~riotlog.odometry.estimator.Estimator` protocol."""
+
+    def __init__(self, name: str) -> None:
+        if name not in BASELINES:
+            raise RiotlogError(f"unknown baseline {name!r} (known: {', '.join(BASELINES)})")
+        self.version = name
+        self._fn = BASELINES[name]
+
+    def check(self, seqs: list[SequenceInput]) -> None:
+        return None
+
+    def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
+        return [Estimate(*self._fn(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.pos0, s.quat0))
+                for s in seqs]
+
+    def info(self) -> dict[str, str]:
+        return {"method": self.version, "kind": "baseline"}
+
+    def windows(self, seqs: list[SequenceInput]) -> int:
+        return 0

@@ -1,0 +1,103 @@
+"""``riotlog infer``: an estimator over a lake's logs, its estimates written back.
+
+Honesty. :func:`read_sequence` reads a log's IMU stream and its ground-truth pose at the
+first sample into a :class:`~riotlog.odometry.estimator.SequenceInput`; the rest of the
+ground truth is returned apart and goes to the ``/est/V/error`` channel only, after
+estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`) is given
+the inputs and nothing else.
+
+Every input is read and checked before any log is touched: on an error no log changes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from riotlog.errors import RiotlogError
+from riotlog.lake import estimates, logs, splits, tables
+from riotlog.odometry.estimator import Estimator, SequenceInput
+from riotlog.schemas import channels as ch
+from riotlog.schemas import names
+
+
+def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
+    """A log's IMU stream and first ground-truth pose, and apart from them its whole ground
+    truth (n, 3) for the error channel (None if the log has none); CRCs checked."""
+    contents = logs.read_all(log)
+    imu = contents.topic(names.TOPIC_IMU)
+    if imu is None or not imu.data:
+        raise RiotlogError(f"{log}: no {names.TOPIC_IMU} channel: not a riotlog log?")
+    decode = ch.decoder(imu.schema.name, imu.schema.data)
+    n = len(imu.data)
+    arr = np.empty((n, 13), dtype=np.float32)
+    for i, raw in enumerate(imu.data):
+        m = decode(raw)
+        g, a, b, o = m.angular_velocity, m.linear_acceleration, m.magnetic_field, m.orientation
+        arr[i] = (g.x, g.y, g.z, a.x, a.y, a.z, b.x, b.y, b.z, o.w, o.x, o.y, o.z)
+    t = np.asarray(imu.log_time, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    t, arr = t[order], arr[order]
+    meta = next((m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE), {})
+    gt_msgs = contents.topic(names.TOPIC_GT_POSE)
+    gt = None
+    pos0, quat0 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+    if gt_msgs is not None and gt_msgs.data:
+        gt_t, gt_pos, gt_quat = logs.decode_poses(gt_msgs)
+        if gt_t.shape[0] == n and np.array_equal(np.sort(gt_t), t):
+            o = np.argsort(gt_t, kind="stable")
+            gt = gt_pos[o]
+            pos0, quat0 = gt_pos[o][0].copy(), gt_quat[o][0].copy()
+    window = int(meta["window"]) if "window" in meta else None
+    return SequenceInput(meta.get("seq_id", log.stem), Path(log), t, arr[:, 0:3], arr[:, 3:6],
+                         arr[:, 6:9], arr[:, 9:13].astype(np.float64), pos0, quat0, window), gt
+
+
+@dataclass
+class InferReport:
+    version: str
+    sequences: list[str]
+    logs: list[Path]
+    windows: int
+    seconds: float
+
+
+def lake_logs(lake: Path, split: str | None, part: str) -> list[Path]:
+    """The logs of the lake's sequences, or of those with windows labelled ``part`` in ``split``."""
+    seqs = tables.read_sequences(lake).to_pylist()
+    if not seqs:
+        raise RiotlogError(f"{lake}: no lake here (no tables/sequences.parquet); run riotlog ingest")
+    if split is not None:
+        ids = splits.part_windows(lake, split, part)
+        seqs = [r for r in seqs if r["seq_id"] in ids]
+    return [lake / r["log_path"] for r in seqs]
+
+
+def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
+          part: str = names.SPLIT_TEST, log_paths: list[Path] | None = None,
+          log=print) -> InferReport:
+    """Estimate the sequences of ``split``'s ``part`` (or the given logs) with ``estimator``
+    and write its version into each log and the estimates table."""
+    lake = Path(lake)
+    t0 = time.perf_counter()
+    paths = [Path(p) for p in log_paths] if log_paths else lake_logs(lake, split, part)
+    read = [read_sequence(p) for p in paths]
+    inputs = [s for s, _ in read]
+    estimator.check(inputs)
+    results = estimator.estimate(inputs)
+    info = estimator.info()
+    for s, (_, gt), e in zip(inputs, read, results):
+        estimates.write(lake, s.log, s.seq_id, estimator.version, s.t_ns, e.pos, e.quat, info,
+                        gt=gt)
+        if log:
+            log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
+    return InferReport(estimator.version, [s.seq_id for s in inputs], paths,
+                       estimator.windows(inputs), time.perf_counter() - t0)
+
+
+def windows_per_second(report: InferReport) -> float:
+    return report.windows / report.seconds if report.seconds > 0 else math.nan

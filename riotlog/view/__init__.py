@@ -1,0 +1,1 @@
+"""The viewers' side: live replay over a WebSocket and Foxglove / Lichtblick layouts."""

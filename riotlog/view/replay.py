@@ -1,0 +1,464 @@
+"""Live replay of logs over a WebSocket, for Foxglove and Lichtblick.
+
+:func:`serve` opens the logs (every chunk CRC-checked first, so a bad file fails before
+anything listens), advertises each of their channels with its schema on a foxglove-sdk
+WebSocket server and streams the messages in log-time order, paced by their log time
+(nanoseconds) at ``speed`` times real time. Messages are read lazily, one chunk of each
+log at a time, and each goes out with its own log time; the server's clock (the Time
+capability) follows the playhead, so a viewer shows the log's time.
+
+Several logs make one timeline, merged by log time. riotlog logs all start at 0, so the
+sequences play side by side. Their topics would collide, so with more than one log every
+topic is prefixed with the log's sequence id (``/handheld-data1-1/gt/pose``; the id comes
+from the log's ``riotlog.sequence`` metadata record, or else the file name), and so is
+the child frame of every ``foxglove.FrameTransform`` (``handheld-data1-1/phone_gt``), so that
+each sequence keeps its own frames under the shared ``world``. A single log keeps its
+topics and frames as they are.
+
+Playback:
+
+- The replay waits, paused, for the first viewer to subscribe to a channel, then plays:
+  nothing is streamed before anyone listens.
+- The server offers the PlaybackControl capability over the logs' time range: play,
+  pause, seek and speed from the Foxglove app act on the replay, and the server answers
+  each request with its playback state. Once a viewer has sent such a request, the
+  server also announces the changes it makes itself (the end, a loop); before, it sends
+  no playback state unasked. Lichtblick has no playback control for a WebSocket source
+  (it reports a playback state as an unknown opcode): it follows the server's clock.
+- At the end, ``loop`` starts again from the beginning, as a new session of the server
+  (viewers reset their clock and clear their panels). Otherwise the state is Ended and
+  the server keeps serving until it is stopped; a Play request after the end starts over.
+
+:func:`serve` returns when ``stop_event`` is set or on Ctrl-C (KeyboardInterrupt), after
+stopping the server.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import re
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from riotlog.errors import RiotlogError
+from riotlog.mcap import reader
+from riotlog.schemas import names
+
+#: playback speeds a viewer may ask for are clamped to this range (factor of real time)
+MIN_SPEED = 0.01
+MAX_SPEED = 1000.0
+#: longest sleep between two steps: control requests and ``stop_event`` take effect within it
+MAX_SLEEP_S = 0.05
+#: most messages logged in one step, so control requests get the lock between steps
+MAX_BATCH = 512
+#: the server's clock is broadcast at most this often (wall-clock seconds)
+TIME_BROADCAST_S = 1 / 60
+
+
+@dataclass(frozen=True)
+class Ready:
+    """What :func:`serve` passes to ``on_ready`` once the server listens.
+
+    ``str(ready)`` is the WebSocket URL; :meth:`lines` says how to open it in a viewer.
+    """
+
+    url: str  #: ws://host:port, the URL a viewer connects to
+    app_url: str | None  #: the Foxglove web app opened on this server, if the SDK gives one
+    logs: tuple[Path, ...]
+    topics: tuple[str, ...]
+    start_ns: int  #: log time of the first message, nanoseconds
+    end_ns: int  #: log time of the last message, nanoseconds
+    speed: float
+    loop: bool
+
+    def __str__(self) -> str:
+        return self.url
+
+    def lines(self) -> list[str]:
+        what = self.logs[0].name if len(self.logs) == 1 else f"{len(self.logs)} logs"
+        seconds = (self.end_ns - self.start_ns) / names.NS_PER_S
+        out = [
+            f"replaying {what} ({seconds:.2f} s, {len(self.topics)} channels) at {self.speed:g}x"
+            f"{', looping' if self.loop else ''} on {self.url}",
+        ]
+        if self.app_url:
+            out.append(f"Foxglove: {self.app_url}")
+        out += [
+            ("Lichtblick (a release from December 2025 on): Open connection > "
+             f"Foxglove WebSocket > {self.url}"),
+            "playback starts when a viewer subscribes; Ctrl-C stops the server",
+        ]
+        return out
+
+
+# --- opening logs ----------------------------------------------------------------------------
+@dataclass
+class _Log:
+    """One open log, its name on the server, its channels there, its time range."""
+
+    log: reader.OpenLog
+    name: str
+    start_ns: int
+    end_ns: int
+    #: mcap channel id -> (foxglove.Channel, rewrite of the message bytes or None)
+    channels: dict[int, tuple[object, Callable[[bytes], bytes] | None]] = field(
+        default_factory=dict)
+
+    @property
+    def path(self) -> Path:
+        return self.log.path
+
+    @property
+    def summary(self):  # mcap.records.Summary
+        return self.log.summary
+
+
+def _open_log(path: Path, stack: ExitStack) -> _Log:
+    """Open ``path`` for the whole replay, after checking every chunk's CRC."""
+    log = reader.open_log(Path(path))
+    stack.callback(log.close)
+    span = log.time_range()
+    if span is None:
+        raise RiotlogError(f"{log.path}: no messages to replay")
+    name = log.metadata.get(names.METADATA_SEQUENCE, {}).get(names.SEQUENCE_ID_KEY) or log.path.stem
+    return _Log(log, name, span[0], span[1])
+
+
+def _unique_names(logs: list[_Log]) -> None:
+    """Two logs of the same sequence get ``-2``, ``-3`` ... after the id."""
+    seen: dict[str, int] = {}
+    for log in logs:
+        k = seen.get(log.name, 0) + 1
+        seen[log.name] = k
+        if k > 1:
+            log.name = f"{log.name}-{k}"
+
+
+def _prefix_child_frame(schema, prefix: str) -> Callable[[bytes], bytes]:
+    from riotlog.schemas.channels import decoder
+
+    decode = decoder(schema.name, schema.data)
+
+    def rewrite(data: bytes) -> bytes:
+        m = decode(data)
+        m.child_frame_id = f"{prefix}/{m.child_frame_id}"
+        return m.SerializeToString()
+
+    return rewrite
+
+
+def _advertise(logs: list[_Log], context) -> list[str]:
+    """A server channel for every channel of every log; returns the topics."""
+    import foxglove
+
+    several = len(logs) > 1
+    topics = []
+    for log in logs:
+        s = log.summary
+        for cid, c in sorted(s.channels.items()):
+            schema = s.schemas.get(c.schema_id) if c.schema_id else None
+            topic = c.topic
+            rewrite = None
+            if several:
+                topic = f"/{log.name}{c.topic if c.topic.startswith('/') else '/' + c.topic}"
+                if (schema is not None and schema.name == names.SCHEMA_TF
+                        and c.message_encoding == names.ENCODING_PROTOBUF):
+                    rewrite = _prefix_child_frame(schema, log.name)
+            fg_schema = (foxglove.Schema(name=schema.name, encoding=schema.encoding,
+                                         data=bytes(schema.data))
+                         if schema is not None else None)
+            channel = foxglove.Channel(topic, schema=fg_schema,
+                                       message_encoding=c.message_encoding,
+                                       context=context, metadata=dict(c.metadata))
+            log.channels[cid] = (channel, rewrite)
+            topics.append(topic)
+    return topics
+
+
+# --- the playhead ----------------------------------------------------------------------------
+def _clamp_speed(speed: float) -> float:
+    if math.isnan(speed):
+        return 1.0
+    return min(max(speed, MIN_SPEED), MAX_SPEED)
+
+
+class _Clock:
+    """Log time (ns) as a function of the wall clock: runs at ``speed`` or stands still."""
+
+    def __init__(self, log_ns: int, speed: float) -> None:
+        self.speed = speed
+        self.running = False
+        self._log = log_ns
+        self._wall = time.monotonic_ns()
+
+    def now(self) -> int:
+        if not self.running:
+            return self._log
+        return self._log + int((time.monotonic_ns() - self._wall) * self.speed)
+
+    def set(self, log_ns: int) -> None:
+        self._log, self._wall = log_ns, time.monotonic_ns()
+
+    def run(self, running: bool) -> None:
+        self.set(self.now())
+        self.running = running
+
+    def set_speed(self, speed: float) -> None:
+        self.set(self.now())
+        self.speed = speed
+
+
+def _messages(log: _Log, index: int, start_ns: int) -> Iterator[tuple[int, int, int, bytes]]:
+    """(log time, log index, channel id, bytes) of ``log`` from ``start_ns`` on, in log-time
+    order."""
+    for t, cid, data in log.log.messages(start_ns):
+        yield t, index, cid, data
+
+
+class _Player:
+    """The merged timeline of the logs and where playback is on it.
+
+    Every method is called with ``lock`` held: the replay loop steps it, the server's
+    threads control it.
+    """
+
+    def __init__(self, logs: list[_Log], speed: float, loop: bool) -> None:
+        from foxglove.websocket import PlaybackStatus
+
+        self._Status = PlaybackStatus
+        self.server = None  #: the WebSocket server, set once it listens
+        self.logs = logs
+        self.loop = loop
+        self.start_ns = min(log.start_ns for log in logs)
+        self.end_ns = max(log.end_ns for log in logs)
+        self.lock = threading.Lock()
+        self.status = PlaybackStatus.Paused
+        self.waiting = True  #: paused until the first subscription, no viewer command yet
+        #: a viewer has sent a playback control request, so it reads playback states: until
+        #: then none is sent unasked (Lichtblick reports each as an unknown opcode)
+        self.controlled = False
+        self.clock = _Clock(self.start_ns, speed)
+        self._iters: list[Iterator] = []
+        self._merged: Iterator | None = None
+        self._next: tuple[int, int, int, bytes] | None = None
+        self._last_time_wall = -math.inf
+        self._rewind(self.start_ns)
+
+    # --- state ---
+    def _rewind(self, log_ns: int) -> None:
+        for it in self._iters:
+            it.close()
+        self._iters = [_messages(log, i, log_ns) for i, log in enumerate(self.logs)]
+        self._merged = heapq.merge(*self._iters)
+        self._next = None
+        self.clock.set(log_ns)
+        self._last_time_wall = -math.inf  # broadcast the clock at the next message
+
+    def position(self) -> int:
+        if self.status == self._Status.Ended:
+            return self.end_ns
+        return min(max(self.clock.now(), self.start_ns), self.end_ns)
+
+    def state(self, did_seek: bool = False, request_id: str | None = None,
+              at: int | None = None):
+        """The playback state to send; ``at``: the position to report, if not the clock's."""
+        from foxglove.websocket import PlaybackState
+
+        return PlaybackState(status=self.status,
+                             current_time=self.position() if at is None else at,
+                             playback_speed=self.clock.speed, did_seek=did_seek,
+                             request_id=request_id)
+
+    def play(self) -> bool:
+        """Play; after the end, from the start. Returns whether that was a seek."""
+        self.waiting = False
+        seek = self.status == self._Status.Ended
+        if seek:
+            self._rewind(self.start_ns)
+        self.status = self._Status.Playing
+        self.clock.run(True)
+        return seek
+
+    def pause(self) -> None:
+        self.waiting = False
+        if self.status == self._Status.Playing:
+            self.clock.run(False)
+            self.status = self._Status.Paused
+
+    def seek(self, log_ns: int) -> None:
+        self._rewind(min(max(int(log_ns), self.start_ns), self.end_ns))
+        if self.status == self._Status.Ended:
+            self.status = self._Status.Paused
+            self.clock.run(False)
+
+    def control(self, request):
+        """Apply a viewer's PlaybackControlRequest; returns the state to answer with."""
+        from foxglove.websocket import PlaybackCommand
+
+        self.clock.set_speed(_clamp_speed(request.playback_speed))
+        did_seek = request.seek_time is not None
+        if did_seek:
+            self.seek(request.seek_time)
+        at = self.position()
+        if request.playback_command == PlaybackCommand.Play:
+            if self.play():  # after the end: from the start
+                did_seek, at = True, self.start_ns
+        elif request.playback_command == PlaybackCommand.Pause:
+            self.pause()
+            at = self.position()
+        self.waiting = False
+        self.controlled = True
+        return self.state(did_seek, request.request_id, at)
+
+    # --- streaming ---
+    def step(self) -> float:
+        """Log the messages that are due; returns how long to wait (s) before the next step."""
+        if self.status != self._Status.Playing:
+            return MAX_SLEEP_S
+        now = self.clock.now()
+        batch = []
+        while len(batch) < MAX_BATCH:
+            if self._next is None:
+                self._next = next(self._merged, None)
+            if self._next is None or self._next[0] > now:
+                break
+            batch.append(self._next)
+            self._next = None
+        if batch:
+            wall = time.monotonic()
+            if wall - self._last_time_wall >= TIME_BROADCAST_S:
+                self.server.broadcast_time(batch[-1][0])
+                self._last_time_wall = wall
+            for t, i, cid, data in batch:
+                channel, rewrite = self.logs[i].channels[cid]
+                channel.log(rewrite(data) if rewrite else data, log_time=t)
+            return 0.0
+        if self._next is not None:
+            return min((self._next[0] - now) / self.clock.speed / names.NS_PER_S, MAX_SLEEP_S)
+        # the end of every log
+        self.server.broadcast_time(self.end_ns)
+        if self.loop:
+            self._rewind(self.start_ns)
+            # a new session: viewers reset their clock and drop what they hold (Lichtblick
+            # keeps its plots across a clock that goes back; the Foxglove app also gets the
+            # seek in the playback state)
+            self.server.clear_session()
+            self.announce(did_seek=True)
+            return 0.0
+        self.status = self._Status.Ended
+        self.clock.run(False)
+        self.announce()
+        return MAX_SLEEP_S
+
+    def announce(self, did_seek: bool = False) -> None:
+        """Tell the viewers that read playback states that the state changed on its own."""
+        if self.controlled:
+            self.server.broadcast_playback_state(self.state(did_seek))
+
+    def close(self) -> None:
+        for it in self._iters:
+            it.close()
+
+
+def _listener(player: _Player, subscribed: threading.Event):
+    from foxglove.websocket import ServerListener
+
+    class Listener(ServerListener):
+        # called on the server's threads
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.set()  # no lock here: the replay loop may hold it while logging
+
+        def on_playback_control_request(self, playback_control_request):
+            with player.lock:
+                return player.control(playback_control_request)
+
+    return Listener()
+
+
+def _start_server(host: str, port: int, name: str, listener, context, time_range):
+    import foxglove
+    from foxglove.websocket import Capability
+
+    try:
+        return foxglove.start_server(
+            name=name, host=host, port=port, context=context, server_listener=listener,
+            capabilities=[Capability.Time, Capability.PlaybackControl],
+            playback_time_range=time_range)
+    except RuntimeError as e:
+        detail = re.sub(r"^(FoxgloveError: )?(Failed to bind port: )?|\s*\(os error \d+\)", "",
+                        " ".join(str(e).split()))
+        detail = detail[:1].lower() + detail[1:]
+        hint = " (is another replay running? choose another --port)" if "in use" in detail else ""
+        raise RiotlogError(f"cannot listen on {host}:{port}: {detail}{hint}") from e
+
+
+def _url(host: str, port: int) -> str:
+    if host in ("", "0.0.0.0"):
+        host = "127.0.0.1"
+    elif host == "::":
+        host = "::1"
+    return f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"
+
+
+def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
+          host: str = names.REPLAY_HOST, port: int = names.REPLAY_PORT,
+          on_ready: Callable[[Ready], None] | None = None,
+          stop_event: threading.Event | None = None) -> None:
+    """Replay ``logs`` on a WebSocket server at ``host:port`` until stopped.
+
+    ``speed`` is a factor of real time; ``port`` 0 picks a free port. ``on_ready`` gets a
+    :class:`Ready` (its ``str`` is the ws:// URL) once the server listens. Returns when
+    ``stop_event`` is set or on KeyboardInterrupt, the server stopped. A missing or corrupt
+    log, a bad speed or a port in use is a :class:`RiotlogError`, raised before anything
+    listens.
+    """
+    import foxglove
+
+    paths = [Path(p) for p in logs]
+    if not paths:
+        raise RiotlogError("no log to replay")
+    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
+        raise RiotlogError(f"speed must be a positive number of times real time, not {speed!r}")
+    stop = stop_event if stop_event is not None else threading.Event()
+    with ExitStack() as stack:
+        opened = [_open_log(p, stack) for p in paths]
+        _unique_names(opened)
+        context = foxglove.Context()
+        topics = _advertise(opened, context)
+        stack.callback(_close_channels, opened)
+        start = min(log.start_ns for log in opened)
+        end = max(log.end_ns for log in opened)
+        player = _Player(opened, float(speed), loop)
+        stack.callback(player.close)
+        subscribed = threading.Event()
+        server = _start_server(
+            host, port, "riotlog replay: " + ", ".join(lg.name for lg in opened),
+            _listener(player, subscribed), context, (start, end))
+        player.server = server
+        try:
+            if on_ready is not None:
+                on_ready(Ready(_url(host, server.port), server.app_url(), tuple(paths),
+                               tuple(topics), start, end, float(speed), loop))
+            while not stop.is_set():
+                with player.lock:
+                    if player.waiting and subscribed.is_set():
+                        player.play()
+                        player.announce()
+                    delay = player.step()
+                if delay > 0:
+                    stop.wait(delay)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.stop()
+
+
+def _close_channels(logs: list[_Log]) -> None:
+    for log in logs:
+        for channel, _ in log.channels.values():
+            channel.close()

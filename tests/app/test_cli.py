@@ -1,0 +1,64 @@
+"""The command line: help everywhere, a fast --help, one-line errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from riotlog.app.cli import build_parser
+
+
+def _commands() -> list[str]:
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return sorted(sub.choices)
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "riotlog.app.cli", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_every_command_has_help(command):
+    r = _run(command, "--help")
+    assert r.returncode == 0
+    assert r.stdout.startswith(f"usage: riotlog {command}")
+    assert len(r.stdout.splitlines()) > 3
+
+
+def test_version_and_top_level_help():
+    assert _run("--version").stdout.strip().startswith("riotlog ")
+    r = _run("--help")
+    for command in _commands():
+        assert command in r.stdout
+
+
+def test_help_does_not_import_the_heavy_modules():
+    code = ("import sys; from riotlog.app.cli import build_parser; build_parser(); "
+            "heavy = [m for m in ('numpy', 'polars', 'pyarrow', 'torch', 'duckdb', 'mcap', "
+            "'foxglove', 'matplotlib') if m in sys.modules]; print(heavy)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_errors_are_one_line_with_exit_status_1(tmp_path):
+    r = _run("info", str(tmp_path / "missing.mcap"))
+    assert r.returncode == 1
+    assert r.stderr.strip() == f"riotlog: error: {tmp_path / 'missing.mcap'}: no such file"
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 100)
+    r = _run("info", str(bad))
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in r.stderr
+    r = _run("ingest", str(tmp_path / "nowhere"), "--lake", str(tmp_path / "lake"))
+    assert r.returncode == 1 and "not a folder" in r.stderr
+    assert not (tmp_path / "lake").exists()
+
+
+def test_the_cli_knows_the_models_the_trainer_knows():
+    from riotlog.app.cli import MODELS
+    from riotlog.train.config import MODEL_KINDS
+
+    assert tuple(MODEL_KINDS) == MODELS

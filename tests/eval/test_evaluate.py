@@ -1,0 +1,275 @@
+"""riotlog.eval.evaluate: metrics from the logs equal metrics.evaluate_sequence on the same arrays,
+and the report (Markdown, Parquet, plots) is there and readable."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from riotlog.odometry import baselines
+from riotlog.eval import evaluate
+from riotlog.lake import logs
+from riotlog.eval import metrics
+from riotlog.lake import splits
+from riotlog.lake import tables
+from riotlog.errors import RiotlogError
+from riotlog.ingest import pipeline, synth
+from riotlog.schemas import names
+
+VERSIONS = ("stationary", "pdr")
+
+
+# --- a small lake with estimates in its logs (test_diff.py uses these too) ---------------------------
+def samples(lake: Path, seq_id: str) -> dict[str, np.ndarray]:
+    t = pq.read_table(tables.samples_path(lake, seq_id))
+
+    def cols(*c: str) -> np.ndarray:
+        return np.stack([t[x].to_numpy().astype(np.float64) for x in c], axis=1)
+
+    return {"t_ns": t["t_ns"].to_numpy(), "gyro": cols("gyro_x", "gyro_y", "gyro_z"),
+            "accel": cols("acc_x", "acc_y", "acc_z"), "mag": cols("mag_x", "mag_y", "mag_z"),
+            "attitude": cols("att_w", "att_x", "att_y", "att_z"),
+            "pos": cols("pos_x", "pos_y", "pos_z"), "quat": cols("quat_w", "quat_x", "quat_y", "quat_z"),
+            "flags": t["flags"].to_numpy()}
+
+
+def seq_ids(lake: Path) -> list[str]:
+    return tables.read_sequences(lake)["seq_id"].to_pylist()
+
+
+def write_version(lake: Path, seq_id: str, version: str, t_ns: np.ndarray, pos: np.ndarray,
+                  quat: np.ndarray | None = None) -> None:
+    if quat is None:
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (t_ns.shape[0], 1))
+    contents = logs.read_all(logs.log_path(lake, seq_id))
+    logs.write_estimates(contents, version, t_ns, pos, quat, {"made_by": "tests"})
+
+
+def add_baseline(lake: Path, seq_id: str, name: str) -> None:
+    s = samples(lake, seq_id)
+    pos, quat = baselines.BASELINES[name](s["t_ns"], s["gyro"], s["accel"], s["mag"],
+                                          s["attitude"], s["pos"][0], s["quat"][0])
+    write_version(lake, seq_id, name, s["t_ns"], pos, quat)
+
+
+def make_lake(base: Path, sequences: int = 4, minutes: float = 0.5,
+              versions: tuple[str, ...] = VERSIONS) -> Path:
+    synth.synthesize(base / "src", seed=0, sequences=sequences, minutes=minutes)
+    lake = base / "lake"
+    pipeline.ingest(base / "src" / synth.OXIOD_ROOT, lake)
+    for seq_id in seq_ids(lake):
+        for v in versions:
+            add_baseline(lake, seq_id, v)
+    return lake
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_lake(tmp_path_factory.mktemp("evaluate"))
+
+
+@pytest.fixture
+def lake_copy(lake: Path, tmp_path: Path) -> Path:
+    """A copy to change (the module's lake is shared)."""
+    return Path(shutil.copytree(lake, tmp_path / "lake"))
+
+
+def expected(lake: Path, seq_id: str, version: str) -> metrics.SequenceMetrics:
+    s = samples(lake, seq_id)
+    t, est, _ = logs.decode_poses(logs.read_all(logs.log_path(lake, seq_id))
+                                  .topic(names.topic_est_pose(version)))
+    return metrics.evaluate_sequence(seq_id, version, t, est, s["pos"], s["flags"])
+
+
+def same(a: metrics.SequenceMetrics, b: metrics.SequenceMetrics) -> bool:
+    da, db = asdict(a), asdict(b)
+    return da.keys() == db.keys() and all(
+        (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
+        or x == y for x, y in zip(da.values(), db.values()))
+
+
+def table_rows(md: str) -> list[list[str]]:
+    """The cells of the first Markdown table after '## Metrics per sequence'."""
+    part = md.split("## Metrics per sequence", 1)[1]
+    block = []
+    for line in part.splitlines():
+        if line.startswith("|"):
+            block.append([c.strip() for c in line.strip("|").split("|")])
+        elif block:
+            break
+    assert block
+    return block
+
+
+# --- the tests -----------------------------------------------------------------------------------------
+def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake, tmp_path):
+    import matplotlib.image as mpimg
+
+    out = tmp_path / "report"
+    r = evaluate.evaluate(lake, out=out)
+    ids = seq_ids(lake)
+    assert r.versions == list(VERSIONS) and r.stationary
+    assert len(r.metrics) == len(ids) * len(VERSIONS)
+    by = {(m.seq_id, m.version): m for m in r.metrics}
+    for seq_id in ids:
+        for v in VERSIONS:
+            assert same(by[(seq_id, v)], expected(lake, seq_id, v)), (seq_id, v)
+    for v in VERSIONS:
+        for f in evaluate.WEIGHTED_FIELDS:
+            want = metrics.weighted_mean([m for m in r.metrics if m.version == v], f)
+            assert r.weighted[v][f] == pytest.approx(want, rel=1e-12)
+
+    table = pq.read_table(out / names.REPORT_METRICS)
+    assert table.schema.equals(evaluate.EVAL_SCHEMA)
+    assert table.drop_columns(["note"]).equals(metrics.metrics_table(r.metrics))
+
+    plots = {p.name for p in r.plots}
+    for seq_id in ids:
+        assert names.report_traj_plot(seq_id) in plots
+        assert names.report_error_time_plot(seq_id) in plots
+    assert names.REPORT_CDF_PLOT in plots
+    for p in r.plots:
+        img = mpimg.imread(p)
+        h, w = img.shape[:2]
+        assert 300 <= h <= 800 and 700 <= w <= 1600, (p.name, img.shape)
+        assert img[..., :3].std() > 0.05, f"{p.name} looks blank"
+    assert mpimg.imread(out / names.report_traj_plot(ids[0])).shape[:2] == (460, 1200)
+    assert not list(out.glob(".*")), "temporary files left behind"
+
+    md = (out / names.REPORT_MARKDOWN).read_text()
+    rows = table_rows(md)
+    head, body = rows[0], rows[2:]
+    assert [c for c in head if c.startswith("stationary ")] == [
+        "stationary ATE (m)", "stationary RTE (m)", "stationary drift (%)"]
+    assert all(len(row) == len(head) for row in rows)
+    firsts = [row[0] for row in body]
+    assert sorted(x for x in firsts if x in ids) == sorted(ids)  # a row a sequence
+    assert firsts[-1].startswith("**Weighted mean**")
+    groups = [x for x in firsts if x.startswith("**user")]
+    assert groups and all(" · " in g for g in groups)  # user · attachment · activity · device
+    # the best of each row and metric is bold
+    ate_cols = [head.index(f"{v} ATE (m)") for v in VERSIONS]
+    for row in body:
+        if row[0] in ids:
+            vals = [float(row[c].strip("*")) for c in ate_cols]
+            bold = [row[c].startswith("**") for c in ate_cols]
+            assert bold[int(np.argmin(vals))]
+    assert "stationary baseline" in md and "cdf.png" in md
+    lines = evaluate.format_summary(r)
+    assert any(line.startswith("stationary") for line in lines)
+    assert lines[-1] == f"report: {out / names.REPORT_MARKDOWN}"
+
+
+def test_the_stationary_baseline_is_always_shown(lake, tmp_path):
+    r = evaluate.evaluate(lake, versions=["pdr"], out=tmp_path, plots=False)
+    assert r.versions == ["stationary", "pdr"]
+    assert "stationary ATE (m)" in (tmp_path / names.REPORT_MARKDOWN).read_text()
+
+
+def test_without_the_stationary_baseline_the_report_says_so(tmp_path):
+    lake = make_lake(tmp_path, sequences=1, minutes=0.1, versions=("pdr",))
+    r = evaluate.evaluate(lake, out=tmp_path / "out", plots=False)
+    assert not r.stationary and r.versions == ["pdr"]
+    assert "stationary baseline is not in these logs" in r.report.read_text()
+    assert any("no 'stationary' baseline" in line for line in evaluate.format_summary(r))
+
+
+def test_a_missing_version_is_a_one_line_error(lake, tmp_path):
+    with pytest.raises(RiotlogError) as e:
+        evaluate.evaluate(lake, versions=["pdr", "riot-7"], out=tmp_path, plots=False)
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert names.LOG_SUFFIX in msg and "'riot-7'" in msg
+    assert "the log has versions: pdr, stationary" in msg
+
+
+def test_a_log_without_ground_truth_has_nan_rows_and_a_note(lake_copy, tmp_path):
+    ids = seq_ids(lake_copy)
+    bare = ids[0]
+    contents = logs.read_all(logs.log_path(lake_copy, bare))
+    logs.rewrite(contents, keep_channel=lambda topic: topic not in (names.TOPIC_GT_POSE,
+                                                                     names.TOPIC_GT_TRAIL))
+    out = tmp_path / "out"
+    r = evaluate.evaluate(lake_copy, out=out)
+    rows = [m for m in r.metrics if m.seq_id == bare]
+    assert len(rows) == len(VERSIONS)
+    assert all(math.isnan(m.ate_m) and math.isnan(m.rte_m) and math.isnan(m.drift) for m in rows)
+    assert any("no ground truth" in n for n in r.notes[bare])
+    others = [m for m in r.metrics if m.seq_id != bare]
+    for v in VERSIONS:
+        want = metrics.weighted_mean([m for m in others if m.version == v], "ate_m")
+        assert r.weighted[v]["ate_m"] == pytest.approx(want)
+    notes = pq.read_table(out / names.REPORT_METRICS).to_pylist()
+    assert {row["note"] for row in notes if row["seq_id"] == bare} == {"no ground truth"}
+    md = r.report.read_text()
+    assert "no ground truth" in md
+    bare_row = next(row for row in table_rows(md) if row[0] == bare)
+    assert bare_row.count("–") >= 3 * len(VERSIONS)
+    assert (out / names.report_traj_plot(bare)).exists()  # the estimates alone
+    assert not (out / names.report_error_time_plot(bare)).exists()
+
+
+def test_estimates_over_part_of_a_sequence_and_off_its_clock(lake_copy, tmp_path):
+    k = 100  # as if from the end of a first window
+    ids = seq_ids(lake_copy)
+    for seq_id in ids:
+        s = samples(lake_copy, seq_id)
+        write_version(lake_copy, seq_id, "late", s["t_ns"][k:], s["pos"][k:] + 0.5)
+    r = evaluate.evaluate(lake_copy, versions=["late"], out=tmp_path / "a", plots=False)
+    for seq_id in ids:
+        s = samples(lake_copy, seq_id)
+        got = next(m for m in r.metrics if m.seq_id == seq_id and m.version == "late")
+        want = metrics.evaluate_sequence(seq_id, "late", s["t_ns"][k:], s["pos"][k:] + 0.5,
+                                         s["pos"][k:], s["flags"][k:])
+        assert same(got, want)
+        assert any("estimates for" in n for n in r.notes[seq_id])
+    s = samples(lake_copy, ids[0])
+    write_version(lake_copy, ids[0], "late", s["t_ns"][k:] + 3, s["pos"][k:])
+    with pytest.raises(RiotlogError, match="not ground-truth sample times"):
+        evaluate.evaluate(lake_copy, versions=["late"], out=tmp_path / "b", plots=False)
+
+
+def test_every_version_found_when_none_is_asked_for(lake_copy, tmp_path):
+    ids = seq_ids(lake_copy)
+    s = samples(lake_copy, ids[0])
+    perfect = metrics.repair_jumps(s["pos"], s["flags"]).pos  # what the metrics compare with
+    write_version(lake_copy, ids[0], "extra", s["t_ns"], perfect)
+    r = evaluate.evaluate(lake_copy, out=tmp_path, plots=False)
+    assert r.versions == ["stationary", "extra", "pdr"]
+    extra = {m.seq_id: m for m in r.metrics if m.version == "extra"}
+    assert extra[ids[0]].ate_m == 0.0
+    assert all(math.isnan(extra[i].ate_m) and extra[i].n_samples == 0 for i in ids[1:])
+    assert r.weighted["extra"]["ate_m"] == 0.0
+
+
+def test_a_split_selects_the_sequences_of_its_part(lake_copy, tmp_path):
+    ids = seq_ids(lake_copy)
+    splits.make_split(lake_copy, "one-test", sql=(
+        f"SELECT seq_id, CASE WHEN seq_id = '{ids[1]}' THEN 'test' ELSE 'train' END AS split "
+        "FROM sequences"))
+    r = evaluate.evaluate(lake_copy, split="one-test", out=tmp_path / "a", plots=False)
+    assert [s.seq_id for s in r.sequences] == [ids[1]]
+    assert "split `one-test`" in r.report.read_text()
+    with pytest.raises(RiotlogError, match=r"no windows labelled 'val' \(its labels: test, train\)"):
+        evaluate.evaluate(lake_copy, split="one-test", part="val", out=tmp_path / "b")
+
+
+def test_the_stationary_baseline_on_the_real_sample(oxiod_sample, tmp_path):
+    """OXIOD.md: standing still scores an ATE of about 3 m, a drift near 0% and an RTE at
+    1 s of the walking speed (about 0.75 m)."""
+    lake = tmp_path / "lake"
+    pipeline.ingest(oxiod_sample, lake)
+    for seq_id in seq_ids(lake):
+        add_baseline(lake, seq_id, names.VERSION_STATIONARY)
+    r = evaluate.evaluate(lake, out=tmp_path / "out", plots=False)
+    assert r.versions == [names.VERSION_STATIONARY] and len(r.metrics) == len(seq_ids(lake))
+    for m in r.metrics:
+        assert 2.0 < m.ate_m < 4.5 and 0.5 < m.rte_m < 1.0 and m.drift < 0.03, m
+    for m in r.metrics:
+        assert same(m, expected(lake, m.seq_id, m.version))

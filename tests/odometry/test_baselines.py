@@ -1,0 +1,268 @@
+"""riotlog.odometry.baselines: honesty (the first pose and the IMU are all they use), the world
+alignment, strapdown against the analytic answer, PDR's steps and Weinberg's K on the
+synthetic generator, and the three on the real sample."""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from riotlog.odometry import baselines as B
+from riotlog.odometry import geometry
+from riotlog.eval import metrics
+from riotlog.errors import RiotlogError
+from riotlog.ingest import convert, oxiod
+from riotlog.ingest import synth_motion as sm
+from riotlog.lake.recording import Recording
+from riotlog.schemas import names
+
+SIGNATURE = ["t_ns", "gyro", "accel", "mag", "attitude", "pos0", "quat0"]
+HANDHELD, POCKET, HANDBAG, TROLLEY = names.ATTACHMENTS
+WALKING, SLOW_WALKING, RUNNING = names.ACTIVITIES
+
+
+@dataclass
+class Walk:
+    """A simulated sequence: the IMU a baseline gets, the ground truth it must not."""
+
+    t_ns: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    mag: np.ndarray
+    attitude: np.ndarray  #: CoreMotion's, with its own yaw reference and drift
+    pos: np.ndarray  #: (n, 3) marker position, m
+    quat: np.ndarray  #: (n, 4) marker attitude
+    steps: float  #: steps taken, from the simulated stride phase
+
+    def imu(self) -> tuple[np.ndarray, ...]:
+        return self.t_ns, self.gyro, self.accel, self.mag, self.attitude
+
+
+def simulate(attachment: str, activity: str, seconds: float, stream: list[int]) -> Walk:
+    """A walk from the synthetic generator's physics (riotlog.ingest.synth_motion)."""
+    n = int(seconds * names.SYN_RATE_HZ)
+    rng = np.random.default_rng(stream)
+    model = sm.MotionModel.draw(rng, attachment, activity, n)
+    motion = model.chunk(0, n)
+    imu = sm.ImuModel.draw(rng, sm.SensorErrors.draw(rng), attachment,
+                           model.heading0).readings(rng, motion, 0)
+    psi, speed = model.psi[sm.PAD:-sm.PAD], model.speed[sm.PAD:-sm.PAD]
+    moving = 1.0 - np.exp(-((speed / 0.2) ** 2)) > 0.5  # the gait's own "walking" weight
+    steps = float((np.diff(psi, prepend=psi[0]) / np.pi)[moving].sum())  # π of ψ a step
+    marker = geometry.canonical(geometry.quat_mul(motion.attitude.T, B.phone_to_marker()))[0]
+    return Walk(np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS, imu.rate.T, imu.force.T,
+                imu.mag.T, geometry.coremotion_quat(*imu.euler), motion.position.T, marker,
+                steps)
+
+
+@pytest.fixture(scope="module")
+def walk() -> Walk:
+    return simulate(HANDHELD, WALKING, 40.0, [11, 1])
+
+
+def rz(angle: float) -> np.ndarray:
+    return geometry.axis_angle_quat("z", angle)
+
+
+def run(name: str, w: Walk, pos0: np.ndarray | None = None,
+        quat0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    return B.BASELINES[name](*w.imu(), w.pos[0] if pos0 is None else pos0,
+                             w.quat[0] if quat0 is None else quat0)
+
+
+# --- honesty ----------------------------------------------------------------------------------
+def test_every_baseline_has_the_honest_signature() -> None:
+    assert set(B.BASELINES) == {"stationary", "strapdown", "pdr"}
+    for name, fn in B.BASELINES.items():
+        assert list(inspect.signature(fn).parameters) == SIGNATURE, name
+
+
+@pytest.mark.parametrize("name", sorted(B.BASELINES))
+def test_outputs_depend_on_the_imu_and_the_first_pose_only(name: str, walk: Walk) -> None:
+    inputs = [a.copy() for a in walk.imu()]
+    pos, quat = run(name, walk)
+    assert pos.shape == (len(walk.t_ns), 3) and quat.shape == (len(walk.t_ns), 4)
+    assert np.isfinite(pos).all() and np.allclose(np.linalg.norm(quat, axis=1), 1.0)
+    assert (quat[:, 0] >= 0).all()
+    for a, b in zip(walk.imu(), inputs):
+        assert np.array_equal(a, b)  # inputs untouched
+    # the ground truth after t0 goes wrong: nothing can change, there is no way to pass it
+    corrupted = Walk(*walk.imu(), walk.pos.copy(), walk.quat.copy(), walk.steps)
+    corrupted.pos[1:] = np.random.default_rng(0).normal(0, 50, corrupted.pos[1:].shape)
+    corrupted.quat[1:] = corrupted.quat[1:, [3, 2, 1, 0]]
+    pos2, quat2 = run(name, corrupted)
+    assert np.array_equal(pos, pos2) and np.array_equal(quat, quat2)
+
+
+@pytest.mark.parametrize("name", sorted(B.BASELINES))
+def test_the_first_pose_places_the_estimate(name: str, walk: Walk) -> None:
+    pos, quat = run(name, walk)
+    shift = np.array([1.5, -0.7, 0.2])
+    moved, quat_moved = run(name, walk, pos0=walk.pos[0] + shift)
+    assert np.allclose(moved - pos, shift, atol=1e-9) and np.array_equal(quat, quat_moved)
+    # turning the first pose about z turns the whole estimate about the first position
+    alpha = 0.8
+    turned, quat_turned = run(name, walk, quat0=geometry.quat_mul(rz(alpha), walk.quat[0]))
+    c, s = math.cos(alpha), math.sin(alpha)
+    rel = pos[:, :2] - walk.pos[0, :2]
+    expect = np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], 1)
+    assert np.allclose(turned[:, :2] - walk.pos[0, :2], expect, atol=1e-6)
+    assert np.allclose(turned[:, 2], pos[:, 2], atol=1e-9)
+    d = np.abs(np.sum(quat_turned * geometry.quat_mul(rz(alpha), quat), axis=1))
+    assert np.allclose(d, 1.0, atol=1e-9)
+
+
+def test_bad_input_is_a_one_line_error(walk: Walk) -> None:
+    t, gyro, accel, mag, att = walk.imu()
+    for fn in B.BASELINES.values():
+        with pytest.raises(RiotlogError, match="accel"):
+            fn(t, gyro, accel[:-1], mag, att, walk.pos[0], walk.quat[0])
+        with pytest.raises(RiotlogError, match="pos0"):
+            fn(t, gyro, accel, mag, att, walk.pos[:2], walk.quat[0])
+
+
+# --- alignment and stationary -----------------------------------------------------------------
+def test_alignment_gives_back_the_first_pose() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        att0 = geometry.coremotion_quat(*rng.uniform(-1.2, 1.2, 3))
+        psi = rng.uniform(-np.pi, np.pi)
+        quat0 = geometry.quat_mul(geometry.quat_mul(rz(psi), att0), B.phone_to_marker())
+        yaw = B.world_yaw(att0, quat0)
+        assert math.remainder(yaw - psi, 2 * np.pi) == pytest.approx(0, abs=1e-9)
+        q = B.marker_attitude(B.world_attitude(att0[None], quat0))[0]
+        assert abs(np.dot(q, quat0)) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_stationary_never_moves(walk: Walk) -> None:
+    pos, quat = run("stationary", walk)
+    assert (pos == walk.pos[0]).all() and (quat == walk.quat[0]).all()  # w >= 0 already
+    flipped = run("stationary", walk, quat0=-walk.quat[0])[1]
+    assert (flipped == walk.quat[0]).all()
+
+
+# --- strapdown --------------------------------------------------------------------------------
+def strapdown_case(n: int, att: np.ndarray, a_world: np.ndarray, psi: float):
+    """IMU of a phone with attitude ``att`` (n, 4) in CoreMotion's frame, which is the world
+    turned by -psi about z, accelerating at ``a_world`` (n, 3) m/s^2 from rest."""
+    world = geometry.quat_mul(rz(psi), att)
+    accel = geometry.rotate(geometry.quat_conj(world), a_world + [0.0, 0.0, names.G])
+    quat0 = geometry.quat_mul(world[0], B.phone_to_marker())
+    z3 = np.zeros((n, 3))
+    return np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS, z3, accel, z3, att, quat0
+
+
+def test_strapdown_recovers_constant_acceleration() -> None:
+    n = 1001  # 10 s
+    t = np.arange(n) / names.SYN_RATE_HZ
+    # a tilted phone turning slowly about z and rolling a little; CoreMotion's yaw is 2 rad off
+    att = geometry.coremotion_quat(0.2 * np.sin(t), np.full(n, 0.4), 0.3 * t)
+    a = np.array([0.3, -0.2, 0.05])
+    t_ns, gyro, accel, mag, att, quat0 = strapdown_case(n, att, np.tile(a, (n, 1)), 2.0)
+    pos0 = np.array([0.4, -1.2, 1.1])
+    pos, quat = B.strapdown(t_ns, gyro, accel, mag, att, pos0, quat0)
+    assert np.allclose(pos, pos0 + 0.5 * a * t[:, None] ** 2, rtol=0, atol=1e-9)
+    assert abs(np.dot(quat[0], quat0)) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_strapdown_at_rest_stays_put() -> None:
+    n = 500
+    att = np.tile(geometry.coremotion_quat(0.1, 1.3, -2.0), (n, 1))
+    t_ns, gyro, accel, mag, att, quat0 = strapdown_case(n, att, np.zeros((n, 3)), -0.6)
+    pos, _ = B.strapdown(t_ns, gyro, accel, mag, att, np.zeros(3), quat0)
+    assert np.abs(pos).max() < 1e-9
+
+
+# --- PDR --------------------------------------------------------------------------------------
+def test_heading_comes_from_the_rotation_not_euler_yaw() -> None:
+    flat = geometry.coremotion_quat(0.0, 0.0, 0.5)  # screen up, top at 0.5 + 90° from x
+    upright = geometry.coremotion_quat(0.0, np.pi / 2, 0.5)  # top up, back ahead
+    facing_up = geometry.coremotion_quat(0.0, np.radians(89.9), 0.5)
+    h = B.heading(np.stack([flat, upright, facing_up]))
+    assert h == pytest.approx([0.5 + np.pi / 2] * 3, abs=1e-9)
+
+
+@pytest.mark.parametrize(("attachment", "activity"), [
+    (HANDHELD, WALKING), (POCKET, WALKING), (HANDBAG, WALKING), (HANDHELD, SLOW_WALKING),
+    (HANDHELD, RUNNING)])
+def test_pdr_counts_the_steps_of_synthetic_walks(attachment: str, activity: str) -> None:
+    w = simulate(attachment, activity, 60.0, [5, 2])
+    peaks, swing = B.detect_steps(w.t_ns, w.accel)
+    assert w.steps > 50
+    assert len(peaks) == pytest.approx(w.steps, rel=0.10)
+    assert (swing >= B.PDR_SWING_MIN).all()
+    assert np.diff(w.t_ns[peaks]).min() >= B.PDR_MIN_STEP_S * names.NS_PER_S
+
+
+def test_pdr_takes_no_steps_on_a_trolley() -> None:
+    trolley = simulate(TROLLEY, WALKING, 60.0, [5, 2])  # its vibration is above the low-pass
+    assert B.detect_steps(trolley.t_ns, trolley.accel)[0].size == 0
+    pos, _ = run("pdr", trolley)
+    assert (pos == trolley.pos[0]).all()
+
+
+def test_pdr_on_a_synthetic_handheld_walk(walk: Walk) -> None:
+    pos, _ = run("pdr", walk)
+    travelled = metrics.distance(walk.pos)
+    assert metrics.distance(pos) == pytest.approx(travelled, rel=0.15)
+    assert np.isfinite(metrics.rte(pos, walk.pos, walk.t_ns))
+    # between steps and while standing the estimate holds: no motion before the first step
+    first = B.detect_steps(walk.t_ns, walk.accel)[0][0]
+    still = max(0, first - int(B.PDR_MAX_STEP_S * names.SYN_RATE_HZ))
+    assert (pos[:still + 1] == walk.pos[0]).all()
+
+
+def test_weinberg_k_on_synth() -> None:
+    """WEINBERG_K is what the generator's handheld walks give (see its comment)."""
+    path = swing_sum = 0.0
+    for s in range(2):
+        w = simulate(HANDHELD, WALKING, 90.0, [s, 1234])
+        path += metrics.distance(w.pos)
+        swing_sum += float((B.detect_steps(w.t_ns, w.accel)[1] ** 0.25).sum())
+    assert path / swing_sum == pytest.approx(B.WEINBERG_K, rel=0.10)
+
+
+# --- the real sample --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def real(oxiod_sample: Path) -> list[Recording]:
+    recs = []
+    for src in oxiod.discover(oxiod_sample).sequences:
+        imu = oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS)
+        vicon = oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS)
+        recs.append(convert.to_recording(src, imu, vicon))
+    assert recs
+    return recs
+
+
+def evaluate(rec: Recording, name: str) -> tuple[metrics.SequenceMetrics, float]:
+    pos, _ = B.BASELINES[name](rec.t_ns, rec.gyro, rec.accel, rec.mag, rec.attitude,
+                               rec.pos[0], rec.quat[0])
+    m = metrics.evaluate_sequence(rec.seq_id, name, rec.t_ns, pos, rec.pos, rec.flags)
+    print(f"{rec.seq_id} {name}: ATE {m.ate_m:.3f} m, RTE {m.rte_m:.3f} m, drift "
+          f"{m.drift:.2%}, path {metrics.distance(pos):.1f} m of {m.distance_m:.1f} m")
+    return m, metrics.distance(pos)
+
+
+def test_stationary_on_the_real_sample(real: list[Recording]) -> None:
+    """OXIOD.md: standing still scores an ATE of about 3 m, an RTE at 1 s of about the
+    walking speed (0.75 m) and a final drift near 0% in this small looped arena."""
+    for rec in real:
+        m, _ = evaluate(rec, "stationary")
+        assert 2.0 < m.ate_m < 4.0, rec.seq_id
+        assert 0.5 < m.rte_m < 1.0, rec.seq_id
+        assert m.drift < 0.05, rec.seq_id
+
+
+def test_pdr_and_strapdown_on_the_real_sample(real: list[Recording]) -> None:
+    for rec in real:
+        m, path = evaluate(rec, "pdr")
+        assert np.isfinite(m.rte_m) and np.isfinite(m.ate_m), rec.seq_id
+        if rec.metadata.get("attachment") != TROLLEY:  # a trolley takes no steps
+            assert m.distance_m / 2 < path < 2 * m.distance_m, rec.seq_id
+        m, _ = evaluate(rec, "strapdown")
+        assert np.isfinite(m.rte_m) and np.isfinite(m.ate_m), rec.seq_id

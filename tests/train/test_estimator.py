@@ -1,0 +1,124 @@
+"""Recursive inference: honest (no ground truth after t0), batched like one at a time,
+written into the logs; mismatches are one-line errors that leave every log unchanged."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from riotlog.lake import logs
+from riotlog.lake import splits
+from riotlog.errors import RiotlogError
+from riotlog.ingest import pipeline
+from riotlog.lake import channels as enc
+from riotlog.schemas import names
+from riotlog.app import estimators
+from riotlog.lake import estimates
+from riotlog.odometry import infer as odometry_infer
+from riotlog.train import estimator as run_estimator
+from riotlog.train import trainer
+from tests.conftest import write_pair
+
+TINY = {"model": {"kind": "gru", "gru_hidden": 16, "gru_layers": 1},
+        "train": {"epochs_cycle1": 1, "epochs_cycle2": 1, "batch_size": 32}}
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("infer")
+    root = tmp / "root"
+    for k in range(1, 5):
+        write_pair(root, "handheld/data1", k, n=900, seed=k)
+    lake = tmp / "lake"
+    pipeline.ingest(root, lake)
+    splits.make_split(lake, "by-sequence")
+    cfg = tmp / "tiny.json"
+    cfg.write_text(json.dumps(TINY))
+    trainer.train_run(lake, "by-sequence", "gru", config=cfg, name="tiny", log=None)
+    return lake
+
+
+def _estimates(lake, version, log):
+    return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1]
+
+
+def _corrupt_ground_truth_after_t0(log):
+    """Replace every ground-truth pose but the first with nonsense."""
+    contents = logs.read_all(log)
+    gt = contents.topic(names.TOPIC_GT_POSE)
+    t, pos, quat = logs.decode_poses(gt)
+    rng = np.random.default_rng(0)
+    pos[1:] = rng.normal(0, 50, pos[1:].shape)
+    gt.data = enc.encode_pose_in_frame(t, pos, quat).messages()
+    logs.rewrite(contents)
+
+
+@pytest.mark.parametrize("version", ["tiny", "stationary", "pdr", "strapdown"])
+def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(lake, version):
+    log = lake / "logs" / "handheld-data1-1.mcap"
+    estimators.infer(version, lake, log_paths=[log], log=None)
+    before = _estimates(lake, version, log)
+    _corrupt_ground_truth_after_t0(log)
+    estimators.infer(version, lake, log_paths=[log], log=None)
+    after = _estimates(lake, version, log)
+    assert np.array_equal(before, after)
+    # the error channel does see the corrupted truth: it is computed after estimation
+    err = logs.read_all(log).topic(names.topic_est_error(version))
+    assert err is not None and len(err.data) == before.shape[0]
+
+
+def test_batched_inference_equals_one_sequence_at_a_time(lake):
+    from riotlog.train.runs import load_run
+
+    model, info, norm = load_run(lake, "tiny")
+    seqs = [odometry_infer.read_sequence(lake / "logs" / f"handheld-data1-{k}.mcap")[0]
+            for k in (2, 3)]
+    feats = [s.features(names.FEATURES_IMU9) for s in seqs]
+    feats[1] = feats[1][:700]  # sequences of different lengths
+    together = run_estimator.recursive_estimate(model, norm, feats, window=info["window"],
+                                        stride=info["stride"])
+    alone = [run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
+                                      stride=info["stride"])[0] for f in feats]
+    for a, b in zip(together, alone):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(a, b, atol=1e-5)
+    assert np.all(together[0][0] == 0)
+
+
+def test_estimates_go_into_the_log_and_the_estimates_table(lake):
+    import polars as pl
+
+    log = lake / "logs" / "handheld-data1-2.mcap"
+    report = estimators.infer("tiny", lake, log_paths=[log], log=None)
+    assert report.sequences == ["handheld-data1-2"]
+    est = _estimates(lake, "tiny", log)
+    table = pl.read_parquet(estimates.estimates_path(lake, "tiny", "handheld-data1-2"))
+    assert np.array_equal(table.select("pos_x", "pos_y", "pos_z").to_numpy(), est)
+    assert "tiny" in logs.versions(logs.read_all(log).topics)
+
+
+def test_a_run_of_another_window_is_refused_and_no_log_changes(lake, tmp_path):
+    root = tmp_path / "root"
+    write_pair(root, "pocket/data1", 1, n=600)
+    other = tmp_path / "lake50"
+    pipeline.ingest(root, other, window=50, stride=25)
+    log = other / "logs" / "pocket-data1-1.mcap"
+    before = log.read_bytes()
+    # the run lives in the first lake; point it at a log of the second
+    with pytest.raises(RiotlogError, match="windows of 50 samples"):
+        estimators.infer("tiny", lake, log_paths=[log], log=None)
+    assert log.read_bytes() == before
+
+
+def test_a_log_without_ground_truth_is_estimated_from_the_origin(lake, tmp_path):
+    src = lake / "logs" / "handheld-data1-3.mcap"
+    log = tmp_path / "no-gt.mcap"
+    log.write_bytes(src.read_bytes())
+    logs.rewrite(logs.read_all(log), keep_channel=lambda t: not t.startswith(("/gt/", "/tf")))
+    estimators.infer("stationary", lake, log_paths=[log], log=None)
+    c = logs.read_all(log)
+    _, pos, _ = logs.decode_poses(c.topic(names.topic_est_pose("stationary")))
+    assert (pos == 0).all()
+    assert c.topic(names.topic_est_error("stationary")) is None

@@ -1,0 +1,137 @@
+"""A trained run as an estimator: recursive sliding-window inference (:class:`RunEstimator`).
+
+Honesty. :class:`RunEstimator` implements :class:`riotlog.odometry.estimator.Estimator`: it
+receives the IMU stream and the ground-truth pose at the first sample only
+(:class:`~riotlog.odometry.estimator.SequenceInput`), never the rest of the ground truth.
+
+The recursion, for a causal model trained on window-relative positions (see
+``docs/models.md``): windows of T samples every S (the run's window and stride) slide over
+the sequence. In window w, starting at sample s, the positions of samples already estimated
+(from earlier windows) give the priors of their steps, re-referenced to the estimate at s;
+the priors of the new steps are filled by ``passes`` refinement passes: run the model, shift
+its output by one step into the unknown priors, run again. The new samples' estimates are
+the estimate at s plus the model's output. The first window starts at the first pose, at
+rest (OxIOD sequences start at rest), with zero priors. Sequences are advanced together,
+window w of every sequence in one batch.
+
+The attitude of an estimate is the phone's CoreMotion attitude aligned to the world at the
+first pose (:func:`riotlog.odometry.baselines.world_attitude`): the models estimate positions only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from riotlog.errors import RiotlogError
+from riotlog.odometry import baselines
+from riotlog.odometry.estimator import Estimate, SequenceInput
+from riotlog.schemas import names
+from riotlog.train.runs import load_run
+
+#: refinement passes a window: each fills one more step of the unknown priors exactly (for
+#: a causal model) and the rest approximately
+DEFAULT_PASSES = 3
+
+
+class RunEstimator:
+    """The run ``version`` of a lake (``LAKE/runs/<version>/``), loaded once."""
+
+    def __init__(self, lake: Path, version: str, *, passes: int = DEFAULT_PASSES,
+                 device: str = "cpu") -> None:
+        self.version = version
+        self.passes = passes
+        self.device = device
+        self.model, self.run_info, self.norm = load_run(Path(lake), version, device=device)
+        self.window = int(self.run_info["window"])
+        self.stride = int(self.run_info.get("stride") or self.window // 2)
+        self.features = self.run_info.get("features", names.FEATURES_IMU9)
+
+    def check(self, seqs: list[SequenceInput]) -> None:
+        for s in seqs:
+            if s.window is not None and s.window != self.window:
+                raise RiotlogError(f"{s.log}: ingested with windows of {s.window} samples, but "
+                                   f"run {self.version} was trained on windows of {self.window}")
+
+    def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
+        rel = recursive_estimate(self.model, self.norm, [s.features(self.features) for s in seqs],
+                                 window=self.window, stride=self.stride, passes=self.passes,
+                                 device=self.device)
+        return [Estimate(s.pos0[None, :] + r, baselines.world_attitude(s.attitude, s.quat0))
+                for s, r in zip(seqs, rel)]
+
+    def info(self) -> dict[str, str]:
+        return {"method": self.version, "kind": "run", "model": str(self.run_info.get("model")),
+                "split": str(self.run_info.get("split")), "passes": str(self.passes)}
+
+    def windows(self, seqs: list[SequenceInput]) -> int:
+        return sum(len(_starts(s.n, self.window, self.stride)) for s in seqs)
+
+
+# --- the recursion ----------------------------------------------------------------------------
+def _starts(n: int, window: int, stride: int) -> list[int]:
+    """Window starts covering every sample: 0, S, 2S, ... and one ending at the last sample."""
+    if n <= window:
+        return [0]
+    starts = list(range(0, n - window + 1, stride))
+    if starts[-1] + window < n:
+        starts.append(n - window)
+    return starts
+
+
+def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, stride: int,
+                       passes: int = DEFAULT_PASSES, device: str = "cpu",
+                       max_batch: int = 256) -> list[np.ndarray]:
+    """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone.
+
+    ``features``: (n_i, F) per sequence, not yet standardised. Sequences advance together:
+    window w of every sequence that has one goes in one batch (of at most ``max_batch``).
+    """
+    import torch
+
+    if passes < 1:
+        raise ValueError("passes must be at least 1")
+    seqs = []
+    for f in features:
+        n = f.shape[0]
+        padded = f if n >= window else np.concatenate([f, np.repeat(f[-1:], window - n, 0)])
+        est = np.zeros((max(n, window), 3), dtype=np.float64)
+        seqs.append({"x": norm.apply(torch.from_numpy(np.ascontiguousarray(padded))).numpy(),
+                     "n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)})
+    steps = np.arange(window)
+    with torch.no_grad():
+        for w in range(max(len(s["starts"]) for s in seqs)):
+            active = [s for s in seqs if w < len(s["starts"])]
+            for b0 in range(0, len(active), max_batch):
+                group = active[b0 : b0 + max_batch]
+                _advance(model, group, w, window, steps, passes, device)
+    return [s["est"][: s["n"]].copy() for s in seqs]
+
+
+def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, passes: int,
+             device: str) -> None:
+    import torch
+
+    starts = [s["starts"][w] for s in group]
+    x = np.stack([s["x"][a : a + window] for s, a in zip(group, starts)])  # (b, T, F)
+    anchor = np.stack([s["est"][a] for s, a in zip(group, starts)])  # (b, 3)
+    known = np.array([s["known"] - a for s, a in zip(group, starts)])  # (b,) steps known
+    prior = np.zeros((len(group), window, 3))
+    for i, (s, a) in enumerate(zip(group, starts)):
+        k = known[i]
+        if k > 1:
+            prior[i, 1:k] = s["est"][a : a + k - 1] - anchor[i]
+        prior[i, k:] = prior[i, k - 1]  # hold the last known relative position
+    unknown = torch.from_numpy(steps[None, :] >= known[:, None])[:, :, None].to(device)
+    xt = torch.from_numpy(x).to(device)
+    pt = torch.from_numpy(prior.astype(np.float32)).to(device)
+    for _ in range(passes):
+        out = model(xt, pt)["pos"]  # (b, T, 3)
+        shifted = torch.cat([torch.zeros_like(out[:, :1]), out[:, :-1]], dim=1)
+        pt = torch.where(unknown, shifted, pt)
+    rel = out.double().cpu().numpy()
+    for i, (s, a) in enumerate(zip(group, starts)):
+        k = known[i]
+        s["est"][a + k : a + window] = anchor[i] + rel[i, k:]
+        s["known"] = a + window
