@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from riotlog.odometry import geometry
+from riotlog import geometry
 from riotlog.errors import InputError
 from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 
+from . import format as fmt
 from . import quality
 from .oxiod import SequenceSource
 
@@ -27,11 +28,11 @@ def to_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Rec
             "of one file is row k of the other, so they must be equally long (not trimmed)")
     n = imu.shape[0]
     f32 = np.float32
-    rpy = imu[:, 1:4]
-    gravity_g = imu[:, 7:10]
-    user_g = imu[:, 10:13]
-    pos = vicon[:, 2:5].copy()
-    stored = vicon[:, [8, 5, 6, 7]]  # (w, x, y, z) from the file's (x, y, z, w)
+    rpy = imu[:, fmt.IMU_ATTITUDE]
+    gravity_g = imu[:, fmt.IMU_GRAVITY]
+    user_g = imu[:, fmt.IMU_USER_ACCEL]
+    pos = vicon[:, fmt.VICON_POSITION].copy()
+    stored = np.roll(vicon[:, fmt.VICON_QUAT_XYZW], 1, axis=1)  # (w, x, y, z) from (x, y, z, w)
     flags, counts = quality.check(imu, pos, stored)
     quat, _ = geometry.canonical(stored)
     return Recording(
@@ -41,12 +42,12 @@ def to_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Rec
         attitude_rpy=rpy.astype(f32),
         attitude=geometry.canonical(geometry.coremotion_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2]))[0]
         .astype(f32),
-        gyro=imu[:, 4:7].astype(f32),
+        gyro=imu[:, fmt.IMU_ROTATION_RATE].astype(f32),
         accel=(-(gravity_g + user_g) * names.G).astype(f32),
         gravity=(gravity_g * names.G).astype(f32),
         user_accel=(user_g * names.G).astype(f32),
-        mag=imu[:, 13:16].astype(f32),
-        vicon_frame=np.rint(vicon[:, 1]).astype(np.int64),
+        mag=imu[:, fmt.IMU_MAGNETIC].astype(f32),
+        vicon_frame=np.rint(vicon[:, fmt.VICON_FRAME]).astype(np.int64),
         pos=pos,
         quat=quat,
         flags=flags,

@@ -17,10 +17,10 @@ import numpy as np
 from riotlog.errors import InputError
 from riotlog.schemas import names
 
-IMU_COLUMNS = 16
-VICON_COLUMNS = 9
-_PAIR = re.compile(r"^(imu|vi)(\d+)\.csv$")
-_README_RANGE = re.compile(r"(\d+)\s*(?:-\s*(\d+))?\s*:\s*([A-Za-z ]+)")
+from . import format as fmt
+
+IMU_COLUMNS = fmt.IMU_COLUMNS
+VICON_COLUMNS = fmt.VICON_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -72,20 +72,11 @@ def sequence_id(rel_dir: str, index: int) -> str:
 
 
 def _attachments_from_readme(readme: Path) -> dict[int, str]:
-    """``1-2: handheld, 3-5: pocket`` -> {1: handheld, 2: handheld, 3: pocket, ...}."""
+    """The placements a multi-users ``Readme.txt`` gives (:func:`format.parse_readme`)."""
     try:
-        text = readme.read_text(encoding="utf-8", errors="replace")
+        return fmt.parse_readme(readme.read_text(encoding="utf-8", errors="replace"))
     except OSError:
         return {}
-    out: dict[int, str] = {}
-    for a, b, what in _README_RANGE.findall(text):
-        word = what.strip().lower()
-        kind = next((k for k in names.ATTACHMENTS if k in word), None)
-        if kind is None:
-            continue
-        for k in range(int(a), int(b or a) + 1):
-            out[k] = kind
-    return out
 
 
 def _describe(rel_parts: tuple[str, ...], index: int, readme: dict[int, str]) -> dict[str, str]:
@@ -127,14 +118,14 @@ def discover(root: Path) -> Discovery:
     if not root.is_dir():
         raise InputError(root, None, "not a folder: expected the root of an OxIOD tree")
     found = Discovery()
-    for syn in sorted(p for p in root.rglob("*") if p.is_dir() and p.name in ("syn", "raw")):
+    for syn in sorted(p for p in root.rglob("*") if p.is_dir() and p.name in (fmt.SYN_DIR, fmt.RAW_DIR)):
         if "__MACOSX" in syn.parts:
             continue
         leaf = syn.parent
         rel_parts = _dataset_parts(leaf.relative_to(root).parts) or (leaf.name,)
         rel_dir = "/".join(rel_parts)
         lowered = [p.lower() for p in rel_parts]
-        if syn.name == "raw":
+        if syn.name == fmt.RAW_DIR:
             found.skipped.append(Skipped(syn, "raw/ files are not synchronised (IMU and Vicon "
                                               "on separate clocks); riotlog ingests syn/"))
             continue
@@ -148,10 +139,10 @@ def discover(root: Path) -> Discovery:
             continue
         pairs: dict[int, dict[str, Path]] = {}
         for f in syn.iterdir():
-            m = _PAIR.match(f.name)
+            m = fmt.PAIR.match(f.name)
             if m and f.is_file():
                 pairs.setdefault(int(m.group(2)), {})[m.group(1)] = f
-        readme = _attachments_from_readme(syn / "Readme.txt")
+        readme = _attachments_from_readme(syn / fmt.README_FILE)
         for k in sorted(pairs):
             # a missing partner keeps its expected path: reading it says what is missing
             imu = pairs[k].get("imu", syn / f"imu{k}.csv")

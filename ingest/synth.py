@@ -30,6 +30,7 @@ import numpy as np
 
 from riotlog.atomic import temp_path, write_bytes
 from riotlog.errors import RiotlogError
+from riotlog.ingest import format as fmt
 from riotlog.ingest import synth_motion as sm
 from riotlog.schemas.names import (DEFAULT_DEVICE, DEFAULT_USER, G, SCENES, SYN_RATE_HZ,
                                    VICON_JUMP_M)
@@ -38,25 +39,14 @@ HANDHELD, POCKET, HANDBAG, TROLLEY = sm.HANDHELD, sm.POCKET, sm.HANDBAG, sm.TROL
 WALKING, SLOW_WALKING, RUNNING = sm.WALKING, sm.SLOW_WALKING, sm.RUNNING
 *_, MULTI_DEVICES, MULTI_USERS, _LARGE_SCALE = SCENES  # synthesize writes no Tango scene
 
-OXIOD_ROOT = "Oxford Inertial Odometry Dataset"
-SYN_DIR = "syn"
-README_FILE = "Readme.txt"
-TRAIN_LIST = "Train.txt"
-TEST_LIST = "Test.txt"
-IMU_COLUMNS = 16
-VICON_COLUMNS = 9
+OXIOD_ROOT, SYN_DIR, README_FILE = fmt.OXIOD_ROOT, fmt.SYN_DIR, fmt.README_FILE
+TRAIN_LIST, TEST_LIST = fmt.TRAIN_LIST, fmt.TEST_LIST
+IMU_COLUMNS, VICON_COLUMNS = fmt.IMU_COLUMNS, fmt.VICON_COLUMNS
+imu_name, vicon_name = fmt.imu_name, fmt.vicon_name
 MIN_ROWS = 5 * SYN_RATE_HZ  #: shortest sequence synthesize writes: 5 s
 #: Longest: 10 h. A sequence's tables are held in memory (about 300 bytes a row) and its
 #: Vicon frame counter must stay below 10^7.
 MAX_ROWS = 10 * 3600 * SYN_RATE_HZ
-
-
-def imu_name(k: int) -> str:
-    return f"imu{k}.csv"
-
-
-def vicon_name(k: int) -> str:
-    return f"vi{k}.csv"
 
 
 @dataclass(frozen=True)
@@ -136,20 +126,8 @@ def _stray_files(jobs: list[_Job]) -> dict[Path, str]:
         if job.scene.attachment is None:
             readmes.setdefault(job.syn / README_FILE, []).append((job.index, job.attachment))
     text = {path: "".join(f"{line}\n" for line in lines) for path, lines in files.items()}
-    text.update({path: _readme_text(entries) for path, entries in readmes.items()})
+    text.update({path: fmt.readme_text(entries) for path, entries in readmes.items()})
     return text
-
-
-def _readme_text(entries: list[tuple[int, str]]) -> str:
-    """``[(1, handheld), (2, handheld), (3, pocket)]`` -> ``1-2: handheld, 3: pocket``."""
-    runs: list[list[int | str]] = []
-    for k, what in sorted(entries):
-        if runs and runs[-1][2] == what and runs[-1][1] == k - 1:
-            runs[-1][1] = k
-        else:
-            runs.append([k, k, what])
-    parts = [f"{a}-{b}: {w}" if a != b else f"{a}: {w}" for a, b, w in runs]
-    return ", ".join(parts) + "\n"
 
 
 # --- quirks ------------------------------------------------------------------------------------

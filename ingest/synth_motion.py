@@ -9,7 +9,7 @@ parent frame.
 
 Arrays are component-major: a ``(3, n)`` array holds the x, y and z rows, a ``(4, n)``
 quaternion array the w, x, y, z rows, so that every component is contiguous and the
-element-wise maths stays fast at millions of samples (``riotlog.odometry.geometry`` works on
+element-wise maths stays fast at millions of samples (``riotlog.geometry`` works on
 ``(..., 4)`` rows instead, which is what readers want).
 
 The walk: a loop round the room (a squared ellipse whose size drifts from lap to lap),

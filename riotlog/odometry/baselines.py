@@ -31,7 +31,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from riotlog.odometry import geometry
+from riotlog import geometry
 from riotlog.odometry.estimator import Estimate, SequenceInput
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from riotlog.odometry import baselines as B
-from riotlog.odometry import geometry
+from riotlog import geometry
 from riotlog.eval import metrics
 from riotlog.errors import RiotlogError
 from riotlog.ingest import convert, oxiod
