@@ -110,11 +110,6 @@ def foxglove_schema(name: str) -> ChannelSchema:
     return ChannelSchema(s.name, s.encoding, bytes(s.data))
 
 
-def schema_for(name: str) -> ChannelSchema:
-    own = {names.SCHEMA_IMU: imu_schema, names.SCHEMA_ERROR: error_schema}
-    return own[name]() if name in own else foxglove_schema(name)
-
-
 # --- decoders ---------------------------------------------------------------------------------
 @cache
 def _message_class(schema_name: str, schema_data: bytes) -> type[Message]:

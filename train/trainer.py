@@ -121,7 +121,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
     with ``resume``, the run's own config). ``name``: the run's version, default
     ``<model_kind>-<split>``. ``resume``: continue ``checkpoint.pt`` to the configured
     epochs. ``progress(steps_done, steps_total)`` is called after every training step
-    (default: a rich bar on stderr when it is a terminal); ``log`` gets one line an epoch
+    (None: no progress; the CLI passes a bar); ``log`` gets one line an epoch
     (None: quiet). Under torchrun only rank 0 logs, shows progress and writes.
 
     Raises :class:`RiotlogError`, having written nothing, for a missing lake or split, a lake
@@ -255,13 +255,8 @@ class _Trainer:
             self.log(f"run {self.version}: all {len(self.plan)} epochs done already")
         if not self.dist.main:
             self._loop(None, total_steps)
-        elif self.progress is not None:
-            self._loop(self.progress, total_steps)
         else:
-            from riotlog.app import console
-
-            with console.progress(f"train {self.version}", "steps") as bar:
-                self._loop(bar.update, total_steps)
+            self._loop(self.progress, total_steps)
         return self._summary()
 
     def _loop(self, report: Progress | None, total_steps: int) -> None:

@@ -100,8 +100,9 @@ def _cmd_train(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.train import trainer
 
-    s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
-                          resume=a.resume, log=console.out)
+    with console.progress(f"train {a.name or a.model + '-' + a.split}", "steps") as bar:
+        s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
+                              resume=a.resume, progress=bar.update, log=console.out)
     if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
         best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
         console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "

@@ -59,8 +59,9 @@ def run(out: Path, seed: int = 0) -> int:
         if runs.run_dir(lake, version).exists():
             shutil.rmtree(runs.run_dir(lake, version))  # made by an earlier demo: train again
         console.out(f"4/{STEPS} train {kind} ({kind}-small) -> {runs.run_dir(lake, version)}")
-        summary = trainer.train_run(lake, SPLIT, kind, config=f"{kind}-small", name=version,
-                                    log=console.out)
+        with console.progress(f"train {version}", "steps") as bar:
+            summary = trainer.train_run(lake, SPLIT, kind, config=f"{kind}-small", name=version,
+                                        progress=bar.update, log=console.out)
         versions.append((version, summary))
     from riotlog.eval import diff
     from riotlog.eval import evaluate

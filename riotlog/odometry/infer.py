@@ -11,7 +11,6 @@ Every input is read and checked before any log is touched: on an error no log ch
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,7 +96,3 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
             log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(estimator.version, [s.seq_id for s in inputs], paths,
                        estimator.windows(inputs), time.perf_counter() - t0)
-
-
-def windows_per_second(report: InferReport) -> float:
-    return report.windows / report.seconds if report.seconds > 0 else math.nan
