@@ -54,3 +54,38 @@ def yaw_of(q: np.ndarray) -> np.ndarray:
     """Heading (rad) of the body x axis in the world x-y plane."""
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """Vectors or quaternions (..., k) scaled to unit norm."""
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped into [-pi, pi)."""
+    return (np.asarray(a, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def heading(q: np.ndarray) -> np.ndarray:
+    """(...,) rad in [-pi, pi): the heading of attitudes q (..., 4) body -> world (z up), the
+    angle of the twist about world z in the swing-twist split ``q = Rz(heading) * S`` where
+    S turns about a horizontal axis (the tilt: it takes the body's up vector to world z).
+
+    No Euler angles: it is well defined with the body upright (pitch 90°, where Euler yaw
+    is in gimbal lock) and singular only for the body exactly upside down. For two attitudes
+    with the same tilt, the difference of their headings is the rotation about z between them.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    return wrap_angle(2.0 * np.arctan2(q[..., 3], q[..., 0]))
+
+
+def tilt(up_body: np.ndarray) -> np.ndarray:
+    """(..., 4) the shortest-arc rotation T with ``T up_body = world z``, for the body's up
+    vectors (..., 3) (any positive length): the attitude with the given tilt and heading 0.
+    With the body exactly upside down, a half turn about x."""
+    u = unit(up_body)
+    q = np.stack([1.0 + u[..., 2], u[..., 1], -u[..., 0], np.zeros(u.shape[:-1])], axis=-1)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    flip = n[..., 0] < 1e-9
+    return np.where(flip[..., None], np.array([0.0, 1.0, 0.0, 0.0]), q / np.where(n > 0, n, 1.0))
