@@ -13,8 +13,9 @@ first sample. That first pose is all a baseline sees of the ground truth: the si
 has no room for more. Outputs are in the ground truth's terms: positions of the marker in
 the world frame (m) and the marker's attitude (w, x, y, z, w >= 0), so they compare
 directly with ``pos`` and ``quat`` of the samples table. Inputs are never modified.
-None of the three uses ``gyro`` or ``mag`` (CoreMotion's attitude already fuses the gyro);
-they are in the signature because every honest estimator is given them.
+Stationary and strapdown use neither ``gyro`` nor ``mag`` (strapdown takes CoreMotion's
+attitude, which already fuses the gyro); PDR takes its heading from the magnetometer-aided
+filter of :mod:`riotlog.odometry.heading`, self-aligned (a baseline learns nothing).
 
 **World alignment.** CoreMotion's reference frame has z up (its gravity is good) but an
 arbitrary yaw; the Vicon world also has z up. The phone's world attitude at t0 is the
@@ -22,7 +23,7 @@ marker's, ``quat0``, with the constant phone -> marker rotation taken off (OxIOD
 172° about z plus about 3° of tilt, :data:`PHONE_TO_MARKER_YAW_DEG`); the rotation from
 CoreMotion's frame to the world is that times ``attitude[0]*``, of which only the rotation
 about z (its twist about z) is kept: the tilt comes from CoreMotion itself. The same
-alignment is then applied at every sample; CoreMotion's yaw drift is not corrected.
+alignment is then applied at every sample; CoreMotion's yaw drift is not corrected (strapdown).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from collections.abc import Callable
 import numpy as np
 
 from riotlog import geometry
+from riotlog.odometry import heading as heading_sources
 from riotlog.odometry.estimator import Estimate, SequenceInput
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
@@ -41,26 +43,28 @@ Baseline = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                      np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 # --- constants -----------------------------------------------------------------------------
-#: Rotation about z, degrees, from the phone's body frame to the Vicon marker frame: the
-#: marker's attitude is ``q_phone * Rz(PHONE_TO_MARKER_YAW_DEG)`` (as in
-#: riotlog.ingest.synth). A dataset-level constant, not per-sequence ground truth:
-#: OxIOD.md gives about 172° plus about 3° of tilt, fitted from the gyro against the Vicon
-#: body rates (per-sequence fits spread 157-195°, the motion being mostly yaw). The tilt
-#: is left out: only yaw is aligned. A check on the real sample's handheld sequences
-#: (gravity direction of phone against marker, well conditioned at 20-35° of tilt) gives
-#: 168°, within the spread; 172° is kept as the dataset's figure.
-PHONE_TO_MARKER_YAW_DEG = 172.0
+#: The phone -> marker rotation about z (degrees): see :mod:`riotlog.odometry.heading`.
+PHONE_TO_MARKER_YAW_DEG = heading_sources.PHONE_TO_MARKER_YAW_DEG
 
-#: PDR: the forward direction in the phone's body frame, halfway between its top (+y) and
-#: its back (-z). Its horizontal part points ahead for a phone held in front, from flat
-#: (top ahead) to upright with the screen towards the walker (back ahead), and it is never
-#: vertical in between, so the heading has no gimbal lock there. Placements that carry the
-#: phone otherwise (sideways in a pocket, in a bag, on a trolley) get a constant heading
-#: offset: the first pose says how the phone lies, not where the walker goes.
+#: A fixed forward direction in the phone's body frame, halfway between its top (+y) and
+#: its back (-z): its horizontal part points ahead for a phone held in front, from flat
+#: (top ahead) to upright with the screen towards the walker (back ahead). PDR used it until
+#: issue 10; it fails where the phone is carried reversed (6 of the 10 multi-device handheld
+#: sequences) or in a pocket or bag, so PDR now finds the walking direction from the
+#: acceleration (:func:`walking_direction`). Kept for :func:`heading`.
 PDR_FORWARD_BODY = np.array([0.0, 1.0, -1.0]) / np.sqrt(2.0)
 #: PDR: Hann window (s) low-passing the specific-force magnitude (half power near 3 Hz,
 #: above walking's and running's step rates of 1.3-2.8 Hz).
 PDR_LOWPASS_S = 0.25
+#: PDR: Hann window (s) of the slow part taken off the level-frame acceleration before its
+#: principal axis is fitted (posture changes, gravity leaking through the tilt).
+PDR_DETREND_S = 2.0
+#: PDR: the walking direction's sign. Walking, the body decelerates along the walking
+#: direction just after the foot strikes (the vertical acceleration's peak): the mean of
+#: a_vertical(t) * a_forward(t + PDR_GAIT_LAG_S) is negative when the axis points ahead.
+#: It gave the right sign on every handheld and pocket sequence of 22 real ones (issue 10
+#: research); it fails running (once) and the handbag (where the axis itself is off).
+PDR_GAIT_LAG_S = 0.15
 #: PDR: least time between two steps, s.
 PDR_MIN_STEP_S = 0.3
 #: PDR: a step is a peak of the low-passed magnitude at least this far above G, m/s^2 ...
@@ -82,6 +86,10 @@ PDR_MAX_STEP_S = 1.0
 WEINBERG_K = 0.42
 
 
+phone_to_marker = heading_sources.phone_to_marker
+marker_attitude = heading_sources.marker_attitude
+
+
 # --- shared pieces ---------------------------------------------------------------------------
 def _check(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
            attitude: np.ndarray, pos0: np.ndarray, quat0: np.ndarray) -> int:
@@ -99,11 +107,6 @@ def _check(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarra
     if n > 1 and np.any(np.diff(t) <= 0):
         raise RiotlogError("t_ns: timestamps must increase")
     return n
-
-
-def phone_to_marker() -> np.ndarray:
-    """(4,) the rotation q with ``q_marker = q_phone * q`` (:data:`PHONE_TO_MARKER_YAW_DEG`)."""
-    return geometry.axis_angle_quat("z", np.radians(PHONE_TO_MARKER_YAW_DEG))
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
@@ -128,11 +131,6 @@ def world_attitude(attitude: np.ndarray, quat0: np.ndarray) -> np.ndarray:
     att = _unit(attitude)
     yaw = world_yaw(att[0], quat0)
     return geometry.quat_mul(geometry.axis_angle_quat("z", yaw), att)
-
-
-def marker_attitude(q_world_phone: np.ndarray) -> np.ndarray:
-    """(n, 4) the marker's attitude for the phone's, canonical (w >= 0)."""
-    return geometry.canonical(geometry.quat_mul(q_world_phone, phone_to_marker()))[0]
 
 
 def _seconds(t_ns: np.ndarray) -> np.ndarray:
@@ -180,10 +178,10 @@ def strapdown(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.nda
     return pos, marker_attitude(q)
 
 
-def _lowpass(x: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Zero-phase Hann-window moving average over PDR_LOWPASS_S, ends padded by reflection."""
+def _lowpass(x: np.ndarray, t: np.ndarray, span_s: float = PDR_LOWPASS_S) -> np.ndarray:
+    """Zero-phase Hann-window moving average over ``span_s``, ends padded by reflection."""
     period = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0 / names.SYN_RATE_HZ
-    half = max(1, round(0.5 * PDR_LOWPASS_S / period))
+    half = max(1, round(0.5 * span_s / period))
     win = np.hanning(2 * half + 3)[1:-1]
     win /= win.sum()
     if x.shape[0] <= half:
@@ -239,20 +237,53 @@ def heading(q_world_phone: np.ndarray) -> np.ndarray:
     return np.arctan2(fwd[:, 1], fwd[:, 0])
 
 
+def walking_direction(t_ns: np.ndarray, accel: np.ndarray, up: np.ndarray) -> float:
+    """rad: the walking direction in the phone's level frame (its tilt removed, heading 0),
+    one angle for the whole sequence (offline, from the IMU alone): the principal axis of
+    the horizontal specific force (slow part removed, :data:`PDR_DETREND_S`), its sign from
+    the gait phase (:data:`PDR_GAIT_LAG_S`). ``up`` (n, 3): the body's up vector.
+
+    Walking rocks the body forwards and back far more than sideways, so the axis follows
+    the walker's direction whatever way the phone is held; on 22 real sequences it is
+    within 8-15° (median) of the true walking direction for a phone in the hand or a
+    pocket, against 66-130° for the fixed body axis, which many recordings hold reversed.
+    In a swinging handbag it is 50-140° off."""
+    t = _seconds(t_ns)
+    n = t.shape[0]
+    if n < 3:
+        return 0.0
+    a = geometry.rotate(geometry.tilt(up), np.asarray(accel, dtype=np.float64))  # level frame
+    hx = a[:, 0] - _lowpass(a[:, 0], t, PDR_DETREND_S)
+    hy = a[:, 1] - _lowpass(a[:, 1], t, PDR_DETREND_S)
+    av = a[:, 2] - _lowpass(a[:, 2], t, PDR_DETREND_S)
+    h = np.stack([hx, hy], axis=1)
+    _, vecs = np.linalg.eigh(h.T @ h)
+    axis = vecs[:, 1]  # the largest eigenvalue's
+    alpha = float(np.arctan2(axis[1], axis[0]))
+    period = float(np.median(np.diff(t)))
+    lag = max(1, round(PDR_GAIT_LAG_S / period))
+    if n > lag and float(np.mean(av[:-lag] * (h[lag:] @ axis))) > 0:
+        alpha += np.pi
+    return float(geometry.wrap_angle(alpha))
+
+
 def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
         attitude: np.ndarray, pos0: np.ndarray,
         quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pedestrian dead reckoning: steps from the specific-force magnitude
     (:func:`detect_steps`), each of Weinberg's length ``WEINBERG_K * swing^(1/4)`` m along
-    the mean heading (:func:`heading` of the aligned CoreMotion attitude) over the step.
+    the mean walking heading over the step: the phone's heading from the self-aligned
+    magnetometer-aided filter (:func:`riotlog.odometry.heading.estimate`) plus the walking
+    direction in the phone's level frame (:func:`walking_direction`).
     Position moves linearly from one step's peak to the next (a step after a pause starts
     PDR_MAX_STEP_S before its peak) and holds between steps; height stays at ``pos0``'s.
-    The attitude output is CoreMotion's, aligned to the world, as the marker's."""
+    The attitude output is the filter's, as the marker's."""
     n = _check(t_ns, gyro, accel, mag, attitude, pos0, quat0)
-    q = world_attitude(attitude, quat0)
+    q = heading_sources.estimate(t_ns, gyro, accel, mag, attitude, quat0).quat
+    up, _ = heading_sources.body_up(t_ns, gyro, accel, attitude)
     t = _seconds(t_ns)
     peaks, swing = detect_steps(t_ns, accel)
-    h = heading(q)
+    h = geometry.heading(q) + walking_direction(t_ns, accel, up)
     c, s = np.cos(h), np.sin(h)
     # a step spans (start, peak]: from the previous peak, or PDR_MAX_STEP_S before after a pause
     starts = np.searchsorted(t, t[peaks] - PDR_MAX_STEP_S, side="left")
@@ -282,6 +313,20 @@ def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
 BASELINES: dict[str, Baseline] = {"stationary": stationary, "strapdown": strapdown, "pdr": pdr}
 
 
+#: What each baseline's ``riotlog.estimate`` record says of its attitude and heading.
+BASELINE_INFO: dict[str, dict[str, str]] = {
+    "stationary": {"heading": "first-pose"},
+    "strapdown": {"heading": heading_sources.SOURCE_COREMOTION,
+                  "alignment": heading_sources.ALIGN_FIRST_POSE},
+    "pdr": {"heading": heading_sources.SOURCE_FILTER, "alignment": heading_sources.ALIGN_SELF,
+            "tilt": "coremotion (accel without CoreMotion attitude)",
+            "heading_tau_s": f"{heading_sources.SELF_GAINS.tau_s:g}",
+            "heading_bias_tau_s": f"{heading_sources.SELF_GAINS.bias_tau_s:g}",
+            "heading_align_s": f"{heading_sources.SELF_GAINS.align_s:g}",
+            "forward": "principal axis, sign from gait phase"},
+}
+
+
 class BaselineEstimator:
     """A baseline behind the :class:`~riotlog.odometry.estimator.Estimator` protocol."""
 
@@ -299,7 +344,7 @@ class BaselineEstimator:
                 for s in seqs]
 
     def info(self) -> dict[str, str]:
-        return {"method": self.version, "kind": "baseline"}
+        return {"method": self.version, "kind": "baseline", **BASELINE_INFO[self.version]}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return 0
