@@ -161,6 +161,11 @@ def report_error_time_plot(seq_id: str) -> str:
     return f"error-time-{seq_id}.png"
 
 
+def report_heading_time_plot(seq_id: str) -> str:
+    """The absolute heading error of every version against time."""
+    return f"heading-time-{seq_id}.png"
+
+
 # --- replay and layouts (riotlog.view.replay, riotlog.view.layout) ----------------------------------
 #: loopback: a replay is seen from this machine only, unless told otherwise
 REPLAY_HOST = "127.0.0.1"

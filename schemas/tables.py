@@ -141,6 +141,10 @@ METRICS_SCHEMA = pa.schema([
     pa.field("median_error_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
     pa.field("p90_error_m", pa.float64(), nullable=False, metadata={"unit": "m"}),
     pa.field("repaired_rows", pa.int64(), nullable=False),
+    pa.field("heading_median_deg", pa.float64(), nullable=False,
+             metadata={"unit": "deg", "doc": "median absolute heading error; NaN: no attitude"}),
+    pa.field("heading_p90_deg", pa.float64(), nullable=False,
+             metadata={"unit": "deg", "doc": "90th percentile of the absolute heading error"}),
 ])
 
 
@@ -157,7 +161,8 @@ DIFF_SCHEMA = pa.schema([
     pa.field("weighted", pa.bool_(), nullable=False,
              metadata={"doc": "true: the sample-weighted mean over the sequences"}),
     pa.field("metric", pa.string(), nullable=False,
-             metadata={"doc": "a field of riotlog.eval.metrics.SequenceMetrics: ate_m, rte_m, drift"}),
+             metadata={"doc": "a field of riotlog.eval.metrics.SequenceMetrics: ate_m, rte_m, "
+                                     "drift, heading_median_deg, heading_p90_deg"}),
     pa.field("a", pa.float64(), nullable=False, metadata={"doc": "version A's value"}),
     pa.field("b", pa.float64(), nullable=False, metadata={"doc": "version B's value"}),
     pa.field("change", pa.float64(), nullable=False, metadata={"doc": "b - a, the metric's unit"}),

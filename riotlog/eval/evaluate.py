@@ -152,12 +152,14 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
         if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") in versions:
             info[m.metadata["version"]] = {k: v for k, v in m.metadata.items() if k != "version"}
     est: dict[str, Trajectory] = {}
+    est_quat: dict[str, np.ndarray] = {}
     for v in versions:
         c = contents.topic(names.topic_est_pose(v))
         if c is not None:
-            t, pos, _ = logs.decode_poses(c)
+            t, pos, quat = logs.decode_poses(c)
             order = np.argsort(t, kind="stable")
             est[v] = Trajectory(t[order], pos[order])
+            est_quat[v] = quat[order]
     result = SequenceEval(seq, None, est, {}, [], estimate_info=info)
     gt_msgs = contents.topic(names.TOPIC_GT_POSE)
     if gt_msgs is None or not gt_msgs.data:
@@ -167,9 +169,9 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
             result.metrics.append(_no_metrics(seq.seq_id, v, t))
             result.row_notes[v] = "no ground truth"
         return result
-    t_gt, gt_raw, _ = logs.decode_poses(gt_msgs)
+    t_gt, gt_raw, gt_quat = logs.decode_poses(gt_msgs)
     order = np.argsort(t_gt, kind="stable")
-    t_gt, gt_raw = t_gt[order], gt_raw[order]
+    t_gt, gt_raw, gt_quat = t_gt[order], gt_raw[order], gt_quat[order]
     flags, note = _imu_flags(contents, t_gt)
     if note:
         result.notes.append(note)
@@ -185,7 +187,9 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
         idx = _match(seq.log, v, e.t_ns, t_gt)
         full = idx.shape[0] == t_gt.shape[0]
         g, f = (gt_raw, flags) if full else (gt_raw[idx], flags[idx])
-        result.metrics.append(metrics.evaluate_sequence(seq.seq_id, v, e.t_ns, e.pos, g, f))
+        result.metrics.append(metrics.evaluate_sequence(seq.seq_id, v, e.t_ns, e.pos, g, f,
+                                                        est_quat[v], gt_quat[idx]))
+        result.heading_errors[v] = metrics.heading_errors(est_quat[v], gt_quat[idx])
         repaired = track.pos if full else metrics.repair_jumps(g, f).pos
         result.errors[v] = metrics.position_errors(e.pos, repaired)
         if not full:

@@ -10,6 +10,10 @@ would only blur the comparison.
 - RTE (m) at Δt (1 s by default): ``sqrt(mean_k ||(p̂[k+Δ] - p̂[k]) - (p[k+Δ] - p[k])||^2)``.
 - final drift: ``||p̂[-1] - p[-1]||`` over the 2D distance the ground truth travelled.
 - the per-sample 2D position error and its empirical CDF.
+- the absolute heading error (degrees; median and 90th percentile over the sequence) of an
+  estimate's attitude: the difference of the headings of the estimated and the true marker
+  attitude, each the twist about world z of its swing-twist split
+  (:func:`riotlog.geometry.heading`: no Euler yaw, so no gimbal lock with the phone upright).
 
 The ground truth used for metrics first has its Vicon outliers repaired (:func:`repair_jumps`);
 the log and the tables keep the original. Inputs are never modified.
@@ -24,6 +28,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 import pyarrow as pa
 
+from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.schemas.tables import METRICS_SCHEMA
@@ -266,6 +271,23 @@ def error_cdf(errors: np.ndarray, grid: np.ndarray | None = None) -> tuple[np.nd
     return x, np.searchsorted(err, x, side="right") / m
 
 
+def heading_errors(est_quat: np.ndarray, gt_quat: np.ndarray) -> np.ndarray:
+    """(n,) degrees in [0, 180]: the absolute heading error of each sample, ``|wrap(heading(q̂)
+    - heading(q))|`` with :func:`riotlog.geometry.heading` (the twist about world z; q and -q
+    give the same). NaN where either attitude is not a finite, non-zero quaternion."""
+    e = np.asarray(est_quat, dtype=np.float64)
+    g = np.asarray(gt_quat, dtype=np.float64)
+    if e.ndim != 2 or e.shape[1] != 4 or e.shape != g.shape:
+        raise RiotlogError(f"attitudes: expected two (n, 4) quaternion arrays of the same "
+                           f"shape, got {e.shape} and {g.shape}")
+    ok = (np.isfinite(e).all(axis=1) & np.isfinite(g).all(axis=1)
+          & (np.linalg.norm(e, axis=1) > 0) & (np.linalg.norm(g, axis=1) > 0))
+    out = np.full(e.shape[0], np.nan)
+    d = geometry.wrap_angle(geometry.heading(e[ok]) - geometry.heading(g[ok]))
+    out[ok] = np.degrees(np.abs(d))
+    return out
+
+
 # --- per sequence, and over sequences --------------------------------------------------------
 @dataclass(frozen=True)
 class SequenceMetrics:
@@ -283,12 +305,17 @@ class SequenceMetrics:
     median_error_m: float  #: m
     p90_error_m: float  #: m, 90th percentile of the 2D position error
     repaired_rows: int  #: ground-truth rows replaced by repair_jumps
+    #: degrees, median of the absolute heading error (:func:`heading_errors`); NaN: no attitude
+    heading_median_deg: float = float("nan")
+    heading_p90_deg: float = float("nan")  #: degrees, its 90th percentile
 
 
 def evaluate_sequence(seq_id: str, version: str, t_ns: np.ndarray, est: np.ndarray,
-                      gt: np.ndarray, flags: np.ndarray) -> SequenceMetrics:
+                      gt: np.ndarray, flags: np.ndarray, est_quat: np.ndarray | None = None,
+                      gt_quat: np.ndarray | None = None) -> SequenceMetrics:
     """All metrics of ``est`` (n, 2|3) m against ``gt`` (n, 3) m after :func:`repair_jumps`
-    with ``flags`` (n,); ``t_ns`` (n,) int64 ns."""
+    with ``flags`` (n,); ``t_ns`` (n,) int64 ns. With both attitudes ``est_quat`` and
+    ``gt_quat`` (n, 4), the heading error too (the attitudes are not repaired)."""
     t = np.asarray(t_ns, dtype=np.int64)
     track = repair_jumps(gt, flags)
     e, g = _pair(est, track.pos)
@@ -297,12 +324,19 @@ def evaluate_sequence(seq_id: str, version: str, t_ns: np.ndarray, est: np.ndarr
                            f"{e.shape[0]}")
     err = position_errors(e, g)
     stats = (np.mean(err), np.median(err), np.percentile(err, 90)) if err.size else (np.nan,) * 3
+    head = (np.nan, np.nan)
+    if est_quat is not None and gt_quat is not None:
+        h = heading_errors(est_quat, gt_quat)
+        h = h[np.isfinite(h)]
+        if h.size:
+            head = (float(np.median(h)), float(np.percentile(h, 90)))
     return SequenceMetrics(
         seq_id=seq_id, version=version, n_samples=int(e.shape[0]),
         duration_s=float(t[-1] - t[0]) / names.NS_PER_S if t.size else 0.0,
         distance_m=distance(g), ate_m=ate(e, g), rte_m=rte(e, g, t), drift=final_drift(e, g),
         mean_error_m=float(stats[0]), median_error_m=float(stats[1]),
-        p90_error_m=float(stats[2]), repaired_rows=track.n_repaired)
+        p90_error_m=float(stats[2]), repaired_rows=track.n_repaired,
+        heading_median_deg=head[0], heading_p90_deg=head[1])
 
 
 _NUMERIC = tuple(f.name for f in fields(SequenceMetrics) if f.name not in ("seq_id", "version"))

@@ -8,6 +8,8 @@ Plots (matplotlib's Agg canvas, no pyplot state; each PNG written atomically):
   an estimate that wanders off far (strapdown integration does) is cut at the frame's edge
   and the panel says how far it went.
 - ``error-time-<seq_id>.png``: the 2D position error of every version against time.
+- ``heading-time-<seq_id>.png``: the absolute heading error (degrees) of every version
+  against time.
 - ``cdf.png``: the empirical CDF of the 2D position error of every version over every
   sample of every sequence.
 
@@ -26,8 +28,8 @@ import numpy as np
 
 from riotlog import __version__, atomic
 from riotlog.eval import metrics
-from riotlog.eval.results import (DIFF_METRICS, TABLE_METRICS, DiffResult, EvalResult,
-                                  SequenceEval, Trajectory)
+from riotlog.eval.results import (DIFF_METRICS, HEADING_METRICS, TABLE_METRICS, DiffResult,
+                                  EvalResult, SequenceEval, Trajectory)
 from riotlog.schemas import names
 
 if TYPE_CHECKING:
@@ -243,6 +245,28 @@ def error_time_figure(path: Path, title: str, estimates: dict[str, Trajectory],
     return save_figure(fig, path)
 
 
+def heading_time_figure(path: Path, title: str, estimates: dict[str, Trajectory],
+                        errors: dict[str, np.ndarray], styles: dict[str, dict],
+                        t0_ns: int) -> Path:
+    """The absolute heading error of each version (degrees) against time since ``t0_ns``."""
+    fig = _figure(ERROR_TIME_SIZE_IN)
+    ax = fig.subplots()
+    for v, err in errors.items():
+        t = (estimates[v].t_ns - t0_ns) / names.NS_PER_S
+        ok = np.isfinite(err)
+        label = (f"{v}: median {np.median(err[ok]):.1f}°, 90% below "
+                 f"{np.percentile(err[ok], 90):.1f}°") if ok.any() else f"{v}: no attitude"
+        ax.plot(t, err, label=label, **styles[v])
+    ax.set_ylim(0, 180)
+    ax.set_yticks([0, 30, 60, 90, 120, 150, 180])
+    ax.set_xlabel("time since the first sample (s)")
+    ax.set_ylabel("absolute heading error (°)")
+    ax.set_title(title, fontsize=11)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=9, loc="upper left")
+    return save_figure(fig, path)
+
+
 def cdf_figure(path: Path, errors: dict[str, np.ndarray], styles: dict[str, dict]) -> Path:
     """CDF of the 2D position error of each version, every sample of every sequence."""
     fig = _figure(CDF_SIZE_IN)
@@ -300,16 +324,25 @@ def sequence_plots(out: Path, ev: SequenceEval, styles: dict[str, dict],
         paths.append(error_time_figure(out / names.report_error_time_plot(ev.seq.seq_id),
                                        f"2D position error against time · {title}", est, errs,
                                        styles, int(ev.gt.t_ns[0])))
+        heads = {v: ev.heading_errors[v] for v in styles if v in ev.heading_errors}
+        if any(np.isfinite(h).any() for h in heads.values()):
+            paths.append(heading_time_figure(
+                out / names.report_heading_time_plot(ev.seq.seq_id),
+                f"Heading error against time · {title}", est, heads, styles,
+                int(ev.gt.t_ns[0])))
     return paths
 
 
 # --- Markdown -----------------------------------------------------------------------------------------
 def fmt_metric(field: str, value: float) -> str:
-    """A metric as the tables print it: metres with 3 decimals, drift in % with 2."""
+    """A metric as the tables print it: metres with 3 decimals, drift in % with 2, degrees
+    with 1."""
     if value is None or not math.isfinite(value):
         return MISSING
     if field == "drift":
         return f"{100.0 * value:.2f}"
+    if field.endswith("_deg"):
+        return f"{value:.1f}"
     return f"{value:.3f}" if abs(value) < 1000 else f"{value:.0f}"
 
 
@@ -396,6 +429,33 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
     return lines
 
 
+def heading_table_lines(result: EvalResult) -> list[str]:
+    """A row a sequence, columns version x (heading median, heading p90), degrees; then the
+    weighted mean. A version without attitude (or a log without ground truth) shows –."""
+    vs = result.versions
+    head = ["Sequence", *(f"{_esc(v)} {h}" for v in vs for _, h in HEADING_METRICS)]
+    lines = [_row(head), _row(["---"] + ["--:"] * (len(head) - 1))]
+    by = {(m.seq_id, m.version): m for m in result.metrics}
+    for s in table_order(result.sequences):
+        ms = [by[(s.seq_id, v)] for v in vs]
+        per = {f: _cells(f, [getattr(m, f) for m in ms]) for f, _ in HEADING_METRICS}
+        lines.append(_row([_esc(s.seq_id),
+                           *(per[f][i] for i in range(len(vs)) for f, _ in HEADING_METRICS)]))
+    per = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in HEADING_METRICS}
+    lines.append(_row(["**Weighted mean**",
+                       *(per[f][i] for i in range(len(vs)) for f, _ in HEADING_METRICS)]))
+    return lines
+
+
+HEADING_NOTE = (
+    "**Heading error**: the absolute difference, in degrees, between the heading of each "
+    "version's attitude and the ground truth's (Vicon marker), each the twist about world z "
+    "of its swing-twist split (`riotlog.geometry.heading`: no Euler yaw, no gimbal lock with "
+    "the phone upright); median and 90th percentile over the sequence's samples. The "
+    "stationary baseline holds the first attitude. Where the heading came from (CoreMotion, "
+    "gyro, magnetometer-aided filter) is in each version's record below.")
+
+
 def _rel(path: Path, base: Path) -> str:
     try:
         return path.relative_to(base).as_posix()
@@ -431,10 +491,13 @@ def evaluation_markdown(result: EvalResult) -> str:
     out += metrics_table_lines(result)
     out += ["", (f"The same numbers, and more (mean, median and 90th-percentile error), are "
                  f"in [`{names.REPORT_METRICS}`]({names.REPORT_METRICS})."), ""]
+    out += ["## Heading error per sequence", "", HEADING_NOTE, ""]
+    out += heading_table_lines(result)
+    out += [""]
     out += ["## Weighted means", ""]
     fields = [("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%)"),
               ("mean_error_m", "mean error (m)"), ("median_error_m", "median error (m)"),
-              ("p90_error_m", "90% error (m)")]
+              ("p90_error_m", "90% error (m)"), *HEADING_METRICS]
     out.append(_row(["Version", *(h for _, h in fields)]))
     out.append(_row(["---", *(["--:"] * len(fields))]))
     cols = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in fields}
@@ -457,16 +520,19 @@ def evaluation_markdown(result: EvalResult) -> str:
                     f"![error CDF]({_rel(result.paths['cdf'], result.out)})", ""]
         out += [("Per sequence: the ground truth and every version, the whole path and its "
                  "first and last minute (dots: where each span starts), then the error "
-                 "against time."), ""]
+                 "and the heading error against time."), ""]
         for s in table_order(result.sequences):
             traj = result.out / names.report_traj_plot(s.seq_id)
             et = result.out / names.report_error_time_plot(s.seq_id)
+            ht = result.out / names.report_heading_time_plot(s.seq_id)
             out.append(f"### {s.seq_id}")
             out.append("")
             if traj in result.plots:
                 out.append(f"![trajectories of {s.seq_id}]({_rel(traj, result.out)})")
             if et in result.plots:
                 out.append(f"![error against time of {s.seq_id}]({_rel(et, result.out)})")
+            if ht in result.plots:
+                out.append(f"![heading error against time of {s.seq_id}]({_rel(ht, result.out)})")
             out.append("")
     return "\n".join(out).rstrip() + "\n"
 
@@ -474,11 +540,15 @@ def evaluation_markdown(result: EvalResult) -> str:
 def weighted_lines(versions: list[str], weighted: dict[str, dict[str, float]]) -> list[str]:
     """Plain-text lines of the weighted means, for the CLI."""
     w = max([len(v) for v in versions] + [len("version")])
-    lines = [f"{'version':<{w}}  {'ATE (m)':>9}  {'RTE (m)':>9}  {'drift (%)':>9}"]
+    lines = [f"{'version':<{w}}  {'ATE (m)':>9}  {'RTE (m)':>9}  {'drift (%)':>9}  "
+             f"{'heading med/p90 (°)':>19}"]
     for v in versions:
         m = weighted[v]
+        head = (f"{fmt_metric('heading_median_deg', m['heading_median_deg'])} / "
+                f"{fmt_metric('heading_p90_deg', m['heading_p90_deg'])}")
         lines.append(f"{v:<{w}}  {fmt_metric('ate_m', m['ate_m']):>9}  "
-                     f"{fmt_metric('rte_m', m['rte_m']):>9}  {fmt_metric('drift', m['drift']):>9}")
+                     f"{fmt_metric('rte_m', m['rte_m']):>9}  {fmt_metric('drift', m['drift']):>9}  "
+                     f"{head:>19}")
     return lines
 
 
@@ -487,7 +557,8 @@ def fmt_change(field: str, change: float, pct: float) -> tuple[str, str]:
     """(absolute change, % change) as diff.md prints them."""
     if not math.isfinite(change):
         return MISSING, MISSING
-    a = f"{100 * change:+.2f}" if field == "drift" else f"{change:+.3f}"
+    a = (f"{100 * change:+.2f}" if field == "drift" else
+         f"{change:+.1f}" if field.endswith("_deg") else f"{change:+.3f}")
     p = MISSING if not math.isfinite(pct) and not math.isinf(pct) else (
         "+inf" if pct == math.inf else f"{pct:+.1f}")
     return a, p
@@ -504,7 +575,8 @@ def diff_markdown(result: DiffResult) -> str:
            f"**Gate {verdict}**: {result.reason}", "",
            (f"A change is worse when `{b}` is higher than `{a}` by more than "
            f"{result.tolerance_pct:g}% of `{a}`'s value (every metric is lower-is-better). "
-           "Metrics as in `riotlog evaluate`: x-y plane, repaired ground truth, drift in %."),
+           "Metrics as in `riotlog evaluate`: x-y plane, repaired ground truth, drift in %, "
+           "heading error in degrees (median and 90th percentile over the sequence)."),
            "", "## Weighted means", "",
            _row(["Metric", f"`{_esc(a)}`", f"`{_esc(b)}`", "change", "change (%)", "verdict"]),
            _row(["---", "--:", "--:", "--:", "--:", ":-:"])]

@@ -13,10 +13,14 @@ from riotlog.eval.metrics import SequenceMetrics
 
 #: the metrics the report tables show, in order, with their headers
 TABLE_METRICS = (("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%)"))
+#: the heading error's metrics, with their headers (a table of their own in the report)
+HEADING_METRICS = (("heading_median_deg", "heading median (°)"),
+                   ("heading_p90_deg", "heading p90 (°)"))
 #: the fields of SequenceMetrics averaged over sequences (weighted by n_samples)
-WEIGHTED_FIELDS = ("ate_m", "rte_m", "drift", "mean_error_m", "median_error_m", "p90_error_m")
+WEIGHTED_FIELDS = ("ate_m", "rte_m", "drift", "mean_error_m", "median_error_m", "p90_error_m",
+                   "heading_median_deg", "heading_p90_deg")
 #: the metrics compared and gated, with their headers
-DIFF_METRICS = TABLE_METRICS
+DIFF_METRICS = TABLE_METRICS + HEADING_METRICS
 
 
 # --- an evaluation ---------------------------------------------------------------------------
@@ -56,6 +60,8 @@ class SequenceEval:
     notes: list[str] = field(default_factory=list)  #: what a reader should know
     row_notes: dict[str, str] = field(default_factory=dict)  #: version -> why its row is NaN
     estimate_info: dict[str, dict[str, str]] = field(default_factory=dict)  #: riotlog.estimate records
+    #: version -> (m,) degrees, absolute heading error at the estimate's samples
+    heading_errors: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -86,7 +92,7 @@ class EvalResult:
 @dataclass(frozen=True)
 class DiffRow:
     seq_id: str
-    metric: str  #: ate_m, rte_m or drift
+    metric: str  #: a DIFF_METRICS field: ate_m, rte_m, drift, heading_median_deg, heading_p90_deg
     a: float
     b: float
     change: float  #: b - a, in the metric's unit (drift: a share, 0.01 = 1 point of %)

@@ -12,6 +12,7 @@ import pytest
 
 from riotlog.eval import diff
 from riotlog.eval import metrics
+from riotlog.eval.results import HEADING_METRICS, TABLE_METRICS
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from tests.eval.test_evaluate import make_lake, samples, seq_ids, write_version
@@ -24,6 +25,8 @@ def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
     - ``offset``: stationary + 1 m, pointed away from the track (so its ATE must grow);
     - ``same``: stationary again;
     - ``worse3``: ``g + 1.03 (p0 - g)``: every error of stationary 3% larger.
+
+    All hold stationary's attitude (the first pose's), so their heading errors are its own.
     """
     lake = make_lake(tmp_path_factory.mktemp("diff"), sequences=3, minutes=0.5,
                      versions=("stationary",))
@@ -34,9 +37,10 @@ def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
         away = (p0 - g)[:, :2].mean(axis=0)
         offset = np.zeros(3)
         offset[:2] = away / np.linalg.norm(away)
-        write_version(lake, seq_id, "offset", s["t_ns"], p0 + offset)
-        write_version(lake, seq_id, "same", s["t_ns"], np.array(p0))
-        write_version(lake, seq_id, "worse3", s["t_ns"], g + 1.03 * (p0 - g))
+        q0 = np.tile(s["quat"][0], (g.shape[0], 1))
+        write_version(lake, seq_id, "offset", s["t_ns"], p0 + offset, q0)
+        write_version(lake, seq_id, "same", s["t_ns"], np.array(p0), q0)
+        write_version(lake, seq_id, "worse3", s["t_ns"], g + 1.03 * (p0 - g), q0)
     return lake
 
 
@@ -79,10 +83,12 @@ def test_an_equal_version_passes(lake, tmp_path):
 def test_the_tolerance_is_respected(lake, tmp_path, tolerance, fails):
     r = diff.diff(lake, "stationary", "worse3", tolerance_pct=tolerance, out=tmp_path,
                   plots=False)
-    for f, _ in diff.DIFF_METRICS:
+    for f, _ in TABLE_METRICS:
         assert r.weighted_change[f][1] == pytest.approx(3.0, abs=1e-6)
+    for f, _ in HEADING_METRICS:  # the same attitude as stationary's: no change
+        assert r.weighted_change[f] == (0.0, 0.0)
     assert r.failed is fails
-    assert sorted(r.worse_weighted) == (sorted(f for f, _ in diff.DIFF_METRICS) if fails else [])
+    assert sorted(r.worse_weighted) == (sorted(f for f, _ in TABLE_METRICS) if fails else [])
 
 
 def test_the_default_folder_and_a_missing_version(lake):

@@ -82,9 +82,10 @@ def lake_copy(lake: Path, tmp_path: Path) -> Path:
 
 def expected(lake: Path, seq_id: str, version: str) -> metrics.SequenceMetrics:
     s = samples(lake, seq_id)
-    t, est, _ = logs.decode_poses(logs.read_all(logs.log_path(lake, seq_id))
-                                  .topic(names.topic_est_pose(version)))
-    return metrics.evaluate_sequence(seq_id, version, t, est, s["pos"], s["flags"])
+    t, est, quat = logs.decode_poses(logs.read_all(logs.log_path(lake, seq_id))
+                                     .topic(names.topic_est_pose(version)))
+    return metrics.evaluate_sequence(seq_id, version, t, est, s["pos"], s["flags"], quat,
+                                     s["quat"])
 
 
 def same(a: metrics.SequenceMetrics, b: metrics.SequenceMetrics) -> bool:
@@ -133,6 +134,7 @@ def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake,
     for seq_id in ids:
         assert names.report_traj_plot(seq_id) in plots
         assert names.report_error_time_plot(seq_id) in plots
+        assert names.report_heading_time_plot(seq_id) in plots
     assert names.REPORT_CDF_PLOT in plots
     for p in r.plots:
         img = mpimg.imread(p)
@@ -143,6 +145,9 @@ def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake,
     assert not list(out.glob(".*")), "temporary files left behind"
 
     md = (out / names.REPORT_MARKDOWN).read_text()
+    assert "## Heading error per sequence" in md and "stationary heading median (°)" in md
+    for v in VERSIONS:  # every baseline estimates attitude: a heading error each
+        assert all(math.isfinite(m.heading_median_deg) for m in r.metrics if m.version == v)
     rows = table_rows(md)
     head, body = rows[0], rows[2:]
     assert [c for c in head if c.startswith("stationary ")] == [
@@ -225,8 +230,9 @@ def test_estimates_over_part_of_a_sequence_and_off_its_clock(lake_copy, tmp_path
     for seq_id in ids:
         s = samples(lake_copy, seq_id)
         got = next(m for m in r.metrics if m.seq_id == seq_id and m.version == "late")
+        identity = np.tile([1.0, 0.0, 0.0, 0.0], (s["t_ns"].shape[0] - k, 1))
         want = metrics.evaluate_sequence(seq_id, "late", s["t_ns"][k:], s["pos"][k:] + 0.5,
-                                         s["pos"][k:], s["flags"][k:])
+                                         s["pos"][k:], s["flags"][k:], identity, s["quat"][k:])
         assert same(got, want)
         assert any("estimates for" in n for n in r.notes[seq_id])
     s = samples(lake_copy, ids[0])

@@ -303,3 +303,31 @@ def test_repair_on_the_real_sample(real_lake: Path) -> None:
         m = M.evaluate_sequence(row["seq_id"], "gt", samples["t_ns"].to_numpy(), track.pos,
                                 pos, flags)
         assert m.ate_m == 0.0 and m.distance_m == pytest.approx(row["distance_m"], rel=0.05)
+
+
+# --- heading error ------------------------------------------------------------------------------
+def test_heading_error_is_the_turn_about_z_whatever_the_tilt() -> None:
+    from riotlog import geometry
+
+    rng = np.random.default_rng(4)
+    n = 200
+    psi = rng.uniform(-np.pi, np.pi, n)
+    pitch = rng.choice([0.0, 0.4, np.pi / 2, 1.5], n)  # upright included: Euler yaw's gimbal lock
+    truth = geometry.quat_mul(geometry.axis_angle_quat("z", psi), geometry.axis_angle_quat("x", pitch))
+    off = rng.uniform(-3.1, 3.1, n)
+    est = geometry.quat_mul(geometry.axis_angle_quat("z", off), truth)
+    err = M.heading_errors(est, truth)
+    assert err == pytest.approx(np.degrees(np.abs(off)), abs=1e-9)
+    assert M.heading_errors(-est, truth) == pytest.approx(err, abs=1e-9)  # q and -q
+    bad = est.copy()
+    bad[3] = np.nan
+    bad[5] = 0.0
+    e2 = M.heading_errors(bad, truth)
+    assert np.isnan(e2[[3, 5]]).all() and np.isfinite(np.delete(e2, [3, 5])).all()
+    t = np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS
+    pos = np.zeros((n, 3))
+    m = M.evaluate_sequence("s", "v", t, pos, pos, np.zeros(n, dtype=np.int64), est, truth)
+    assert m.heading_median_deg == pytest.approx(np.median(np.degrees(np.abs(off))))
+    assert m.heading_p90_deg == pytest.approx(np.percentile(np.degrees(np.abs(off)), 90))
+    assert math.isnan(M.evaluate_sequence("s", "v", t, pos, pos,
+                                          np.zeros(n, dtype=np.int64)).heading_median_deg)
