@@ -15,7 +15,8 @@ rest (OxIOD sequences start at rest), with zero priors. Sequences are advanced t
 window w of every sequence in one batch.
 
 The attitude of an estimate is the phone's CoreMotion attitude aligned to the world at the
-first pose (:func:`riotlog.odometry.baselines.world_attitude`): the models estimate positions only.
+first pose (:func:`riotlog.odometry.heading.coremotion`, the heading component the baselines
+share): the models estimate positions only.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from riotlog.errors import RiotlogError
-from riotlog.odometry import baselines
+from riotlog.odometry import heading
 from riotlog.odometry.estimator import Estimate, SequenceInput
 from riotlog.schemas import names
 from riotlog.train.runs import load_run
@@ -58,12 +59,13 @@ class RunEstimator:
         rel = recursive_estimate(self.model, self.norm, [s.features(self.features) for s in seqs],
                                  window=self.window, stride=self.stride, passes=self.passes,
                                  device=self.device)
-        return [Estimate(s.pos0[None, :] + r, baselines.world_attitude(s.attitude, s.quat0))
+        return [Estimate(s.pos0[None, :] + r, heading.coremotion(s.attitude, s.quat0))
                 for s, r in zip(seqs, rel)]
 
     def info(self) -> dict[str, str]:
         return {"method": self.version, "kind": "run", "model": str(self.run_info.get("model")),
-                "split": str(self.run_info.get("split")), "passes": str(self.passes)}
+                "split": str(self.run_info.get("split")), "passes": str(self.passes),
+                "heading": heading.SOURCE_COREMOTION, "alignment": heading.ALIGN_FIRST_POSE}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return sum(len(_starts(s.n, self.window, self.stride)) for s in seqs)

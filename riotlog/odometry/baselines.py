@@ -127,10 +127,8 @@ def world_yaw(attitude0: np.ndarray, quat0: np.ndarray) -> float:
 
 def world_attitude(attitude: np.ndarray, quat0: np.ndarray) -> np.ndarray:
     """(n, 4) the phone's attitude body -> world: CoreMotion's ``attitude`` (n, 4) turned
-    about z by :func:`world_yaw` at t0."""
-    att = _unit(attitude)
-    yaw = world_yaw(att[0], quat0)
-    return geometry.quat_mul(geometry.axis_angle_quat("z", yaw), att)
+    about z by :func:`world_yaw` at t0 (:func:`riotlog.odometry.heading.coremotion`)."""
+    return heading_sources.coremotion(attitude, quat0)
 
 
 def _seconds(t_ns: np.ndarray) -> np.ndarray:
