@@ -3,6 +3,12 @@
 Units are converted here and nowhere else: G to m/s^2 (x 9.80665), the iOS specific force
 -(gravity + user acceleration), row index to nanoseconds, Vicon (x, y, z, w) quaternions to
 (w, x, y, z) with w >= 0.
+
+Three kinds of pair: iPhone + Vicon (row k of one file is row k of the other), nexus 5 +
+Vicon (the same, but the 10-column Android ``imuK.csv``: its accelerometer already reads
+specific force, +g up at rest, and there is no attitude, gravity or user acceleration), and
+iPhone + Tango (large scale: IMU time from its precise unix time column, rows sorted, the
+Tango ground truth aligned and interpolated onto it; :mod:`riotlog.ingest.tango`).
 """
 
 from __future__ import annotations
@@ -15,17 +21,29 @@ from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 
 from . import format as fmt
-from . import quality
-from .oxiod import SequenceSource
+from . import quality, tango
+from .oxiod import LAYOUT_ANDROID, SequenceSource
 
 
-def to_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Recording:
-    """``imu`` (n, 16) and ``vicon`` (n, 9) as read from the files."""
+def to_recording(src: SequenceSource, imu: np.ndarray, gt: np.ndarray) -> Recording:
+    """``imu`` (n, 16 or 10) and ``gt`` (viK.csv (n, 9) or tangoK.csv (m, 9)) as read."""
+    if src.gt_source == names.GT_TANGO:
+        return _tango_recording(src, imu, gt)
+    if src.layout == LAYOUT_ANDROID:
+        return _android_recording(src, imu, gt)
+    return _iphone_recording(src, imu, gt)
+
+
+def _check_lengths(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> None:
     if imu.shape[0] != vicon.shape[0]:
         raise InputError(
             src.vicon_path, min(imu.shape[0], vicon.shape[0]) + 1,
             f"{vicon.shape[0]} rows but {src.imu_path.name} has {imu.shape[0]}: in syn/ row k "
             "of one file is row k of the other, so they must be equally long (not trimmed)")
+
+
+def _iphone_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Recording:
+    _check_lengths(src, imu, vicon)
     n = imu.shape[0]
     f32 = np.float32
     rpy = imu[:, fmt.IMU_ATTITUDE]
@@ -53,3 +71,63 @@ def to_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Rec
         flags=flags,
         quality=counts,
     )
+
+
+def _vicon(vicon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 3) and the stored quaternions as (w, x, y, z), not yet canonical."""
+    return vicon[:, fmt.VICON_POSITION].copy(), np.roll(vicon[:, fmt.VICON_QUAT_XYZW], 1, axis=1)
+
+
+def _android_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> Recording:
+    """nexus 5: accelerometer (specific force already), gyro, magnetometer; nothing else."""
+    _check_lengths(src, imu, vicon)
+    n = imu.shape[0]
+    f32 = np.float32
+    pos, stored = _vicon(vicon)
+    flags, counts = quality.check(imu, pos, stored)
+    gyro, mag = imu[:, fmt.ANDROID_GYRO], imu[:, fmt.ANDROID_MAGNETIC]
+    zero = ~gyro.any(axis=1) | ~mag.any(axis=1)
+    flags |= np.where(zero, names.FLAG_IMU_ZERO, 0).astype(np.uint16)
+    counts.imu_zero_rows = int(zero.sum())
+    return Recording(
+        seq_id=src.seq_id, metadata=src.metadata(),
+        t_ns=np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS,
+        attitude_rpy=None, attitude=None, gravity=None, user_accel=None,
+        gyro=gyro.astype(f32), accel=imu[:, fmt.ANDROID_ACCEL].astype(f32), mag=mag.astype(f32),
+        vicon_frame=np.rint(vicon[:, fmt.VICON_FRAME]).astype(np.int64),
+        pos=pos, quat=geometry.canonical(stored)[0], flags=flags, quality=counts)
+
+
+def _tango_recording(src: SequenceSource, imu: np.ndarray, tango_rows: np.ndarray) -> Recording:
+    """Large scale: every IMU row a sample, in time order; Tango poses where there are some."""
+    f32 = np.float32
+    t_unix = np.rint(imu[:, fmt.IMU_TIME] * 100).astype(np.int64) * (names.NS_PER_S // 100)
+    order = tango.imu_order(t_unix, src.imu_path)
+    reordered = np.zeros(imu.shape[0], dtype=bool)
+    reordered[order] = order != np.arange(imu.shape[0])  # rows that moved
+    imu, t_unix = imu[order], t_unix[order]
+    gravity_g = imu[:, fmt.IMU_GRAVITY]
+    user_g = imu[:, fmt.IMU_USER_ACCEL]
+    gyro = imu[:, fmt.IMU_ROTATION_RATE]
+    up = -gravity_g / np.linalg.norm(gravity_g, axis=1, keepdims=True)
+    al = tango.align(t_unix, gyro, up, tango_rows, src.vicon_path)
+    gt = tango.interpolate(al, tango_rows, t_unix)
+    flags, counts = quality.check(imu, gt.pos, gt.quat)
+    flags |= gt.flags
+    flags |= np.where(reordered[order], names.FLAG_IMU_REORDERED, 0).astype(np.uint16)
+    counts.imu_reordered = int(reordered.sum())
+    counts.gt_missing = int(((flags & names.FLAGS_NO_GT) != 0).sum())
+    counts.gt_stale = int(((flags & names.FLAG_GT_STALE) != 0).sum())
+    rpy = imu[:, fmt.IMU_ATTITUDE]
+    return Recording(
+        seq_id=src.seq_id, metadata=src.metadata(),
+        t_ns=t_unix - t_unix[0],
+        attitude_rpy=rpy.astype(f32),
+        attitude=geometry.canonical(geometry.coremotion_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2]))[0]
+        .astype(f32),
+        gyro=gyro.astype(f32), accel=(-(gravity_g + user_g) * names.G).astype(f32),
+        gravity=(gravity_g * names.G).astype(f32), user_accel=(user_g * names.G).astype(f32),
+        mag=imu[:, fmt.IMU_MAGNETIC].astype(f32),
+        vicon_frame=gt.row, pos=gt.pos, quat=geometry.canonical(gt.quat)[0], flags=flags,
+        quality=counts, sample=order.astype(np.int64), gt_source=names.GT_TANGO,
+        figures=al.figures())

@@ -21,6 +21,8 @@ from . import format as fmt
 
 IMU_COLUMNS = fmt.IMU_COLUMNS
 VICON_COLUMNS = fmt.VICON_COLUMNS
+LAYOUT_IPHONE = "iphone"
+LAYOUT_ANDROID = "android"
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,11 @@ class SequenceSource:
     user: str
     device: str
     variant: str = "syn"
+    #: ``vicon`` (``vicon_path`` is ``viK.csv``) or ``tango`` (it is ``tangoK.csv``)
+    gt_source: str = names.GT_VICON
+    #: ``imuK.csv``'s layout: ``iphone`` (16 columns) or ``android`` (nexus 5, 10 columns)
+    layout: str = "iphone"
+    official_part: str | None = None  #: train | test from the scene's lists, None: in neither
 
     def metadata(self) -> dict[str, str]:
         return {
@@ -53,6 +60,14 @@ class SequenceSource:
             "activity": self.activity, "user": self.user, "device": self.device,
             "variant": self.variant, "source_dir": self.rel_dir, "index": str(self.index),
         }
+
+    @property
+    def imu_columns(self) -> int:
+        return fmt.ANDROID_IMU_COLUMNS if self.layout == LAYOUT_ANDROID else fmt.IMU_COLUMNS
+
+    @property
+    def gt_columns(self) -> int:
+        return fmt.TANGO_COLUMNS if self.gt_source == names.GT_TANGO else fmt.VICON_COLUMNS
 
 
 @dataclass
@@ -105,14 +120,37 @@ def _dataset_parts(parts: tuple[str, ...]) -> tuple[str, ...]:
     return parts
 
 
+def _part_lists(scene_dir: Path) -> dict[str, tuple[Path, set[str]]]:
+    """The scene's ``Train.txt`` / ``Test.txt`` entries (:func:`format.parse_part_list`)."""
+    out: dict[str, tuple[Path, set[str]]] = {}
+    for part, name in ((names.OFFICIAL_TRAIN, fmt.TRAIN_LIST), (names.OFFICIAL_TEST, fmt.TEST_LIST)):
+        path = scene_dir / name
+        try:
+            out[part] = (path, fmt.parse_part_list(path.read_text(encoding="utf-8",
+                                                                   errors="replace")))
+        except OSError:
+            out[part] = (path, set())
+    return out
+
+
+def _official_part(lists: dict[str, tuple[Path, set[str]]], sub_dir: str, index: int) -> str | None:
+    hits = fmt.part_of(sub_dir, index, {p: entries for p, (_, entries) in lists.items()})
+    if len(hits) > 1:
+        raise InputError(lists[hits[1]][0], None, f"{sub_dir}/{fmt.imu_name(index)} is also in "
+                         f"{lists[hits[0]][0].name}: expected each sequence in one list")
+    return hits[0] if hits else None
+
+
 def discover(root: Path) -> Discovery:
     """Every ``syn/`` pair under ``root`` (any root name, any depth), sorted by id.
 
     Ids and metadata come from the path from the scene folder (``handheld/data1``) on, so
     pointing at the dataset root or at a folder above it gives the same ids.
 
-    ``raw/`` folders, the Android long format of ``nexus 5`` and the Tango ground truth of
-    ``large scale`` are reported as skipped, once per folder, with the reason.
+    ``raw/`` folders are reported as skipped, once per folder, with the reason. ``large
+    scale`` sequences pair ``imuK.csv`` with ``tangoK.csv``; ``nexus 5`` ones have the
+    10-column Android ``imuK.csv``. The scene's ``Train.txt`` / ``Test.txt`` give each
+    sequence its ``official_part``.
     """
     root = Path(root)
     if not root.is_dir():
@@ -129,26 +167,27 @@ def discover(root: Path) -> Discovery:
             found.skipped.append(Skipped(syn, "raw/ files are not synchronised (IMU and Vicon "
                                               "on separate clocks); riotlog ingests syn/"))
             continue
-        if "large scale" in lowered:
-            found.skipped.append(Skipped(syn, "large scale/ has Tango ground truth, not Vicon; "
-                                              "not supported"))
-            continue
-        if "nexus 5" in lowered:
-            found.skipped.append(Skipped(syn, "nexus 5 files use the Android long format "
-                                              "(time, sensor code, x, y, z); not supported"))
-            continue
+        tango = fmt.TANGO_SCENE in lowered
+        gt_kind = "tango" if tango else "vi"
+        layout = LAYOUT_ANDROID if fmt.ANDROID_DEVICE in lowered else LAYOUT_IPHONE
         pairs: dict[int, dict[str, Path]] = {}
         for f in syn.iterdir():
             m = fmt.PAIR.match(f.name)
-            if m and f.is_file():
+            if m and f.is_file() and m.group(1) in ("imu", gt_kind):
                 pairs.setdefault(int(m.group(2)), {})[m.group(1)] = f
         readme = _attachments_from_readme(syn / fmt.README_FILE)
+        leaf_parts = leaf.relative_to(root).parts
+        scene_dir = root.joinpath(*leaf_parts[:len(leaf_parts) - len(rel_parts) + 1])
+        lists = _part_lists(scene_dir) if len(rel_parts) > 1 else {}
+        sub_dir = "/".join(rel_parts[1:])
         for k in sorted(pairs):
             # a missing partner keeps its expected path: reading it says what is missing
-            imu = pairs[k].get("imu", syn / f"imu{k}.csv")
-            vi = pairs[k].get("vi", syn / f"vi{k}.csv")
-            found.sequences.append(SequenceSource(sequence_id(rel_dir, k), imu, vi, rel_dir, k,
-                                                  **_describe(rel_parts, k, readme)))
+            imu = pairs[k].get("imu", syn / fmt.imu_name(k))
+            gt = pairs[k].get(gt_kind, syn / (fmt.tango_name(k) if tango else fmt.vicon_name(k)))
+            found.sequences.append(SequenceSource(
+                sequence_id(rel_dir, k), imu, gt, rel_dir, k, **_describe(rel_parts, k, readme),
+                gt_source=names.GT_TANGO if tango else names.GT_VICON, layout=layout,
+                official_part=_official_part(lists, sub_dir, k) if lists else None))
     seen: dict[str, SequenceSource] = {}
     for s in found.sequences:
         if s.seq_id in seen:
@@ -173,7 +212,7 @@ def read_bytes(path: Path) -> bytes:
         return Path(path).read_bytes()
     except FileNotFoundError:
         raise InputError(path, None, "missing file: each imuK.csv needs its viK.csv partner "
-                         "and each viK.csv its imuK.csv") from None
+                         "(tangoK.csv in large scale/) and each of those its imuK.csv") from None
     except IsADirectoryError:
         raise InputError(path, None, "is a folder, expected a CSV file") from None
     except OSError as e:

@@ -59,7 +59,7 @@ class IngestReport:
 
 def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride: int,
                lake: Path) -> bool:
-    if old is None:
+    if old is None or old.get("gt_source") is None:  # made before the issue 9 columns
         return False
     same = (old["imu_sha256"], old["vicon_sha256"], old["window"], old["stride"]) == (
         imu_sha, vi_sha, window, stride)
@@ -79,8 +79,8 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
         vi_sha = hashlib.sha256(vi_raw).hexdigest()
         if not force and _unchanged(old, imu_sha, vi_sha, window, stride, lake):
             return SequenceResult(src.seq_id, STATUS_UNCHANGED, old)
-        imu = oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS, imu_raw)
-        vicon = oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS, vi_raw)
+        imu = oxiod.read_csv(src.imu_path, src.imu_columns, imu_raw)
+        vicon = oxiod.read_csv(src.vicon_path, src.gt_columns, vi_raw)
         rec = convert.to_recording(src, imu, vicon)
         # tables and log in two threads: parquet, numpy and zstd work without the GIL
         with ThreadPoolExecutor(max_workers=1) as pool:
@@ -95,6 +95,9 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
         return SequenceResult(src.seq_id, STATUS_FAILED, error=str(e),
                               seconds=time.perf_counter() - started)
     q = rec.quality
+    figures = {k: None for k in ("tango_lag", "tango_lag_turn", "tango_residual", "tango_r",
+                                 "tango_window_std")}
+    figures.update(rec.figures)
     row = {
         **{k: v for k, v in src.metadata().items() if k not in ("index",)},
         "n_samples": rec.n, "duration_s": rec.duration_s(), "distance_m": rec.distance_m(),
@@ -103,6 +106,12 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
         "window": window, "stride": stride, "n_windows": n_windows,
         "imu_sha256": imu_sha, "vicon_sha256": vi_sha,
         "log_path": str(path.relative_to(lake)), "log_bytes": size,
+        "imu_fields": ",".join(rec.imu_fields), "has_attitude": rec.attitude is not None,
+        "attitude_source": (names.ATTITUDE_COREMOTION if rec.attitude is not None
+                            else names.ATTITUDE_DERIVED),
+        "gt_source": rec.gt_source, "official_part": src.official_part,
+        "gt_samples": int(rec.has_gt.sum()), "imu_reordered": q.imu_reordered,
+        "imu_zero_rows": q.imu_zero_rows, "gt_stale": q.gt_stale, **figures,
     }
     return SequenceResult(src.seq_id, STATUS_INGESTED, row, seconds=time.perf_counter() - started)
 
@@ -118,7 +127,8 @@ def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT
     root, lake = Path(root), Path(lake)
     found = oxiod.discover(root)
     if not found.sequences:
-        raise RiotlogError(f"{root}: no syn/imuK.csv + viK.csv pairs found under this folder")
+        raise RiotlogError(f"{root}: no syn/imuK.csv + viK.csv (or tangoK.csv) pairs found "
+                           "under this folder")
     lake.mkdir(parents=True, exist_ok=True)
     atomic.remove_stale(lake)
     rows = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}

@@ -54,3 +54,56 @@ def yaw_of(q: np.ndarray) -> np.ndarray:
     """Heading (rad) of the body x axis in the world x-y plane."""
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    """Zero-phase Gaussian low-pass (FFT) of ``x`` (n, ...) along axis 0: gain exp(-f²/2fc²)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[0] < 2:
+        return x.copy()
+    f = np.fft.rfftfreq(x.shape[0], 1.0 / rate_hz)
+    gain = np.exp(-0.5 * (f / cutoff_hz) ** 2).reshape((-1,) + (1,) * (x.ndim - 1))
+    return np.fft.irfft(np.fft.rfft(x, axis=0) * gain, x.shape[0], axis=0)
+
+
+def shortest_arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(..., 4) the smallest rotation taking unit vectors ``u`` onto ``v`` (..., 3)."""
+    w = 1.0 + (u * v).sum(axis=-1, keepdims=True)
+    q = np.concatenate([w, np.cross(u, v)], axis=-1)
+    # u = -v: any half turn about an axis orthogonal to u
+    flip = w[..., 0] < 1e-9
+    if np.any(flip):
+        q[flip] = np.array([0.0, 1.0, 0.0, 0.0])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+#: derived_attitude: the accelerometer's low-pass cut-off (FINDINGS of issue 9: 2.1° median
+#: tilt error against Vicon on the nexus 5 file, the best of 0.2-1 Hz and a complementary filter)
+DERIVED_TILT_CUTOFF_HZ = 0.5
+DERIVED_BIAS_S = 1.0  #: the gyro bias is the mean rate over the first second (sequences start at rest)
+
+
+def derived_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                     rate_hz: float = 100.0) -> np.ndarray:
+    """(n, 4) an attitude (w, x, y, z), body -> a z-up frame with an arbitrary heading, from the
+    sensors alone, for devices without CoreMotion's: tilt from the zero-phase low-passed
+    specific force ``accel`` (m/s², up at rest), heading from the integrated rate about that
+    up axis of ``gyro`` (rad/s) less its mean over the first second. Offline (it sees the
+    whole sequence), like CoreMotion's a reference frame of its own: q = Rz(yaw) * tilt."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    n = t.shape[0]
+    if n == 0:
+        return np.zeros((0, 4))
+    a = lowpass(accel, DERIVED_TILT_CUTOFF_HZ, rate_hz)
+    norm = np.linalg.norm(a, axis=1, keepdims=True)
+    up = np.where(norm > 1e-6, a / np.maximum(norm, 1e-12), np.array([0.0, 0.0, 1.0]))
+    g = np.asarray(gyro, dtype=np.float64)
+    live = (g != 0).any(axis=1)  # the first rows of some devices are zeros: not at rest, absent
+    first = t - t[0] < DERIVED_BIAS_S * 1e9
+    rest = first & live
+    bias = g[rest].mean(axis=0) if rest.any() else np.zeros(3)
+    rate = ((g - bias) * up).sum(axis=1) * live
+    dt = np.diff(t, prepend=t[0]) / 1e9
+    yaw = np.cumsum(rate * dt)
+    tilt = shortest_arc(up, np.broadcast_to(np.array([0.0, 0.0, 1.0]), up.shape))
+    return canonical(quat_mul(axis_angle_quat("z", yaw), tilt))[0]

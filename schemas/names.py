@@ -96,6 +96,20 @@ FLAG_VICON_REPEAT = 1 << 1  #: Vicon position identical to the previous row
 FLAG_VICON_JUMP = 1 << 2  #: single-frame Vicon outlier (> VICON_JUMP_M from both neighbours)
 FLAG_QUAT_FLIP = 1 << 3  #: stored quaternion has the opposite sign of the previous row's (q . q_prev < 0)
 FLAG_NO_VICON = 1 << 4  #: no Vicon row for this IMU row (files of different lengths)
+#: large scale (Tango ground truth, interpolated onto the IMU's times; docs/oxiod.md):
+FLAG_GT_OUTSIDE = 1 << 5  #: before the first or after the last usable Tango row: no ground truth
+FLAG_GT_PLACEHOLDER = 1 << 6  #: within GT_NEAR_NS of a Tango placeholder row (drop-out): no ground truth
+FLAG_GT_GAP = 1 << 7  #: usable Tango rows around it more than GT_MAX_GAP_NS apart, or a jump between them: no ground truth
+FLAG_GT_STALE = 1 << 8  #: its Tango row repeats the previous one (a held pose); interpolated between fresh rows
+FLAG_IMU_REORDERED = 1 << 9  #: the IMU row was stored out of time order (sorted, kept)
+FLAG_IMU_ZERO = 1 << 10  #: nexus 5: gyro or magnetometer all zero in this row (the sensor had not started)
+#: flags that mean the sample has no ground truth: its position and attitude are NaN
+FLAGS_NO_GT = FLAG_NO_VICON | FLAG_GT_OUTSIDE | FLAG_GT_PLACEHOLDER | FLAG_GT_GAP
+GT_MAX_GAP_NS = 100_000_000  #: Tango: longest span between usable rows that is interpolated
+GT_NEAR_NS = 100_000_000  #: Tango: samples this close to a placeholder row are flagged
+GT_MAX_SPEED = 5.0  #: Tango: a step faster than this (m/s) between usable rows is a jump
+#: Tango alignment (docs/oxiod.md): refused below this turn-band correlation
+TANGO_MIN_CORRELATION = 0.9
 
 VICON_JUMP_M = 0.1
 
@@ -104,6 +118,26 @@ DEFAULT_WINDOW = 100
 DEFAULT_STRIDE = 50
 DEFAULT_USER = "user1"
 DEFAULT_DEVICE = "iPhone 7"
+#: sequences.gt_source: the ground truth's system
+GT_VICON = "vicon"  #: the small Vicon room (about 3 x 5.5 m), marker attitude
+GT_TANGO = "tango"  #: a Google Tango phone beside the phone, tens of metres; its attitude is the Tango's
+#: sequences.official_part: the dataset's own Train.txt / Test.txt (null: in neither)
+OFFICIAL_TRAIN = "train"
+OFFICIAL_TEST = "test"
+#: /imu fields and samples columns a device may lack (sequences.imu_fields lists those present)
+IMU_FIELD_GYRO = "gyro"
+IMU_FIELD_ACCEL = "accel"
+IMU_FIELD_GRAVITY = "gravity"
+IMU_FIELD_USER_ACCEL = "user_accel"
+IMU_FIELD_MAG = "mag"
+IMU_FIELD_ATTITUDE = "attitude"
+IMU_FIELDS_ALL = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_GRAVITY, IMU_FIELD_USER_ACCEL,
+                  IMU_FIELD_MAG, IMU_FIELD_ATTITUDE)
+IMU_FIELDS_ANDROID = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_MAG)
+#: sequences.attitude_source / the windows' att tensor: CoreMotion's, or derived from the
+#: sensors (riotlog.geometry.derived_attitude) for devices without CoreMotion
+ATTITUDE_COREMOTION = "coremotion"
+ATTITUDE_DERIVED = "derived"
 ATTACHMENTS = ("handheld", "pocket", "handbag", "trolley")
 #: OxIOD's scene folders: a sequence's id and metadata start at the scene folder, so
 #: neither the dataset root's name nor the folders above it enter them

@@ -15,21 +15,26 @@ WINDOW_IMU_FEATURES = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z",
                        "mag_x", "mag_y", "mag_z")
 
 
-def _f(name: str, type_: pa.DataType, unit: str = "", doc: str = "") -> pa.Field:
+def _f(name: str, type_: pa.DataType, unit: str = "", doc: str = "",
+       nullable: bool = False) -> pa.Field:
     meta = {}
     if unit:
         meta["unit"] = unit
     if doc:
         meta["doc"] = doc
-    return pa.field(name, type_, nullable=False, metadata=meta or None)
+    return pa.field(name, type_, nullable=nullable, metadata=meta or None)
 
 
-def _xyz(prefix: str, type_: pa.DataType, unit: str, doc: str) -> list[pa.Field]:
-    return [_f(f"{prefix}_{c}", type_, unit, doc) for c in "xyz"]
+def _xyz(prefix: str, type_: pa.DataType, unit: str, doc: str,
+         nullable: bool = False) -> list[pa.Field]:
+    return [_f(f"{prefix}_{c}", type_, unit, doc, nullable) for c in "xyz"]
 
 
-def _wxyz(prefix: str, type_: pa.DataType, doc: str) -> list[pa.Field]:
-    return [_f(f"{prefix}_{c}", type_, "", doc) for c in "wxyz"]
+def _wxyz(prefix: str, type_: pa.DataType, doc: str, nullable: bool = False) -> list[pa.Field]:
+    return [_f(f"{prefix}_{c}", type_, "", doc, nullable) for c in "wxyz"]
+
+
+_ABSENT = "; null where the device has none (sequences.imu_fields)"
 
 
 F32 = pa.float32()
@@ -41,14 +46,17 @@ SAMPLES = pa.schema([
     _f("t_ns", pa.int64(), "ns", "time from the first sample"),
     *_xyz("gyro", F32, "rad/s", "rotation rate"),
     *_xyz("acc", F32, "m/s^2", "specific force, points up at rest"),
-    *_xyz("grav", F32, "m/s^2", "gravity in the body frame (CoreMotion)"),
-    *_xyz("uacc", F32, "m/s^2", "user acceleration (gravity removed)"),
+    *_xyz("grav", F32, "m/s^2", "gravity in the body frame (CoreMotion)" + _ABSENT, True),
+    *_xyz("uacc", F32, "m/s^2", "user acceleration (gravity removed)" + _ABSENT, True),
     *_xyz("mag", F32, "uT", "magnetic field"),
-    _f("att_roll", F32, "rad"), _f("att_pitch", F32, "rad"), _f("att_yaw", F32, "rad"),
-    *_wxyz("att", F32, "CoreMotion attitude quaternion, arbitrary yaw reference"),
-    _f("vicon_frame", pa.int64(), doc="Vicon frame counter"),
-    *_xyz("pos", F64, "m", "ground-truth position, world frame, z up"),
-    *_wxyz("quat", F64, "ground-truth attitude quaternion, w >= 0"),
+    _f("att_roll", F32, "rad", _ABSENT[2:], True), _f("att_pitch", F32, "rad", _ABSENT[2:], True),
+    _f("att_yaw", F32, "rad", _ABSENT[2:], True),
+    *_wxyz("att", F32, "CoreMotion attitude quaternion, arbitrary yaw reference" + _ABSENT, True),
+    _f("vicon_frame", pa.int64(), doc="Vicon frame counter; Tango: the Tango file's row, -1 if none"),
+    *_xyz("pos", F64, "m", "ground-truth position, world frame, z up; NaN: no ground truth "
+          "(flags)"),
+    *_wxyz("quat", F64, "ground-truth attitude quaternion, w >= 0 (Tango: the Tango device's); "
+           "NaN: no ground truth"),
     _f("flags", pa.uint16(), doc="quality flags, riotlog.schemas.names.FLAG_*"),
 ])
 
@@ -64,7 +72,8 @@ def windows_schema(window: int) -> pa.Schema:
         _f("t0_ns", pa.int64(), "ns", "time of the first sample"),
         _f("n_flagged", pa.int32(), doc="samples of the window with any quality flag"),
         _f("imu", tensor(len(WINDOW_IMU_FEATURES)), doc="gyro rad/s, acc m/s^2, mag uT"),
-        _f("att", tensor(4), doc="CoreMotion attitude (w, x, y, z)"),
+        _f("att", tensor(4), doc="CoreMotion attitude (w, x, y, z), or where the device has "
+           "none the one derived from its sensors (sequences.attitude_source)"),
         _f("pos", tensor(3), "m", "ground-truth position, world frame"),
         _f("quat", tensor(4), doc="ground-truth attitude (w, x, y, z)"),
     ], metadata={"window": str(window)})
@@ -81,9 +90,32 @@ SEQUENCES = pa.schema([
     _f("imu_duplicates", pa.int64()), _f("vicon_repeats", pa.int64()),
     _f("vicon_jumps", pa.int64()), _f("quat_flips", pa.int64()),
     _f("window", pa.int32()), _f("stride", pa.int32()), _f("n_windows", pa.int64()),
-    _f("imu_sha256", pa.string()), _f("vicon_sha256", pa.string()),
+    _f("imu_sha256", pa.string()),
+    _f("vicon_sha256", pa.string(), doc="of the ground-truth file: viK.csv, or tangoK.csv"),
     _f("log_path", pa.string(), doc="the sequence's MCAP log, relative to the lake"),
     _f("log_bytes", pa.int64()),
+    # issue 9: devices, ground-truth sources, the dataset's own lists
+    _f("imu_fields", pa.string(), doc="the /imu fields the device measured, comma-separated "
+       "(riotlog.schemas.names.IMU_FIELD_*)"),
+    _f("has_attitude", pa.bool_(), doc="the device gives CoreMotion's attitude and gravity"),
+    _f("attitude_source", pa.string(), doc="of the windows' att tensor: coremotion | derived"),
+    _f("gt_source", pa.string(), doc="vicon (small room) | tango (large scale): ATEs of the "
+       "two are not comparable"),
+    _f("official_part", pa.string(), doc="train | test from the scene's Train.txt / Test.txt; "
+       "null: in neither", nullable=True),
+    _f("gt_samples", pa.int64(), doc="samples with ground truth"),
+    _f("imu_reordered", pa.int64(), doc="IMU rows stored out of time order, sorted"),
+    _f("imu_zero_rows", pa.int64(), doc="rows whose gyro or magnetometer is all zero"),
+    _f("gt_stale", pa.int64(), doc="samples on held (stale) Tango rows"),
+    _f("tango_lag", pa.int32(), doc="Tango: the applied shift, samples (Tango row j at IMU "
+       "grid point j - lag)", nullable=True),
+    _f("tango_lag_turn", F64, doc="Tango: the turn-band cross-correlation lag, samples",
+       nullable=True),
+    _f("tango_residual", F64, doc="Tango: tango_lag_turn - tango_lag, samples", nullable=True),
+    _f("tango_r", F64, doc="Tango: turn-band correlation of the phone's vertical rate and the "
+       "Tango yaw rate at the lag", nullable=True),
+    _f("tango_window_std", F64, doc="Tango: std of the lags of 20 s windows, samples",
+       nullable=True),
 ])
 
 

@@ -39,24 +39,26 @@ def _pose(field: int, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:
 
 
 def encode_imu(
-    t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, gravity: np.ndarray,
-    user_accel: np.ndarray, mag: np.ndarray, attitude_wxyz: np.ndarray,
+    t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, gravity: np.ndarray | None,
+    user_accel: np.ndarray | None, mag: np.ndarray, attitude_wxyz: np.ndarray | None,
     sample: np.ndarray, flags: np.ndarray,
 ) -> pb.Encoded:
-    """riotlog.Imu messages; arrays are (n, 3) or (n, 4) in SI units, (n,) for the rest."""
+    """riotlog.Imu messages; arrays are (n, 3) or (n, 4) in SI units, (n,) for the rest.
+    A field the device does not have (None) is left out of every message, not zeroed."""
     n = len(t_ns)
-    return pb.concat(
+    parts = [
         _timestamp(1, t_ns),
         pb.field_string(2, n, names.FRAME_IMU),
         _vec(3, gyro, double=False),
         _vec(4, accel, double=False),
-        _vec(5, gravity, double=False),
-        _vec(6, user_accel, double=False),
+        None if gravity is None else _vec(5, gravity, double=False),
+        None if user_accel is None else _vec(6, user_accel, double=False),
         _vec(7, mag, double=False),
-        _quat_wxyz(8, attitude_wxyz, double=False),
+        None if attitude_wxyz is None else _quat_wxyz(8, attitude_wxyz, double=False),
         pb.field_varint(9, sample),
         pb.field_varint(10, flags),
-    )
+    ]
+    return pb.concat(*(p for p in parts if p is not None))
 
 
 def encode_pose_in_frame(t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:

@@ -54,17 +54,26 @@ def write_log(path: Path, rec: Recording, sources: list[tuple[str, bytes]],
     w = LogWriter(path, library=LIBRARY, overwrite=True)
     imu_id = w.add_channel(names.TOPIC_IMU, ch.imu_schema())
     imu = enc.encode_imu(rec.t_ns, rec.gyro, rec.accel, rec.gravity, rec.user_accel, rec.mag,
-                        rec.attitude, np.arange(rec.n), rec.flags)
-    add_pose_channels(w, rec.t_ns, rec.pos, rec.quat, pose_topic=names.TOPIC_GT_POSE,
-                      trail_topic=names.TOPIC_GT_TRAIL, tf_topic=names.TOPIC_TF,
-                      frame=names.FRAME_GT,
-                      extra=[(imu_id, imu)])
+                        rec.attitude, rec.samples_index, rec.flags)
+    gt = rec.has_gt
+    poses = dict(pose_topic=names.TOPIC_GT_POSE, trail_topic=names.TOPIC_GT_TRAIL,
+                 tf_topic=names.TOPIC_TF, frame=names.FRAME_GT)
+    if gt.all():
+        add_pose_channels(w, rec.t_ns, rec.pos, rec.quat, extra=[(imu_id, imu)], **poses)
+    else:  # ground truth where there is some (never NaN poses), the IMU at every sample
+        w.add_rows(rec.t_ns, [(imu_id, imu)])
+        add_pose_channels(w, rec.t_ns[gt], rec.pos[gt], rec.quat[gt], **poses)
     meta = dict(rec.metadata)
     meta.update({
         "n_samples": str(rec.n), "rate_hz": str(names.SYN_RATE_HZ),
         "duration_s": f"{rec.duration_s():.2f}", "distance_m": f"{rec.distance_m():.3f}",
         "quality": json.dumps(rec.quality.__dict__), "written_by": LIBRARY,
     })
+    if rec.imu_fields != names.IMU_FIELDS_ALL or rec.gt_source != names.GT_VICON:
+        # what this device and ground truth lack; logs of iPhone + Vicon sequences say nothing new
+        meta.update({"imu_fields": ",".join(rec.imu_fields), "gt_source": rec.gt_source,
+                     "gt_samples": str(int(gt.sum()))})
+        meta.update({k: str(v) for k, v in rec.figures.items()})
     meta.update(extra_metadata or {})
     w.add_metadata(names.METADATA_SEQUENCE, meta)
     for name, data in sources:

@@ -2,6 +2,10 @@
 
 This is what ingest makes from the CSV files, what a log is written from, and what the
 tables hold row for row. Arrays are indexed by sample: row k is at ``t_ns[k]``.
+
+A device without CoreMotion (the nexus 5) has no attitude, gravity or user acceleration:
+those arrays are None (``imu_fields`` lists what the device measured), never zeros. A
+sample without ground truth (flags in ``names.FLAGS_NO_GT``) has NaN position and attitude.
 """
 
 from __future__ import annotations
@@ -9,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from riotlog.schemas import names
 
 
 @dataclass
@@ -19,25 +25,49 @@ class Quality:
     vicon_repeats: int = 0  #: Vicon positions equal to the previous row's
     vicon_jumps: int = 0  #: steps of more than VICON_JUMP_M between consecutive rows
     quat_flips: int = 0  #: rows whose stored quaternion has the opposite sign of the previous
+    imu_reordered: int = 0  #: IMU rows stored out of time order (large scale), sorted
+    imu_zero_rows: int = 0  #: rows whose gyro or magnetometer is all zero (nexus 5 start-up)
+    gt_missing: int = 0  #: samples without ground truth (any of names.FLAGS_NO_GT)
+    gt_stale: int = 0  #: samples on held (stale) Tango rows, interpolated
 
 
 @dataclass
 class Recording:
     seq_id: str
     metadata: dict[str, str]
-    t_ns: np.ndarray  #: (n,) int64, nanoseconds from the first sample
-    attitude_rpy: np.ndarray  #: (n, 3) float32 CoreMotion roll, pitch, yaw, rad
-    attitude: np.ndarray  #: (n, 4) float32 CoreMotion attitude quaternion (w, x, y, z)
+    t_ns: np.ndarray  #: (n,) int64, nanoseconds from the first sample, non-decreasing
+    attitude_rpy: np.ndarray | None  #: (n, 3) float32 CoreMotion roll, pitch, yaw, rad
+    attitude: np.ndarray | None  #: (n, 4) float32 CoreMotion attitude quaternion (w, x, y, z)
     gyro: np.ndarray  #: (n, 3) float32 rotation rate, rad/s
     accel: np.ndarray  #: (n, 3) float32 specific force, m/s^2 (points up at rest)
-    gravity: np.ndarray  #: (n, 3) float32 gravity in the body frame, m/s^2
-    user_accel: np.ndarray  #: (n, 3) float32 acceleration without gravity, m/s^2
+    gravity: np.ndarray | None  #: (n, 3) float32 gravity in the body frame, m/s^2
+    user_accel: np.ndarray | None  #: (n, 3) float32 acceleration without gravity, m/s^2
     mag: np.ndarray  #: (n, 3) float32 magnetic field, microtesla
-    vicon_frame: np.ndarray  #: (n,) int64 Vicon frame counter
-    pos: np.ndarray  #: (n, 3) float64 ground-truth position, m (world frame, z up)
-    quat: np.ndarray  #: (n, 4) float64 ground-truth attitude (w, x, y, z), w >= 0
+    vicon_frame: np.ndarray  #: (n,) int64 Vicon frame counter (Tango: the Tango row, -1 if none)
+    pos: np.ndarray  #: (n, 3) float64 ground-truth position, m (world frame, z up); NaN: none
+    quat: np.ndarray  #: (n, 4) float64 ground-truth attitude (w, x, y, z), w >= 0; NaN: none
     flags: np.ndarray  #: (n,) uint16 FLAG_* bits
     quality: Quality = field(default_factory=Quality)
+    sample: np.ndarray | None = None  #: (n,) row index in the source file (None: 0, 1, ...)
+    gt_source: str = names.GT_VICON
+    #: per-sequence figures for the sequences table (the Tango alignment's), column -> value
+    figures: dict = field(default_factory=dict)
+
+    @property
+    def imu_fields(self) -> tuple[str, ...]:
+        """The /imu fields the device measured, in names.IMU_FIELDS_ALL order."""
+        have = {names.IMU_FIELD_GRAVITY: self.gravity, names.IMU_FIELD_USER_ACCEL: self.user_accel,
+                names.IMU_FIELD_ATTITUDE: self.attitude}
+        return tuple(f for f in names.IMU_FIELDS_ALL if have.get(f, self.gyro) is not None)
+
+    @property
+    def samples_index(self) -> np.ndarray:
+        return self.sample if self.sample is not None else np.arange(self.n, dtype=np.int64)
+
+    @property
+    def has_gt(self) -> np.ndarray:
+        """(n,) bool: the samples with ground truth."""
+        return (self.flags & names.FLAGS_NO_GT) == 0
 
     @property
     def n(self) -> int:
@@ -47,7 +77,9 @@ class Recording:
         return float(self.t_ns[-1] - self.t_ns[0]) / 1e9 if self.n else 0.0
 
     def distance_m(self) -> float:
-        """Length of the ground-truth path in the x-y plane, m."""
+        """Length of the ground-truth path in the x-y plane, m, summed over consecutive
+        samples that both have ground truth (a drop-out adds nothing)."""
         if self.n < 2:
             return 0.0
-        return float(np.linalg.norm(np.diff(self.pos[:, :2], axis=0), axis=1).sum())
+        step = np.linalg.norm(np.diff(self.pos[:, :2], axis=0), axis=1)
+        return float(np.nansum(step))

@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from riotlog import atomic
+from riotlog import atomic, geometry
 from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 from riotlog.schemas import tables as ts
@@ -52,19 +52,20 @@ def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
 
 def samples_table(rec: Recording) -> pa.Table:
     n = rec.n
+    absent = pa.nulls(n, pa.float32())  # a field the device does not have
     cols: dict[str, np.ndarray] = {
         "seq_id": pa.array([rec.seq_id] * n, pa.string()) if n else pa.array([], pa.string()),
-        "sample": np.arange(n, dtype=np.int32),
+        "sample": rec.samples_index.astype(np.int32),
         "t_ns": rec.t_ns,
     }
     for prefix, arr in (("gyro", rec.gyro), ("acc", rec.accel), ("grav", rec.gravity),
                         ("uacc", rec.user_accel), ("mag", rec.mag)):
         for i, c in enumerate("xyz"):
-            cols[f"{prefix}_{c}"] = arr[:, i]
+            cols[f"{prefix}_{c}"] = absent if arr is None else arr[:, i]
     for i, c in enumerate(("roll", "pitch", "yaw")):
-        cols[f"att_{c}"] = rec.attitude_rpy[:, i]
+        cols[f"att_{c}"] = absent if rec.attitude_rpy is None else rec.attitude_rpy[:, i]
     for i, c in enumerate("wxyz"):
-        cols[f"att_{c}"] = rec.attitude[:, i]
+        cols[f"att_{c}"] = absent if rec.attitude is None else rec.attitude[:, i]
     cols["vicon_frame"] = rec.vicon_frame
     for i, c in enumerate("xyz"):
         cols[f"pos_{c}"] = rec.pos[:, i]
@@ -90,6 +91,15 @@ def _tensor(values: np.ndarray, starts: np.ndarray, window: int) -> pa.Array:
     return pa.FixedSizeListArray.from_arrays(inner, window)
 
 
+def window_attitude(rec: Recording) -> np.ndarray:
+    """(n, 4) the windows' ``att``: CoreMotion's, or for a device without it the attitude
+    derived from its sensors (:func:`riotlog.geometry.derived_attitude`), the same that
+    ``riotlog.odometry.infer.read_sequence`` gives an estimator."""
+    if rec.attitude is not None:
+        return rec.attitude
+    return geometry.derived_attitude(rec.t_ns, rec.gyro, rec.accel).astype(np.float32)
+
+
 def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
     starts = window_starts(rec.n, window, stride)
     m = starts.shape[0]
@@ -103,7 +113,7 @@ def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
         pa.array(rec.t_ns[starts] if m else np.zeros(0, np.int64)),
         pa.array((flagged[starts + window] - flagged[starts]).astype(np.int32)),
         _tensor(imu, starts, window),
-        _tensor(rec.attitude, starts, window),
+        _tensor(window_attitude(rec), starts, window),
         _tensor(rec.pos, starts, window),
         _tensor(rec.quat, starts, window),
     ], schema=schema)

@@ -28,8 +28,13 @@ def test_discovery_ids_metadata_and_skips(tmp_path):
     write_pair(root, "large scale/floor1", 1)
     found = oxiod.discover(root)
     by_id = {s.seq_id: s for s in found.sequences}
-    assert sorted(by_id) == ["handheld-data1-2", "multi_devices-iphone_6-1",
+    # issue 9: nexus 5 and large scale are read now (large scale pairs imuK with tangoK)
+    assert sorted(by_id) == ["handheld-data1-2", "large_scale-floor1-1",
+                             "multi_devices-iphone_6-1", "multi_devices-nexus_5-1",
                              "multi_users-user3-4", "slow_walking-data1-1"]
+    assert by_id["large_scale-floor1-1"].vicon_path.name == "tango1.csv"
+    assert by_id["large_scale-floor1-1"].gt_source == "tango"
+    assert by_id["multi_devices-nexus_5-1"].layout == "android"
     u = by_id["multi_users-user3-4"]
     assert (u.user, u.attachment, u.activity, u.device) == ("user3", "pocket", "walking", "iPhone 7")
     d = by_id["multi_devices-iphone_6-1"]
@@ -37,8 +42,8 @@ def test_discovery_ids_metadata_and_skips(tmp_path):
     h = by_id["handheld-data1-2"]
     assert (h.scene, h.attachment, h.rel_dir, h.index) == ("handheld", "handheld", "handheld/data1", 2)
     reasons = " ".join(s.reason for s in found.skipped)
-    assert len(found.skipped) == 3
-    assert "raw/" in reasons and "Android long format" in reasons and "Tango" in reasons
+    assert len(found.skipped) == 1
+    assert "raw/" in reasons
     assert "any root name" not in " ".join(by_id)
     # pointing above the root, or at a folder with no scene name, still gives sensible ids
     assert {s.seq_id for s in oxiod.discover(tmp_path).sequences} == set(by_id)

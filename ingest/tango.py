@@ -1,0 +1,238 @@
+"""Large scale: the Tango ground truth (``tangoK.csv``) put on the IMU's clock.
+
+What the files are (measured on the ten real pairs; ``docs/oxiod.md``): ``imuK.csv`` column 0
+is the precise unix time at 100 Hz with a few rows stored out of order; ``tangoK.csv`` has one
+row a point of the IMU's own 100 Hz grid (10-14 more rows than the IMU file: the IMU's
+dropped samples), poses held between fresh ones (stale rows: exact repeats), tracking
+drop-outs written as placeholder rows (position 0 and a fixed quaternion), rare jumps. Its
+time column (5 significant digits of a Tango clock) cannot place it on the IMU clock, so the
+data does: the phone's vertical rotation rate (gyro along up) and the Tango's yaw rate are
+the one motion both devices share (they are not rigidly attached), and their turn band
+(below 0.3 Hz) is cross-correlated. Eight files are start-aligned (the lag is within the
+turn band's ±20 samples of scatter and snapped to 0), two are shifted by 1462 and 1307 rows.
+
+Then every IMU sample gets the ground truth interpolated from the usable (fresh, not
+placeholder) Tango rows around it, or none (NaN and a flag): outside the Tango span, near a
+placeholder, across a gap or a jump. Nothing is invented.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from riotlog import geometry
+from riotlog.errors import InputError
+from riotlog.schemas import names
+
+from . import format as fmt
+
+TURN_CUTOFF_HZ = 0.3  #: the turn band: both devices turn together, their gait differs
+SNAP_SAMPLES = 20  #: a turn-band lag this small is the start-aligned file's 0
+WINDOW_SAMPLES = 2000  #: windows of 20 s for the scatter of the lag
+_RATE = names.SYN_RATE_HZ
+_DT_NS = names.SYN_PERIOD_NS
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """How a Tango file was put on the IMU clock, and how well it fits."""
+
+    lag: int  #: applied: Tango row j is at IMU grid point j - lag (samples)
+    lag_turn: float  #: the turn-band cross-correlation lag, samples (sub-sample)
+    r_turn: float  #: the correlation at lag_turn
+    window_std: float  #: std of the lags of 20 s windows (NaN: none usable), samples
+    t_ns: np.ndarray  #: (N,) int64 each Tango row's time on the IMU clock (unix ns)
+
+    @property
+    def residual(self) -> float:
+        return self.lag_turn - self.lag
+
+    def figures(self) -> dict:
+        return {"tango_lag": self.lag, "tango_lag_turn": round(self.lag_turn, 2),
+                "tango_residual": round(self.residual, 2), "tango_r": round(self.r_turn, 4),
+                "tango_window_std": (None if not np.isfinite(self.window_std)
+                                     else round(self.window_std, 2))}
+
+
+# --- rows -----------------------------------------------------------------------------------
+def placeholder_rows(pos: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+    """Drop-out rows: position exactly 0 (the real ones carry TANGO_PLACEHOLDER_QUAT_XYZW),
+    a zero or non-unit quaternion."""
+    bad = np.all(pos == 0, axis=1) | np.all(quat_xyzw == 0, axis=1)
+    return bad | (np.abs(np.linalg.norm(quat_xyzw, axis=1) - 1) > 1e-3)
+
+
+def stale_rows(pos: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rows that repeat the previous row exactly: a held pose, its true value unknown."""
+    rep = np.zeros(pos.shape[0], dtype=bool)
+    rep[1:] = (pos[1:] == pos[:-1]).all(axis=1) & (quat_xyzw[1:] == quat_xyzw[:-1]).all(axis=1)
+    return rep
+
+
+def _wxyz(q_xyzw: np.ndarray) -> np.ndarray:
+    return np.roll(q_xyzw, 1, axis=1)
+
+
+def _yaw_rate(q_xyzw: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(N,) the Tango's world-z rate (rad/s) per row, from consecutive usable rows only."""
+    k = np.flatnonzero(usable)
+    q = _wxyz(q_xyzw[k])
+    d = geometry.quat_mul(q[1:], geometry.quat_conj(q[:-1]))  # world-frame increments
+    d = geometry.canonical(d)[0]
+    s = np.linalg.norm(d[:, 1:], axis=1)
+    angle = 2 * np.arctan2(s, d[:, 0])
+    z = np.where(s > 1e-12, d[:, 3] / np.maximum(s, 1e-300), 0.0) * angle
+    rate = z / (np.diff(k) / _RATE)
+    return np.interp(np.arange(q_xyzw.shape[0]), (k[:-1] + k[1:]) / 2, rate)
+
+
+def _lowpass(x: np.ndarray) -> np.ndarray:
+    return geometry.lowpass(np.nan_to_num(x), TURN_CUTOFF_HZ, _RATE)
+
+
+def _xcorr_fft(a: np.ndarray, b: np.ndarray, max_lag: int) -> int:
+    """Integer lag L maximising the overlap-normalised correlation of a[i] with b[i + L]."""
+    a = a - a.mean()
+    b = b - b.mean()
+    n = 1 << int(np.ceil(np.log2(len(a) + len(b))))
+    cc = np.fft.irfft(np.conj(np.fft.rfft(a, n)) * np.fft.rfft(b, n), n)
+    lags = np.arange(-max_lag, max_lag + 1)
+    overlap = np.minimum(len(a), len(b) - lags) - np.maximum(0, -lags)
+    ok = overlap > 0.15 * min(len(a), len(b))
+    r = np.where(ok, cc[lags % n] / np.maximum(overlap, 1), -np.inf)
+    return int(lags[int(np.argmax(r))])
+
+
+def _pearson_lag(a: np.ndarray, b: np.ndarray, center: int, half: int) -> tuple[float, float]:
+    """(sub-sample lag, correlation) of a[i] against b[i + L], L in center ± half."""
+    lags = np.arange(center - half, center + half + 1)
+    r = np.full(lags.shape[0], np.nan)
+    for i, L in enumerate(lags):
+        i0, i1 = max(0, -L), min(len(a), len(b) - L)
+        if i1 - i0 >= 200:
+            x, y = a[i0:i1], b[i0 + L:i1 + L]
+            if x.std() > 0 and y.std() > 0:
+                r[i] = np.corrcoef(x, y)[0, 1]
+    if not np.isfinite(r).any():
+        return float(center), float("nan")
+    p = int(np.nanargmax(r))
+    frac = 0.0
+    if 0 < p < len(r) - 1 and np.isfinite(r[p - 1:p + 2]).all():
+        den = r[p - 1] - 2 * r[p] + r[p + 1]
+        frac = 0.5 * (r[p - 1] - r[p + 1]) / den if den < 0 else 0.0
+    return float(lags[p] + frac), float(r[p])
+
+
+def align(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
+          tango_path: Path) -> Alignment:
+    """Put the rows of ``tango`` (N, 9, as read) on the IMU clock. ``imu_t_ns`` (n,) unix ns
+    sorted, ``gyro`` (n, 3) rad/s and ``up`` (n, 3) unit vectors in the body frame, sorted
+    alike. Refuses (InputError) a file whose correlation is below TANGO_MIN_CORRELATION."""
+    pos, q = tango[:, fmt.TANGO_POSITION], tango[:, fmt.TANGO_QUAT_XYZW]
+    bad = placeholder_rows(pos, q)
+    usable = ~bad & ~stale_rows(pos, q)
+    if usable.sum() < 2 * WINDOW_SAMPLES // 10:
+        raise InputError(tango_path, None, f"{int(usable.sum())} usable rows of {len(q)}: "
+                         "too few to align to the IMU")
+    tango_rate = np.where(bad, 0.0, _yaw_rate(q, usable))
+    # the phone's vertical rate on the uniform 100 Hz grid from its first sample
+    grid = imu_t_ns[0] + np.arange(int(round((imu_t_ns[-1] - imu_t_ns[0]) / _DT_NS)) + 1) * _DT_NS
+    phone_rate = np.interp(grid, imu_t_ns, (gyro * up).sum(axis=1))
+    a, b = _lowpass(phone_rate), _lowpass(tango_rate)
+    coarse = _xcorr_fft(a, b, len(a) // 2)
+    lag_turn, r_turn = _pearson_lag(a, b, coarse, 250)
+    if not r_turn >= names.TANGO_MIN_CORRELATION:
+        raise InputError(tango_path, None, f"cannot be aligned to the IMU: the turn-band "
+                         f"correlation of the phone's and the Tango's yaw rates is {r_turn:.2f} "
+                         f"(lag {lag_turn:.0f} samples), expected at least "
+                         f"{names.TANGO_MIN_CORRELATION}")
+    lag = 0 if abs(lag_turn) < SNAP_SAMPLES else int(round(lag_turn))
+    window_lags = []
+    for s in range(0, len(a) - WINDOW_SAMPLES + 1, WINDOW_SAMPLES // 2):
+        seg = a[s:s + WINDOW_SAMPLES]
+        lo = s + lag - 40
+        if seg.std() < 0.05 or lo < 0 or lo + WINDOW_SAMPLES + 80 > len(b):
+            continue
+        L, r = _pearson_lag(seg, b[lo:lo + WINDOW_SAMPLES + 80], 40, 40)
+        if r > names.TANGO_MIN_CORRELATION:
+            window_lags.append(L - 40 + lag)
+    t_ns = imu_t_ns[0] + (np.arange(len(q), dtype=np.int64) - lag) * _DT_NS
+    return Alignment(lag, lag_turn, r_turn,
+                     float(np.std(window_lags)) if window_lags else float("nan"), t_ns)
+
+
+# --- interpolation ----------------------------------------------------------------------------
+def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    d = (q0 * q1).sum(axis=1)
+    q1 = np.where(d[:, None] < 0, -q1, q1)
+    th = np.arccos(np.clip(np.abs(d), -1, 1))
+    s = np.sin(th)
+    small = s < 1e-6
+    w0 = np.where(small, 1 - u, np.sin((1 - u) * th) / np.where(small, 1, s))
+    w1 = np.where(small, u, np.sin(u * th) / np.where(small, 1, s))
+    q = w0[:, None] * q0 + w1[:, None] * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    pos: np.ndarray  #: (n, 3) m, NaN where flagged as without
+    quat: np.ndarray  #: (n, 4) (w, x, y, z) as interpolated (not canonical), NaN likewise
+    flags: np.ndarray  #: (n,) uint16 FLAG_GT_*
+    row: np.ndarray  #: (n,) int64 the Tango row nearest in time, -1 outside the file
+
+
+def interpolate(al: Alignment, tango: np.ndarray, t_ns: np.ndarray) -> GroundTruth:
+    """The Tango pose at each IMU time ``t_ns`` (n,) unix ns, sorted: position linear and
+    attitude slerp between the usable rows around it."""
+    pos, q = tango[:, fmt.TANGO_POSITION], tango[:, fmt.TANGO_QUAT_XYZW]
+    bad = placeholder_rows(pos, q)
+    stale = stale_rows(pos, q)
+    usable = ~bad & ~stale
+    k = np.flatnonzero(usable)
+    tk = al.t_ns[k]
+    speed_ok = np.ones(k.shape[0], dtype=bool)  # the step into usable row k[i] is plausible
+    step = np.linalg.norm(np.diff(pos[k], axis=0), axis=1) / (np.diff(tk) / names.NS_PER_S)
+    speed_ok[1:] = step <= names.GT_MAX_SPEED
+    flags = np.zeros(t_ns.shape[0], dtype=np.uint16)
+    outside = (t_ns < tk[0]) | (t_ns > tk[-1])
+    i = np.clip(np.searchsorted(tk, t_ns, "right") - 1, 0, len(k) - 2)
+    a, b = k[i], k[i + 1]
+    gap = ((al.t_ns[b] - al.t_ns[a]) > names.GT_MAX_GAP_NS) | ~speed_ok[i + 1]
+    flags |= np.where(outside, names.FLAG_GT_OUTSIDE, 0).astype(np.uint16)
+    flags |= np.where(gap & ~outside, names.FLAG_GT_GAP, 0).astype(np.uint16)
+    if bad.any():
+        tb = al.t_ns[bad]
+        j = np.searchsorted(tb, t_ns)
+        near = np.minimum(np.abs(tb[np.minimum(j, len(tb) - 1)] - t_ns),
+                          np.abs(t_ns - tb[np.maximum(j - 1, 0)]))
+        flags |= np.where(near <= names.GT_NEAR_NS, names.FLAG_GT_PLACEHOLDER, 0).astype(np.uint16)
+    row = np.rint((t_ns - al.t_ns[0]) / _DT_NS).astype(np.int64)
+    inside = (row >= 0) & (row < len(q))
+    row = np.where(inside, row, -1)
+    flags |= np.where(inside & stale[np.clip(row, 0, len(q) - 1)], names.FLAG_GT_STALE,
+                      0).astype(np.uint16)
+    u = ((t_ns - al.t_ns[a]) / np.maximum(al.t_ns[b] - al.t_ns[a], 1)).clip(0, 1)
+    p = pos[a] + u[:, None] * (pos[b] - pos[a])
+    quat = _wxyz(_slerp(q[a], q[b], u))
+    none = (flags & names.FLAGS_NO_GT) != 0
+    p[none] = np.nan
+    quat[none] = np.nan
+    return GroundTruth(p, quat, flags, row)
+
+
+def imu_order(t_unix_ns: np.ndarray, imu_path: Path) -> np.ndarray:
+    """The stable sort of the IMU rows by time; refuses a row more than
+    ``format.IMU_TIME_TOLERANCE_NS`` behind the largest time before it (one line)."""
+    behind = np.maximum.accumulate(t_unix_ns) - t_unix_ns
+    worst = int(np.argmax(behind)) if behind.size else 0
+    if behind.size and behind[worst] > fmt.IMU_TIME_TOLERANCE_NS:
+        ahead = int(np.argmax(t_unix_ns[:worst + 1]))
+        raise InputError(imu_path, worst + 1, f"time {t_unix_ns[worst] / 1e9:.2f} is "
+                         f"{behind[worst] / 1e6:.0f} ms behind line {ahead + 1}'s: expected "
+                         f"time to run forward, rows out of order by at most "
+                         f"{fmt.IMU_TIME_TOLERANCE_NS // 1_000_000} ms")
+    return np.argsort(t_unix_ns, kind="stable")
