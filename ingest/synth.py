@@ -122,7 +122,8 @@ def _stray_files(jobs: list[_Job]) -> dict[Path, str]:
         listing = TEST_LIST if job.index % 3 == 0 else TRAIN_LIST
         files.setdefault(Path(OXIOD_ROOT, scene, TRAIN_LIST), [])
         files.setdefault(Path(OXIOD_ROOT, scene, TEST_LIST), [])
-        files[Path(OXIOD_ROOT, scene, listing)].append(f"{sub}/{SYN_DIR}/{imu_name(job.index)}")
+        # as in the real lists: the file from the scene folder on, no syn/ (format.parse_part_list)
+        files[Path(OXIOD_ROOT, scene, listing)].append(f"{sub}/{imu_name(job.index)}")
         if job.scene.attachment is None:
             readmes.setdefault(job.syn / README_FILE, []).append((job.index, job.attachment))
     text = {path: "".join(f"{line}\n" for line in lines) for path, lines in files.items()}
@@ -578,7 +579,12 @@ def _check_arguments(out: Path, seed: int, sequences: int, minutes: float) -> in
     return n_rows
 
 
+NEXUS5_FOLDER = f"{MULTI_DEVICES}/nexus 5"
+LARGE_SCALE_FOLDER = f"{_LARGE_SCALE}/floor1"
+
+
 def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float = 1.0,
+               nexus5: int = 0, large_scale: int = 0,
                progress: Callable[[int, int], None] | None = None) -> list[SynthSequence]:
     """Write ``sequences`` synthetic sequences of ``minutes`` each (100 Hz rows) under
     ``out`` in OxIOD's on-disk format; call ``progress(done, total)`` after each.
@@ -587,13 +593,23 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
     running, multi users/user2 and multi devices/iPhone 6, cyclically. ``out`` may exist and
     hold other things, but no file synthesize would write may exist already: it refuses
     before writing anything. Every file is written atomically.
+
+    Then ``nexus5`` sequences in ``multi devices/nexus 5`` and ``large_scale`` in ``large
+    scale/floor1``, with the quirks of those files (:mod:`riotlog.ingest.synth_variants`).
     """
     out = Path(out)
     n_rows = _check_arguments(out, seed, sequences, minutes)
+    for name, count in (("nexus5", nexus5), ("large_scale", large_scale)):
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+            raise RiotlogError(f"{name}={count!r}: expected an integer >= 0")
     jobs = _jobs(sequences)
     strays = _stray_files(jobs)
+    extra = [(NEXUS5_FOLDER, k, fmt.vicon_name(k)) for k in range(1, nexus5 + 1)]
+    extra += [(LARGE_SCALE_FOLDER, k, fmt.tango_name(k)) for k in range(1, large_scale + 1)]
     targets = [out / j.syn / name for j in jobs
                for name in (imu_name(j.index), vicon_name(j.index))]
+    targets += [out / OXIOD_ROOT / folder / SYN_DIR / name for folder, k, gt in extra
+                for name in (imu_name(k), gt)]
     for path in [*targets, *(out / p for p in strays)]:
         if path.exists():
             raise RiotlogError(f"{path} exists already, not overwriting")
@@ -609,7 +625,23 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
                                      scene.user, scene.device, n_rows, imu_path, vi_path,
                                      tables.path_length_m))
         if progress is not None:
-            progress(len(written), len(jobs))
+            progress(len(written), len(jobs) + len(extra))
+    for number, (folder, k, gt) in enumerate(extra, start=sequences):
+        from riotlog.ingest import synth_variants as sv
+
+        device = "nexus 5" if folder == NEXUS5_FOLDER else DEFAULT_DEVICE
+        tables = _sequence_tables(seed, number, HANDHELD, WALKING, device, n_rows, False)
+        syn = out / OXIOD_ROOT / folder / SYN_DIR
+        rng = np.random.default_rng([seed, number, 0x9])
+        if folder == NEXUS5_FOLDER:
+            sv.write_nexus5(tables, rng, syn / imu_name(k), syn / gt)
+            rows = n_rows
+        else:
+            rows = sv.write_large_scale(tables, rng, syn / imu_name(k), syn / gt)
+        written.append(SynthSequence(folder, k, HANDHELD, WALKING, DEFAULT_USER, device, rows,
+                                     syn / imu_name(k), syn / gt, tables.path_length_m))
+        if progress is not None:
+            progress(len(written), len(jobs) + len(extra))
     for path, text in strays.items():
         write_bytes(out / path, text.encode())
     return written

@@ -208,6 +208,14 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
             lost = [int(w) for w in wins if int(w) not in present]
             raise RiotlogError(f"{path}: no window {lost[0] if lost else '?'} of sequence {seq!r}, which split "
                                f"part {part!r} names; the lake changed since the split was made")
+    # windows with samples without ground truth (NaN: Tango drop-outs, names.FLAGS_NO_GT) have
+    # no target to learn: left out of the part
+    ok = np.isfinite(arrays["pos"]).all(axis=(1, 2))
+    if quat:
+        ok &= np.isfinite(arrays["quat"]).all(axis=(1, 2))
+    if not ok.all():
+        seq_col, win_col = seq_col[ok], win_col[ok]
+        arrays = {k: v[ok] for k, v in arrays.items()}
     return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"], arrays.get("quat"))
 
 

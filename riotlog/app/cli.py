@@ -34,7 +34,8 @@ def _cmd_synth(a: argparse.Namespace) -> int:
 
     with console.progress("synth", "sequences") as bar:
         made = synth.synthesize(Path(a.out), seed=a.seed, sequences=a.sequences,
-                                minutes=a.minutes, progress=bar.update)
+                                minutes=a.minutes, nexus5=a.nexus5, large_scale=a.large_scale,
+                                progress=bar.update)
     rows = sum(s.n_rows for s in made)
     console.out(f"wrote {len(made)} sequences ({rows:,} rows at 100 Hz) under {a.out}")
     return 0
@@ -228,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sequences", type=int, default=4, help="how many sequences (default 4)")
     s.add_argument("--minutes", type=float, default=1.0,
                    help="length of each sequence in minutes (default 1)")
+    s.add_argument("--nexus5", type=int, default=0, metavar="N",
+                   help="also N nexus 5 sequences (10-column Android imuK.csv; default 0)")
+    s.add_argument("--large-scale", type=int, default=0, metavar="N",
+                   help="also N large-scale sequences (imuK.csv + tangoK.csv; default 0)")
     s.set_defaults(func=_cmd_synth)
 
     s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",

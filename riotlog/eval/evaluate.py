@@ -182,6 +182,9 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
             result.notes.append(f"version {v!r} is not in this log")
             continue
         e = est[v]
+        if t_gt.shape[0] < e.t_ns.shape[0]:  # ground truth on some samples only (Tango drop-outs)
+            keep = np.isin(e.t_ns, t_gt)
+            e = Trajectory(e.t_ns[keep], e.pos[keep])
         idx = _match(seq.log, v, e.t_ns, t_gt)
         full = idx.shape[0] == t_gt.shape[0]
         g, f = (gt_raw, flags) if full else (gt_raw[idx], flags[idx])

@@ -29,10 +29,12 @@ class SequenceInput:
     gyro: np.ndarray  #: (n, 3) rad/s
     accel: np.ndarray  #: (n, 3) specific force, m/s^2 (points up at rest)
     mag: np.ndarray  #: (n, 3) uT
-    attitude: np.ndarray  #: (n, 4) CoreMotion (w, x, y, z), arbitrary yaw reference
+    attitude: np.ndarray  #: (n, 4) CoreMotion (w, x, y, z), arbitrary yaw reference, or derived
     pos0: np.ndarray  #: (3,) m, ground truth at the first sample (origin if the log has none)
     quat0: np.ndarray  #: (4,) ground-truth attitude at the first sample (w, x, y, z)
     window: int | None  #: the window length the log's sequence was ingested with
+    #: coremotion, or derived (riotlog.geometry.derived_attitude: the device has no CoreMotion)
+    attitude_source: str = names.ATTITUDE_COREMOTION
 
     @property
     def n(self) -> int:

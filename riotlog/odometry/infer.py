@@ -7,6 +7,11 @@ estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`
 the inputs and nothing else.
 
 Every input is read and checked before any log is touched: on an error no log changes.
+
+Devices without CoreMotion (the nexus 5: its /imu messages have no orientation) get the
+attitude :func:`riotlog.geometry.derived_attitude` makes from their accelerometer and gyro,
+the same the windows table holds for them; ``SequenceInput.attitude_source`` says so. Where
+the ground truth starts late (a Tango drop-out), the first pose is the first one there is.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.lake import estimates, logs, splits, tables
 from riotlog.odometry.estimator import Estimator, SequenceInput
@@ -35,26 +41,55 @@ def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
     decode = ch.decoder(imu.schema.name, imu.schema.data)
     n = len(imu.data)
     arr = np.empty((n, 13), dtype=np.float32)
+    has_orientation = True
     for i, raw in enumerate(imu.data):
         m = decode(raw)
         g, a, b, o = m.angular_velocity, m.linear_acceleration, m.magnetic_field, m.orientation
         arr[i] = (g.x, g.y, g.z, a.x, a.y, a.z, b.x, b.y, b.z, o.w, o.x, o.y, o.z)
+        if i == 0:
+            has_orientation = m.HasField("orientation")
     t = np.asarray(imu.log_time, dtype=np.int64)
     order = np.argsort(t, kind="stable")
     t, arr = t[order], arr[order]
+    attitude = arr[:, 9:13].astype(np.float64)
+    source = names.ATTITUDE_COREMOTION
+    if not has_orientation:
+        attitude = geometry.derived_attitude(t, arr[:, 0:3], arr[:, 3:6]).astype(np.float32
+                                                                               ).astype(np.float64)
+        source = names.ATTITUDE_DERIVED
     meta = next((m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE), {})
     gt_msgs = contents.topic(names.TOPIC_GT_POSE)
     gt = None
     pos0, quat0 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
     if gt_msgs is not None and gt_msgs.data:
         gt_t, gt_pos, gt_quat = logs.decode_poses(gt_msgs)
-        if gt_t.shape[0] == n and np.array_equal(np.sort(gt_t), t):
-            o = np.argsort(gt_t, kind="stable")
-            gt = gt_pos[o]
-            pos0, quat0 = gt_pos[o][0].copy(), gt_quat[o][0].copy()
+        o = np.argsort(gt_t, kind="stable")
+        gt_t, gt_pos, gt_quat = gt_t[o], gt_pos[o], gt_quat[o]
+        if gt_t.shape[0] == n and np.array_equal(gt_t, t):
+            gt = gt_pos
+            pos0, quat0 = gt_pos[0].copy(), gt_quat[0].copy()
+        elif 0 < gt_t.shape[0] < n and _subset(gt_t, t) is not None:
+            # ground truth on some samples only (Tango drop-outs): NaN elsewhere
+            at = _subset(gt_t, t)
+            gt = np.full((n, 3), np.nan)
+            gt[at] = gt_pos
+            pos0, quat0 = gt_pos[0].copy(), gt_quat[0].copy()
     window = int(meta["window"]) if "window" in meta else None
     return SequenceInput(meta.get("seq_id", log.stem), Path(log), t, arr[:, 0:3], arr[:, 3:6],
-                         arr[:, 6:9], arr[:, 9:13].astype(np.float64), pos0, quat0, window), gt
+                         arr[:, 6:9], attitude, pos0, quat0, window,
+                         attitude_source=source), gt
+
+
+def _subset(t_gt: np.ndarray, t: np.ndarray) -> np.ndarray | None:
+    """Indices into ``t`` (sorted) of the times ``t_gt`` (sorted), one sample each, or None
+    if some ground-truth time is not a sample time."""
+    at = np.searchsorted(t, t_gt)
+    ok = (at < t.shape[0]) & (t[np.minimum(at, t.shape[0] - 1)] == t_gt)
+    if not ok.all():
+        return None
+    # equal times (IMU rows with one time stamp): give each pose the next free sample
+    rank = np.arange(t_gt.shape[0]) - np.searchsorted(t_gt, t_gt)
+    return at + rank
 
 
 @dataclass
