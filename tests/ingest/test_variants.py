@@ -1,0 +1,221 @@
+"""nexus 5 and large scale (Tango), from synth's versions of them; the dataset's lists."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from riotlog.ingest import format as fmt
+from riotlog.ingest import pipeline, synth
+from riotlog.lake import logs, tables
+from riotlog.odometry import infer
+from riotlog.schemas import channels as ch
+from riotlog.schemas import names
+
+NEXUS = "multi_devices-nexus_5-1"
+LARGE = "large_scale-floor1-1"
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("variants")
+    synth.synthesize(out, seed=5, sequences=1, minutes=1.5, nexus5=1, large_scale=2)
+    return out
+
+
+@pytest.fixture(scope="module")
+def lake(tree, tmp_path_factory) -> Path:
+    lake = tmp_path_factory.mktemp("lake")
+    report = pipeline.ingest(tree, lake)
+    assert not report.failed, [r.error for r in report.failed]
+    assert not report.skipped
+    return lake
+
+
+def _rows(lake: Path) -> dict[str, dict]:
+    return {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
+
+
+def _lines(path: Path) -> int:
+    return path.read_bytes().count(b"\n")
+
+
+def test_default_synth_is_unchanged_by_the_new_options(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    synth.synthesize(a, seed=2, sequences=2, minutes=0.1)
+    synth.synthesize(b, seed=2, sequences=2, minutes=0.1, nexus5=0, large_scale=0)
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert all((a / f).read_bytes() == (b / f).read_bytes() for f in files)
+
+
+def test_every_imu_row_is_a_sample_and_sources_are_attached(tree, lake):
+    rows = _rows(lake)
+    assert set(rows) == {"handheld-data1-1", NEXUS, LARGE, "large_scale-floor1-2"}
+    root = tree / synth.OXIOD_ROOT
+    for seq_id, folder, k, gt in ((NEXUS, synth.NEXUS5_FOLDER, 1, "vi1.csv"),
+                                  (LARGE, synth.LARGE_SCALE_FOLDER, 1, "tango1.csv")):
+        imu = root / folder / "syn" / f"imu{k}.csv"
+        assert rows[seq_id]["n_samples"] == _lines(imu)
+        contents = logs.read_all(lake / rows[seq_id]["log_path"])
+        attached = {a.name: a.data for a in contents.attachments}
+        assert attached == {imu.name: imu.read_bytes(), gt: (imu.parent / gt).read_bytes()}
+
+
+def test_nexus5_fields_it_lacks_are_absent_not_zero(lake):
+    r = _rows(lake)[NEXUS]
+    assert r["imu_fields"] == "gyro,accel,mag" and r["has_attitude"] is False
+    assert r["attitude_source"] == names.ATTITUDE_DERIVED and r["imu_zero_rows"] == 11
+    s = pq.read_table(tables.samples_path(lake, NEXUS))
+    for col in ("grav_x", "uacc_z", "att_roll", "att_w"):
+        assert s.column(col).null_count == s.num_rows
+    assert s.column("acc_z").null_count == 0
+    flags = s.column("flags").to_numpy()
+    assert ((flags[:11] & names.FLAG_IMU_ZERO) != 0).all()
+    contents = logs.read_all(lake / r["log_path"])
+    imu = contents.topic(names.TOPIC_IMU)
+    decode = ch.decoder(imu.schema.name, imu.schema.data)
+    m = decode(imu.data[100])
+    assert m.HasField("linear_acceleration") and m.HasField("angular_velocity")
+    assert not m.HasField("orientation") and not m.HasField("gravity")
+    assert not m.HasField("user_acceleration")
+    meta = next(m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE)
+    assert meta["imu_fields"] == "gyro,accel,mag" and meta["gt_source"] == names.GT_VICON
+    # iPhone logs keep their metadata as before
+    iphone = logs.read_all(lake / _rows(lake)["handheld-data1-1"]["log_path"])
+    meta = next(m.metadata for m in iphone.metadata if m.name == names.METADATA_SEQUENCE)
+    assert "imu_fields" not in meta
+
+
+def test_nexus5_estimators_get_a_derived_attitude_that_finds_up(lake):
+    seq, gt = infer.read_sequence(lake / _rows(lake)[NEXUS]["log_path"])
+    assert seq.attitude_source == names.ATTITUDE_DERIVED
+    assert np.allclose(np.linalg.norm(seq.attitude, axis=1), 1.0, atol=1e-5)
+    from riotlog import geometry
+    # the derived attitude takes the low-passed specific force to world up
+    a = geometry.lowpass(seq.accel.astype(np.float64), 0.5, 100.0)
+    up = geometry.rotate(seq.attitude, a / np.linalg.norm(a, axis=1, keepdims=True))
+    assert np.median(up[:, 2]) > 0.999
+    w = pq.read_table(tables.windows_path(lake, NEXUS)).column("att")
+    assert np.isfinite(np.asarray(w.to_pylist(), dtype=np.float64)).all()
+
+
+def test_tango_is_aligned_interpolated_and_flagged(lake):
+    r = _rows(lake)[LARGE]
+    assert r["gt_source"] == names.GT_TANGO and r["official_part"] is None
+    assert r["tango_lag"] == 0 and abs(r["tango_residual"]) < 5 and r["tango_r"] > 0.95
+    assert r["imu_reordered"] == 6  # three swapped pairs
+    s = pq.read_table(tables.samples_path(lake, LARGE))
+    flags = s.column("flags").to_numpy()
+    pos = np.column_stack([s.column(f"pos_{c}").to_numpy() for c in "xyz"])
+    none = (flags & names.FLAGS_NO_GT) != 0
+    assert np.isnan(pos[none]).all() and np.isfinite(pos[~none]).all()
+    assert ((flags & names.FLAG_GT_PLACEHOLDER) != 0).sum() >= 50  # the 0.5 s drop-out
+    assert flags[-1] & names.FLAG_GT_OUTSIDE  # the last IMU sample is past the Tango rows
+    assert r["gt_samples"] == int((~none).sum()) and r["gt_stale"] > 0
+    t = s.column("t_ns").to_numpy()
+    assert (np.diff(t) >= 0).all() and t[0] == 0
+    sample = s.column("sample").to_numpy()
+    assert sorted(sample) == list(range(s.num_rows))  # every row, sorted by time
+    contents = logs.read_all(lake / r["log_path"])
+    assert len(contents.topic(names.TOPIC_GT_POSE).data) == r["gt_samples"]
+    meta = next(m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE)
+    assert meta["gt_source"] == names.GT_TANGO and meta["tango_lag"] == "0"
+    seq, gt = infer.read_sequence(lake / r["log_path"])
+    assert seq.n == s.num_rows and np.isnan(gt).any() and np.isfinite(seq.pos0).all()
+
+
+def test_official_parts_and_the_oxiod_split(lake):
+    from riotlog.lake import splits
+
+    rows = _rows(lake)
+    assert rows["handheld-data1-1"]["official_part"] == names.OFFICIAL_TRAIN
+    made = splits.make_split(lake, "oxiod", builtin="oxiod")
+    assert made is not None
+    labels = pq.read_table(splits.split_path(lake, "oxiod"))
+    per_seq = {}
+    for seq, label in zip(labels.column("seq_id").to_pylist(), labels.column("split").to_pylist()):
+        per_seq.setdefault(seq, set()).add(label)
+    assert all(len(v) == 1 for v in per_seq.values())  # whole sequences
+    assert per_seq["handheld-data1-1"] == {"train"}  # the only listed train sequence stays train
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("1-2: handheld\n3-5: pocket\n6-7: handbag", {1: "handheld", 2: "handheld", 3: "pocket",
+                                                  4: "pocket", 5: "pocket", 6: "handbag",
+                                                  7: "handbag"}),
+    ("1-3: handheld\r\n4-6: pocket\r\n7-11: handbag\r\n", {**{k: "handheld" for k in (1, 2, 3)},
+                                                           **{k: "pocket" for k in (4, 5, 6)},
+                                                           **{k: "handbag" for k in range(7, 12)}}),
+])
+def test_readme_as_the_real_files_write_it(text, expected):
+    assert fmt.parse_readme(text) == expected
+
+
+def test_part_lists_name_files_or_folders():
+    lists = {"train": fmt.parse_part_list("data1\ndata2\ndata3\ndata4"),
+             "test": fmt.parse_part_list("data5")}
+    assert fmt.part_of("data5", 3, lists) == ["test"]
+    assert fmt.part_of("data1", 1, lists) == ["train"]
+    lists = {"train": fmt.parse_part_list("data2/imu1.csv\ndata2/imu2.csv"),
+             "test": fmt.parse_part_list("data2/imu6.csv")}
+    assert fmt.part_of("data2", 6, lists) == ["test"]
+    assert fmt.part_of("data2", 3, lists) == []
+
+
+# --- bad input in the new formats ---------------------------------------------------------------
+def _riotlog(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "riotlog.app.cli", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def _cut_tango_columns(p: Path) -> None:
+    lines = p.read_text().splitlines()
+    lines[9] = ",".join(lines[9].split(",")[:8])
+    p.write_text("\n".join(lines) + "\n")
+
+
+def _scramble_tango(p: Path) -> None:
+    """Another walk's poses: nothing to correlate with."""
+    rows = np.loadtxt(p, delimiter=",")
+    rng = np.random.default_rng(0)
+    yaw = np.cumsum(rng.normal(0, 0.05, rows.shape[0]))
+    rows[:, 5:9] = np.column_stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2),
+                                    np.cos(yaw / 2)])
+    p.write_text("".join(",".join(f"{v:.6g}" for v in r) + "\n" for r in rows))
+
+
+def _time_backwards(p: Path) -> None:
+    lines = p.read_text().splitlines()
+    cells = lines[499].split(",")
+    cells[0] = f"{float(cells[0]) - 0.08:.2f}"  # 80 ms behind the row before it
+    lines[499] = ",".join(cells)
+    p.write_text("\n".join(lines) + "\n")
+
+
+BAD = {
+    "tango_columns": ("tango1.csv", _cut_tango_columns, r"tango1.csv:10: 8 columns, expected 9"),
+    "tango_unaligned": ("tango1.csv", _scramble_tango, "tango1.csv: cannot be aligned to the IMU"),
+    "imu_backwards": ("imu1.csv", _time_backwards,
+                      "imu1.csv:500: time 1504279983.82 is 70 ms behind line 499's"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_large_scale_input_fails_that_sequence_only(case, tree, tmp_path):
+    name, spoil, expected = BAD[case]
+    root = tmp_path / "tree"
+    shutil.copytree(tree, root)
+    spoil(root / synth.OXIOD_ROOT / synth.LARGE_SCALE_FOLDER / "syn" / name)
+    r = _riotlog("ingest", str(root), "--lake", str(tmp_path / "lake"))
+    assert r.returncode == 1, r.stderr
+    errors = [line for line in r.stderr.splitlines() if line.startswith("riotlog: error:")]
+    assert len(errors) == 1 and expected in errors[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert "3 ingested, 0 unchanged, 1 failed" in r.stdout
