@@ -61,7 +61,8 @@ def select_sequences(lake: Path, split: str | None = None,
             continue
         out.append(SequenceInfo(r["seq_id"], r["user"], r["attachment"], r["activity"],
                                 r["device"], lake / r["log_path"], int(r.get("n_windows") or 0),
-                                None if in_part is None else in_part[r["seq_id"]]))
+                                None if in_part is None else in_part[r["seq_id"]],
+                                r.get("gt_source") or names.GT_VICON))
     return out
 
 
@@ -184,7 +185,7 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
         e = est[v]
         if t_gt.shape[0] < e.t_ns.shape[0]:  # ground truth on some samples only (Tango drop-outs)
             keep = np.isin(e.t_ns, t_gt)
-            e = Trajectory(e.t_ns[keep], e.pos[keep])
+            e = est[v] = Trajectory(e.t_ns[keep], e.pos[keep])  # plots and errors alike
         idx = _match(seq.log, v, e.t_ns, t_gt)
         full = idx.shape[0] == t_gt.shape[0]
         g, f = (gt_raw, flags) if full else (gt_raw[idx], flags[idx])

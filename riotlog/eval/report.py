@@ -357,9 +357,16 @@ NO_STATIONARY_NOTE = (
     "evaluate again.")
 
 
+MIXED_GT_NOTE = (
+    "**Two ground-truth sources** (vicon, tango): the small Vicon room (about 3 × 5.5 m, "
+    "loops) and the large-scale Tango walks (tens of metres) give ATEs that are not "
+    "comparable, so the table groups them apart; the weighted means mix them.")
+
+
 def table_order(sequences: list) -> list:
-    """Sequences as the tables list them: by user, attachment, activity, device, then id."""
-    return sorted(sequences, key=lambda s: (s.group, s.seq_id))
+    """Sequences as the tables list them: by ground-truth source, user, attachment, activity,
+    device, then id."""
+    return sorted(sequences, key=lambda s: (s.gt_source, s.group, s.seq_id))
 
 
 def metrics_table_lines(result: EvalResult) -> list[str]:
@@ -374,7 +381,12 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
     blank = [""] * (len(head) - 1)
     total_t = total_d = 0.0
     group = None
+    source = None
+    mixed = len({s.gt_source for s in result.sequences}) > 1
     for s in table_order(result.sequences):
+        if mixed and s.gt_source != source:
+            source, group = s.gt_source, None
+            lines.append(_row([f"**ground truth: {_esc(source)}**", *blank]))
         if s.group != group:
             group = s.group
             lines.append(_row([f"**{_esc(_group_label(group))}**", *blank]))
@@ -428,6 +440,8 @@ def evaluation_markdown(result: EvalResult) -> str:
         out += [NO_STATIONARY_NOTE.format(topic=f"`{names.topic_est_pose(names.VERSION_STATIONARY)}`"),
                 ""]
     out += ["## Metrics per sequence", ""]
+    if len({s.gt_source for s in result.sequences}) > 1:
+        out += [MIXED_GT_NOTE, ""]
     out += metrics_table_lines(result)
     out += ["", (f"The same numbers, and more (mean, median and 90th-percentile error), are "
                  f"in [`{names.REPORT_METRICS}`]({names.REPORT_METRICS})."), ""]

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from riotlog.schemas import names
+
 from riotlog.eval.metrics import SequenceMetrics
 
 #: the metrics the report tables show, in order, with their headers
@@ -32,6 +34,7 @@ class SequenceInfo:
     log: Path  #: the sequence's MCAP log (absolute, or relative to the working folder)
     windows: int = 0  #: windows of the sequence in the lake
     windows_in_part: int | None = None  #: of them labelled ``part`` in the split; None: no split
+    gt_source: str = names.GT_VICON  #: vicon (small room) or tango (large scale)
 
     @property
     def group(self) -> tuple[str, str, str, str]:

@@ -219,3 +219,20 @@ def test_bad_large_scale_input_fails_that_sequence_only(case, tree, tmp_path):
     assert len(errors) == 1 and expected in errors[0], r.stderr
     assert "Traceback" not in r.stderr
     assert "3 ingested, 0 unchanged, 1 failed" in r.stdout
+
+
+def test_eval_groups_by_ground_truth_source_and_says_why(lake, tmp_path):
+    from riotlog.eval import evaluate, report
+    from riotlog.odometry.baselines import BaselineEstimator
+
+    work = tmp_path / "lake"
+    shutil.copytree(lake, work)
+    paths = sorted((work / names.LAKE_LOGS).glob("*.mcap"))
+    for name in ("stationary", "pdr"):  # pdr reads the nexus 5's derived attitude
+        infer.infer(BaselineEstimator(name), work, log_paths=paths, log=None)
+    result = evaluate.evaluate(work, out=tmp_path / "eval")
+    text = report.evaluation_markdown(result)
+    assert report.MIXED_GT_NOTE in text
+    assert text.index("**ground truth: tango**") < text.index("**ground truth: vicon**")
+    ate = {(m.seq_id, m.version): m.ate_m for m in result.metrics}
+    assert np.isfinite(ate[(LARGE, "pdr")]) and np.isfinite(ate[(NEXUS, "pdr")])
