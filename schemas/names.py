@@ -165,6 +165,10 @@ RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validatio
 #: input feature sets a run can train on (riotlog.train.data.FEATURE_SETS says what each holds)
 FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"
+FEATURES_IMU6 = "imu6"  #: gyro and accelerometer only (no magnetometer: nothing ties a model to a room)
+#: the frame a model's inputs and outputs are in (riotlog.train.frames)
+FRAME_INPUT_BODY = "body"  #: the phone's IMU frame, world positions: the paper's, literal
+FRAME_INPUT_LEVEL = "level"  #: gravity-aligned, turned with the phone's heading at the window's start
 
 # --- reports: evaluations, diffs and exports (riotlog.eval.evaluate, riotlog.eval.diff, riotlog.eval.export)
 LAKE_REPORTS = "reports"  #: LAKE/reports/eval-<name>/ and LAKE/reports/diff-<A>-vs-<B>/

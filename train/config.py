@@ -156,8 +156,27 @@ class TrainConfig:
     grad_clip: float = 0.0
     device: str = "auto"
     num_workers: int = 0
+    #: input features (riotlog.train.data.FEATURE_SETS): imu9 (gyro, accel, mag), imu6, imu9+att
+    features: str = names.FEATURES_IMU9
+    #: the frame of inputs, targets and priors (riotlog.train.frames): body (the paper's) or level
+    input_frame: str = names.FRAME_INPUT_BODY
+    #: level frame only: turn each training window (inputs and targets) by a random yaw
+    augment_yaw: bool = False
+    #: a random constant gyro bias a window, this standard deviation an axis (deg/s); 0: off
+    augment_gyro_bias_dps: float = 0.0
 
     def __post_init__(self) -> None:
+        _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT),
+                 "features", f"expected imu9, imu6 or imu9+att, got {self.features!r}")
+        _require(self.input_frame in (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL),
+                 "input_frame", f"expected body or level, got {self.input_frame!r}")
+        _require(not (self.input_frame == names.FRAME_INPUT_LEVEL
+                      and self.features == names.FEATURES_IMU9_ATT),
+                 "features", "imu9+att has no meaning in the level frame: use imu9 or imu6")
+        _require(not (self.augment_yaw and self.input_frame != names.FRAME_INPUT_LEVEL),
+                 "augment_yaw", "a random yaw is an augmentation of the level frame only")
+        _require(self.augment_gyro_bias_dps >= 0.0, "augment_gyro_bias_dps",
+                 f"expected >= 0, got {self.augment_gyro_bias_dps}")
         _require(self.batch_size >= 1, "batch_size", f"expected an integer >= 1, got {self.batch_size}")
         _require(self.lr > 0.0, "lr", f"expected > 0, got {self.lr}")
         for key in ("weight_decay", "grad_clip"):
@@ -338,7 +357,7 @@ def schedule(cfg: RunConfig) -> list[int]:
 def input_features(cfg: RunConfig) -> str:
     """The run's input feature set (riotlog.train.data.FEATURE_SETS): ``train.features`` if the
     config has that field, else ``imu9``."""
-    return str(getattr(cfg.train, "features", names.FEATURES_IMU9))
+    return cfg.train.features
 
 
 def resolve_config(model_kind: str, config: RunConfig | Path | str | None) -> RunConfig:

@@ -45,17 +45,21 @@ from riotlog.schemas.tables import WINDOW_IMU_FEATURES
 from torch import Tensor
 
 from riotlog.lake import tables
+from riotlog.train import frames
 from riotlog.errors import RiotlogError
 
 #: What each input feature set concatenates, in order: windows-table tensor columns.
 #: ``imu9``: gyro (rad/s), specific force (m/s^2), magnetometer (uT), the paper's 9D input.
 #: ``imu9+att``: those, then CoreMotion's attitude quaternion (w, x, y, z; arbitrary yaw
 #: reference), 13 values a step.
+#: ``imu6``: gyro and specific force only, the first 6 of the ``imu`` column.
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     names.FEATURES_IMU9: ("imu",),
     names.FEATURES_IMU9_ATT: ("imu", "att"),
+    names.FEATURES_IMU6: ("imu",),
 }
 _WIDTH = {"imu": len(WINDOW_IMU_FEATURES), "att": 4, "pos": 3, "quat": 4}
+_IMU6 = 6  #: imu6 keeps this many of the imu column's values
 
 #: A standard deviation below this is taken as 1: a constant feature is centred, not blown up.
 MIN_STD = 1e-6
@@ -66,10 +70,12 @@ def feature_names(features: str) -> list[str]:
     out: list[str] = []
     for col in _feature_columns(features):
         out += list(WINDOW_IMU_FEATURES) if col == "imu" else [f"{col}_{c}" for c in "wxyz"]
-    return out
+    return out[:_IMU6] if features == names.FEATURES_IMU6 else out
 
 
 def n_features(features: str) -> int:
+    if features == names.FEATURES_IMU6:
+        return _IMU6
     return sum(_WIDTH[c] for c in _feature_columns(features))
 
 
@@ -137,8 +143,13 @@ def part_labels(labels: pa.Table, part: str) -> pa.Table:
 
 
 def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = names.FEATURES_IMU9,
-                 quat: bool = False, batch_rows: int = 1024) -> WindowSet:
+                 quat: bool = False, frame: str = names.FRAME_INPUT_BODY,
+                 batch_rows: int = 1024) -> WindowSet:
     """Read the windows of ``part`` of a split table from the lake's windows files.
+
+    ``frame``: ``body`` gives the inputs as the phone measured them and world positions;
+    ``level`` turns both into each window's heading-agnostic frame
+    (:func:`riotlog.train.frames.level_windows`, from the windows' attitude and ground truth).
 
     ``labels`` is a split table (columns seq_id, win, start, split; one row a window). A
     window the split names but the table lacks, or whose ``start`` differs, raises a
@@ -148,7 +159,10 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     wanted = part_labels(labels, part)
     n = wanted.num_rows
     cols = _feature_columns(features)
-    read_cols = ["win", "start", *cols, "pos", *(["quat"] if quat else [])]
+    level = frame == names.FRAME_INPUT_LEVEL
+    need_quat = quat or level
+    extra = ["att"] if level and "att" not in cols else []
+    read_cols = ["win", "start", *cols, *extra, "pos", *(["quat"] if need_quat else [])]
     seq_col = wanted.column("seq_id").to_numpy(zero_copy_only=False).astype(str)
     win_col = wanted.column("win").to_numpy().astype(np.int64)
     start_col = wanted.column("start").to_numpy().astype(np.int64)
@@ -176,8 +190,9 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
         file_T = schema.field("pos").type.list_size
         if T is None:
             T = file_T
-            width = {"inputs": n_features(features), "pos": 3, "quat": 4}
-            arrays = {k: np.empty((n, T, w), np.float32) for k, w in width.items() if k != "quat" or quat}
+            width = {"inputs": n_features(features), "pos": 3, "quat": 4, "att": 4}
+            arrays = {k: np.empty((n, T, w), np.float32) for k, w in width.items()
+                      if (k != "quat" or need_quat) and (k != "att" or extra)}
         elif file_T != T:
             raise RiotlogError(f"{path}: windows of {file_T} samples, but other sequences of split "
                                f"part {part!r} have {T}")
@@ -196,10 +211,13 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
                     f"says {int(start_col[at][bad])}; the lake changed since the split was made")
             idx = np.flatnonzero(keep)
             feats = [tensor_column(batch.column(c))[idx] for c in cols]
-            arrays["inputs"][at] = feats[0] if len(feats) == 1 else np.concatenate(feats, axis=2)
+            x = feats[0] if len(feats) == 1 else np.concatenate(feats, axis=2)
+            arrays["inputs"][at] = x[..., :arrays["inputs"].shape[2]]
             arrays["pos"][at] = tensor_column(batch.column("pos"))[idx]
-            if quat:
+            if need_quat:
                 arrays["quat"][at] = tensor_column(batch.column("quat"))[idx]
+            if extra:
+                arrays["att"][at] = tensor_column(batch.column("att"))[idx]
             found += idx.size
         if found != hi - lo:
             present = set()
@@ -211,12 +229,16 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     # windows with samples without ground truth (NaN: Tango drop-outs, names.FLAGS_NO_GT) have
     # no target to learn: left out of the part
     ok = np.isfinite(arrays["pos"]).all(axis=(1, 2))
-    if quat:
+    if need_quat:
         ok &= np.isfinite(arrays["quat"]).all(axis=(1, 2))
     if not ok.all():
         seq_col, win_col = seq_col[ok], win_col[ok]
         arrays = {k: v[ok] for k, v in arrays.items()}
-    return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"], arrays.get("quat"))
+    if level:
+        arrays["inputs"], arrays["pos"], arrays["quat"] = frames.level_windows(
+            arrays["inputs"], arrays["att"], arrays["pos"], arrays["quat"])
+    return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"],
+                     arrays.get("quat") if quat else None)
 
 
 # -- normalisation -------------------------------------------------------------------------------

@@ -25,10 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.odometry import heading
 from riotlog.odometry.estimator import Estimate, SequenceInput
 from riotlog.schemas import names
+from riotlog.train import frames
 from riotlog.train.runs import load_run
 
 #: refinement passes a window: each fills one more step of the unknown priors exactly (for
@@ -48,6 +50,9 @@ class RunEstimator:
         self.window = int(self.run_info["window"])
         self.stride = int(self.run_info.get("stride") or self.window // 2)
         self.features = self.run_info.get("features", names.FEATURES_IMU9)
+        self.frame = self.run_info.get("input_frame", names.FRAME_INPUT_BODY)
+        self._heading_info: dict[str, str] = {"heading": heading.SOURCE_COREMOTION,
+                                              "alignment": heading.ALIGN_FIRST_POSE}
 
     def check(self, seqs: list[SequenceInput]) -> None:
         for s in seqs:
@@ -56,16 +61,33 @@ class RunEstimator:
                                    f"run {self.version} was trained on windows of {self.window}")
 
     def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
-        rel = recursive_estimate(self.model, self.norm, [s.features(self.features) for s in seqs],
-                                 window=self.window, stride=self.stride, passes=self.passes,
-                                 device=self.device)
-        return [Estimate(s.pos0[None, :] + r, heading.coremotion(s.attitude, s.quat0))
-                for s, r in zip(seqs, rel)]
+        if self.frame == names.FRAME_INPUT_BODY:
+            rel = recursive_estimate(self.model, self.norm,
+                                     [s.features(self.features) for s in seqs],
+                                     window=self.window, stride=self.stride, passes=self.passes,
+                                     device=self.device)
+            return [Estimate(s.pos0[None, :] + r, heading.coremotion(s.attitude, s.quat0))
+                    for s, r in zip(seqs, rel)]
+        # level frame: inputs turned with the phone's own attitude, outputs into the world
+        # with the heading source (the self-aligned filter: IMU and first pose only)
+        tilted, rel_heading, world_heading, attitudes = [], [], [], []
+        for s in seqs:
+            u, h = frames.tilted(s.features(self.features), s.attitude)
+            src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0)
+            self._heading_info = dict(src.info)
+            tilted.append(u)
+            rel_heading.append(h)
+            world_heading.append(geometry.heading(src.quat))
+            attitudes.append(heading.marker_attitude(src.quat))
+        rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
+                                 stride=self.stride, passes=self.passes, device=self.device,
+                                 rel_heading=rel_heading, world_heading=world_heading)
+        return [Estimate(s.pos0[None, :] + r, q) for s, r, q in zip(seqs, rel, attitudes)]
 
     def info(self) -> dict[str, str]:
         return {"method": self.version, "kind": "run", "model": str(self.run_info.get("model")),
                 "split": str(self.run_info.get("split")), "passes": str(self.passes),
-                "heading": heading.SOURCE_COREMOTION, "alignment": heading.ALIGN_FIRST_POSE}
+                "input_frame": self.frame, **self._heading_info}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return sum(len(_starts(s.n, self.window, self.stride)) for s in seqs)
@@ -83,40 +105,70 @@ def _starts(n: int, window: int, stride: int) -> list[int]:
 
 
 def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, stride: int,
-                       passes: int = DEFAULT_PASSES, device: str = "cpu",
-                       max_batch: int = 256) -> list[np.ndarray]:
+                       passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
+                       rel_heading: list[np.ndarray] | None = None,
+                       world_heading: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone.
 
     ``features``: (n_i, F) per sequence, not yet standardised. Sequences advance together:
     window w of every sequence that has one goes in one batch (of at most ``max_batch``).
+
+    The level frame (:mod:`riotlog.train.frames`): ``features`` are the tilted vectors,
+    ``rel_heading`` (n_i,) the heading of the attitude that tilted them and
+    ``world_heading`` (n_i,) the phone's world heading from a heading source, rad. Window w
+    at s gets its inputs turned by ``rel_heading - rel_heading[s]``, its priors by
+    ``-world_heading[s]`` and its outputs back by ``world_heading[s]``.
     """
     import torch
 
     if passes < 1:
         raise ValueError("passes must be at least 1")
+    level = rel_heading is not None
     seqs = []
-    for f in features:
+    for i, f in enumerate(features):
         n = f.shape[0]
         padded = f if n >= window else np.concatenate([f, np.repeat(f[-1:], window - n, 0)])
         est = np.zeros((max(n, window), 3), dtype=np.float64)
-        seqs.append({"x": norm.apply(torch.from_numpy(np.ascontiguousarray(padded))).numpy(),
-                     "n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)})
+        s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)}
+        if level:
+            s["x"] = np.ascontiguousarray(padded)
+            s["h"] = _pad(rel_heading[i], window)
+            s["psi"] = _pad(world_heading[i], window)
+        else:
+            s["x"] = norm.apply(torch.from_numpy(np.ascontiguousarray(padded))).numpy()
+        seqs.append(s)
+    if level:
+        def frame(group, starts, x):
+            h = np.stack([s["h"][a : a + window] for s, a in zip(group, starts)])  # (b, T)
+            x = frames.rotate_z(x, h - h[:, :1]).astype(np.float32)
+            return norm.apply(torch.from_numpy(x)).numpy(), np.array(
+                [s["psi"][a] for s, a in zip(group, starts)])
+    else:
+        frame = None
     steps = np.arange(window)
     with torch.no_grad():
         for w in range(max(len(s["starts"]) for s in seqs)):
             active = [s for s in seqs if w < len(s["starts"])]
             for b0 in range(0, len(active), max_batch):
                 group = active[b0 : b0 + max_batch]
-                _advance(model, group, w, window, steps, passes, device)
+                _advance(model, group, w, window, steps, passes, device, frame)
     return [s["est"][: s["n"]].copy() for s in seqs]
 
 
+def _pad(a: np.ndarray, window: int) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    return a if a.shape[0] >= window else np.concatenate([a, np.repeat(a[-1:], window - a.shape[0])])
+
+
 def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, passes: int,
-             device: str) -> None:
+             device: str, frame=None) -> None:
     import torch
 
     starts = [s["starts"][w] for s in group]
     x = np.stack([s["x"][a : a + window] for s, a in zip(group, starts)])  # (b, T, F)
+    psi = None
+    if frame is not None:
+        x, psi = frame(group, starts, x)  # inputs in each window's frame; its world heading
     anchor = np.stack([s["est"][a] for s, a in zip(group, starts)])  # (b, 3)
     known = np.array([s["known"] - a for s, a in zip(group, starts)])  # (b,) steps known
     prior = np.zeros((len(group), window, 3))
@@ -125,6 +177,8 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
         if k > 1:
             prior[i, 1:k] = s["est"][a : a + k - 1] - anchor[i]
         prior[i, k:] = prior[i, k - 1]  # hold the last known relative position
+    if psi is not None:
+        prior = frames.rotate_z(prior, -psi[:, None])  # world -> the window's frame
     unknown = torch.from_numpy(steps[None, :] >= known[:, None])[:, :, None].to(device)
     xt = torch.from_numpy(x).to(device)
     pt = torch.from_numpy(prior.astype(np.float32)).to(device)
@@ -133,6 +187,8 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
         shifted = torch.cat([torch.zeros_like(out[:, :1]), out[:, :-1]], dim=1)
         pt = torch.where(unknown, shifted, pt)
     rel = out.double().cpu().numpy()
+    if psi is not None:
+        rel = frames.rotate_z(rel, psi[:, None])  # the window's frame -> world
     for i, (s, a) in enumerate(zip(group, starts)):
         k = known[i]
         s["est"][a + k : a + window] = anchor[i] + rel[i, k:]

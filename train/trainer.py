@@ -72,7 +72,8 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
-from riotlog.train.data import (NormStats, WindowLoader, model_inputs, n_features, part_labels,
+from riotlog.train import frames
+from riotlog.train.data import (Batch, NormStats, WindowLoader, model_inputs, n_features, part_labels,
                                 read_windows)
 from riotlog.train.distributed import Distributed, resolve_device
 from riotlog.train.models import build_model
@@ -200,8 +201,11 @@ class _Trainer:
         self.device = resolve_device(cfg.train.device, dist.local_rank)
 
         need_quat = self.kind == "ariot"
-        train = read_windows(lake, labels, names.SPLIT_TRAIN, features=features, quat=need_quat)
-        val = read_windows(lake, labels, names.SPLIT_VAL, features=features, quat=need_quat)
+        frame = cfg.train.input_frame
+        train = read_windows(lake, labels, names.SPLIT_TRAIN, features=features, quat=need_quat,
+                             frame=frame)
+        val = read_windows(lake, labels, names.SPLIT_VAL, features=features, quat=need_quat,
+                           frame=frame)
         if train.window != cfg.model.window:
             raise RiotlogError(f"config model.window is {cfg.model.window}, but the windows of split "
                                f"{split} are {train.window} samples long (ingest with --window "
@@ -279,7 +283,10 @@ class _Trainer:
             set_train_mode(self.model, self.frozen and cycle > 0)
             total = torch.zeros((), dtype=torch.float64, device=self.device)
             count = 0
+            aug = torch.Generator(device=self.device)
+            aug.manual_seed(self.cfg.train.seed * 1_000_003 + self.epoch)
             for batch in self.train_loader.batches(self.epoch):
+                batch = self._augment(batch, aug)
                 inp = model_inputs(batch, self.norm)
                 loss = train_step(net, self.model, opt, inp, cycle, grad_clip=self.cfg.train.grad_clip,
                                   frozen_attitude=self.frozen and cycle > 0)
@@ -317,6 +324,15 @@ class _Trainer:
                     f"(true priors {row['val_loss_true_prior']:.5f})")
         return f"{head}  {body}  {row['seconds']:.1f} s{'  best' if improved else ''}"
 
+    def _augment(self, batch: Batch, generator: torch.Generator) -> Batch:
+        t = self.cfg.train
+        if not (t.augment_yaw or t.augment_gyro_bias_dps > 0.0):
+            return batch
+        inputs, pos, quat = frames.augment(batch.inputs, batch.pos, batch.quat, yaw=t.augment_yaw,
+                                           gyro_bias_dps=t.augment_gyro_bias_dps,
+                                           generator=generator)
+        return Batch(inputs, pos, quat, batch.index)
+
     # -- the run folder --
 
     def _write(self, stage: str, opt: torch.optim.Optimizer, cycle: int, improved: bool) -> None:
@@ -349,6 +365,7 @@ class _Trainer:
             "window": m.get("window"),
             "stride": m.get("stride"),
             "features": self.features,
+            "input_frame": self.cfg.train.input_frame,
             "config": self.cfg.to_dict(),
             "norm": self.norm.to_dict(),
             "n_train": self.n_train,

@@ -45,6 +45,8 @@ class SequenceInput:
         parts = [self.gyro, self.accel, self.mag]
         if features == names.FEATURES_IMU9_ATT:
             parts.append(self.attitude)
+        elif features == names.FEATURES_IMU6:
+            parts = parts[:2]
         elif features != names.FEATURES_IMU9:
             raise RiotlogError(f"unknown input feature set {features!r}")
         return np.concatenate(parts, axis=1).astype(np.float32)

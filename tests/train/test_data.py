@@ -189,7 +189,7 @@ def test_imu9_plus_attitude_features(lake: Path) -> None:
     np.testing.assert_array_equal(ws.inputs[i, :, :9], pyarrow_rows(lake, str(ws.seq_id[i]), int(ws.win[i]), "imu"))
     np.testing.assert_array_equal(ws.inputs[i, :, 9:], pyarrow_rows(lake, str(ws.seq_id[i]), int(ws.win[i]), "att"))
     with pytest.raises(RiotlogError, match="unknown input feature set"):
-        read_windows(lake, labels, names.SPLIT_TRAIN, features="imu6")
+        read_windows(lake, labels, names.SPLIT_TRAIN, features="imu12")  # imu6 is a feature set now
 
 
 def test_a_window_missing_from_the_table_is_a_one_line_error(lake: Path) -> None:

@@ -37,6 +37,12 @@ def lake(tmp_path_factory):
     cfg = tmp / "tiny.json"
     cfg.write_text(json.dumps(TINY))
     trainer.train_run(lake, "by-sequence", "gru", config=cfg, name="tiny", log=None)
+    level = tmp / "tiny-level.json"
+    level.write_text(json.dumps({**TINY, "train": {**TINY["train"], "input_frame": "level",
+                                                   "features": "imu6", "augment_yaw": True,
+                                                   "augment_gyro_bias_dps": 0.5}} | {
+        "model": {**TINY["model"], "n_features": 6}}))
+    trainer.train_run(lake, "by-sequence", "gru", config=level, name="tiny-level", log=None)
     return lake
 
 
@@ -55,7 +61,7 @@ def _corrupt_ground_truth_after_t0(log):
     logs.rewrite(contents)
 
 
-@pytest.mark.parametrize("version", ["tiny", "stationary", "pdr", "strapdown"])
+@pytest.mark.parametrize("version", ["tiny", "tiny-level", "stationary", "pdr", "strapdown"])
 def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(lake, version):
     log = lake / "logs" / "handheld-data1-1.mcap"
     estimators.infer(version, lake, log_paths=[log], log=None)
@@ -122,3 +128,28 @@ def test_a_log_without_ground_truth_is_estimated_from_the_origin(lake, tmp_path)
     _, pos, _ = logs.decode_poses(c.topic(names.topic_est_pose("stationary")))
     assert (pos == 0).all()
     assert c.topic(names.topic_est_error("stationary")) is None
+
+
+def test_the_level_frame_with_no_turns_is_the_body_frame(lake):
+    """With every heading 0 the level recursion is the body recursion, step for step."""
+    from riotlog.train.runs import load_run
+
+    model, info, norm = load_run(lake, "tiny")
+    seq = odometry_infer.read_sequence(lake / "logs" / "handheld-data1-2.mcap")[0]
+    f = seq.features(names.FEATURES_IMU9)
+    zero = np.zeros(seq.n)
+    body = run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
+                                            stride=info["stride"])[0]
+    level = run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
+                                             stride=info["stride"], rel_heading=[zero],
+                                             world_heading=[zero])[0]
+    np.testing.assert_allclose(level, body, atol=1e-6)
+
+
+def test_a_level_run_says_its_frame_and_heading_source(lake):
+    log = lake / "logs" / "handheld-data1-2.mcap"
+    estimators.infer("tiny-level", lake, log_paths=[log], log=None)
+    meta = [m.metadata for m in logs.read_all(log).metadata
+            if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == "tiny-level"]
+    assert meta and meta[0]["input_frame"] == "level" and meta[0]["heading"] == "filter"
+    assert meta[0]["alignment"] == "self"

@@ -1,0 +1,80 @@
+"""The level frame: inputs that do not depend on the attitude's heading reference, targets
+that turn back into the world, augmentations that keep the physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from riotlog import geometry
+from riotlog.odometry import heading
+from riotlog.train import frames
+
+
+def _windows(n: int = 5, T: int = 20, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    att = geometry.unit(rng.normal(size=(n, T, 4)))
+    inputs = rng.normal(size=(n, T, 9)).astype(np.float32)
+    pos = np.cumsum(rng.normal(0, 0.01, (n, T, 3)), axis=1) + rng.normal(size=(n, 1, 3))
+    quat = geometry.canonical(geometry.unit(rng.normal(size=(n, T, 4))))[0]
+    return inputs, att, pos.astype(np.float32), quat.astype(np.float32)
+
+
+def test_targets_turn_back_into_the_world_relative_positions():
+    inputs, att, pos, quat = _windows()
+    _, rel, _ = frames.level_windows(inputs, att, pos, quat)
+    psi = frames.phone_heading(quat[:, 0])
+    back = frames.rotate_z(rel.astype(np.float64), psi[:, None])
+    np.testing.assert_allclose(back, pos - pos[:, :1], atol=1e-5)
+
+
+def test_inputs_do_not_depend_on_the_attitude_heading_reference():
+    inputs, att, pos, quat = _windows(seed=1)
+    turned = geometry.quat_mul(geometry.axis_angle_quat("z", 1.234), att)  # another yaw origin
+    a, _, _ = frames.level_windows(inputs, att, pos, quat)
+    b, _, _ = frames.level_windows(inputs, turned, pos, quat)
+    np.testing.assert_allclose(a, b, atol=1e-4)
+
+
+def test_a_walk_turned_in_the_world_gives_the_same_targets():
+    inputs, att, pos, quat = _windows(seed=2)
+    rz = geometry.axis_angle_quat("z", -0.7)
+    pos2 = frames.rotate_z(pos.astype(np.float64), np.full(pos.shape[:2], -0.7)).astype(np.float32)
+    quat2 = geometry.quat_mul(np.broadcast_to(rz, quat.shape), quat).astype(np.float32)
+    _, a, qa = frames.level_windows(inputs, att, pos, quat)
+    _, b, qb = frames.level_windows(inputs, att, pos2, quat2)
+    np.testing.assert_allclose(a, b, atol=1e-4)
+    np.testing.assert_allclose(np.abs((qa * qb).sum(-1)), 1.0, atol=1e-4)  # same attitudes
+
+
+def test_the_first_input_vector_is_the_tilted_body_vector():
+    """At the window's start the frame is the phone's own heading: only the tilt is removed."""
+    inputs, att, pos, quat = _windows(seed=3)
+    x, _, _ = frames.level_windows(inputs, att, pos, quat)
+    h = geometry.heading(att[:, 0])
+    tilt = geometry.quat_mul(geometry.axis_angle_quat("z", -h), att[:, 0])
+    np.testing.assert_allclose(x[:, 0, :3], geometry.rotate(tilt, inputs[:, 0, :3]), atol=1e-5)
+
+
+def test_heading_of_the_phone_comes_from_the_marker_less_its_rotation():
+    q_phone = geometry.axis_angle_quat("z", np.array([0.3]))
+    q_marker = heading.marker_attitude(q_phone)
+    np.testing.assert_allclose(frames.phone_heading(q_marker), [0.3], atol=1e-9)
+
+
+def test_yaw_augmentation_turns_inputs_and_targets_alike():
+    g = torch.Generator().manual_seed(0)
+    inputs = torch.randn(4, 10, 9)
+    pos = torch.randn(4, 10, 3)
+    x, p, _ = frames.augment(inputs, pos, None, yaw=True, gyro_bias_dps=0.0, generator=g)
+    # lengths of every 3-vector kept, and the angle between gyro and position vectors too
+    np.testing.assert_allclose(x.reshape(4, 10, 3, 3).norm(dim=-1), inputs.reshape(4, 10, 3, 3).norm(dim=-1),
+                               rtol=1e-5)
+    dot = lambda a, b: (a[..., :2] * b[..., :2]).sum(-1)  # noqa: E731
+    np.testing.assert_allclose(dot(x[..., :3], p), dot(inputs[..., :3], pos), rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(x, inputs)
+    x2, _, _ = frames.augment(inputs, pos, None, yaw=False, gyro_bias_dps=1.0,
+                              generator=torch.Generator().manual_seed(0))
+    bias = x2[..., :3] - inputs[..., :3]
+    assert torch.allclose(bias, bias[:, :1].expand_as(bias), atol=1e-6)  # one bias a window
+    assert torch.equal(x2[..., 3:], inputs[..., 3:])

@@ -1,0 +1,126 @@
+"""The frame a model sees its inputs and predicts its outputs in.
+
+``body`` (the paper's, literal): the IMU as the phone measures it, positions in the world
+(Vicon) frame, re-referenced to the window's first one. The network must find the world
+heading from phone-frame IMU alone.
+
+``level`` (heading-agnostic): window w, starting at sample s, is expressed in ``F_s``, the
+gravity-aligned frame that keeps the phone's own heading at s (z up, x-y turned with the
+phone about z). Each IMU vector v(t) of the window becomes ``Rz(h(t) - h(s)) T(t) v(t)``,
+where ``A(t) = Rz(h(t)) T(t)`` splits the attitude A (CoreMotion's, or one derived from the
+sensors) into heading h (the twist about z, :func:`riotlog.geometry.heading`) and tilt T:
+the relative heading within one window comes from A, whose absolute heading (arbitrary for
+CoreMotion) cancels. The targets and the priors are the window's positions relative to its
+first, turned by ``Rz(-psi(s))``, psi the phone's world heading at s: from the ground truth
+in training (the marker's attitude less the phone-to-marker rotation), from a heading
+source at inference (:mod:`riotlog.odometry.heading`), which turns the outputs back into
+the world with ``Rz(psi(s))``. The network learns speed and the walking direction relative
+to the phone (the placement), not the room.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from riotlog import geometry
+from riotlog.errors import RiotlogError
+from riotlog.odometry import heading as headings
+from riotlog.schemas import names
+
+FRAMES = (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL)
+
+
+def check_frame(frame: str) -> str:
+    if frame not in FRAMES:
+        raise RiotlogError(f"unknown input frame {frame!r} (known: {', '.join(FRAMES)})")
+    return frame
+
+
+def rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Vectors (..., 3k) turned about z by ``angle`` (...,) rad, each 3-vector alike."""
+    v = np.asarray(v)
+    c = np.cos(angle)[..., None]
+    s = np.sin(angle)[..., None]
+    out = v.copy()
+    x, y = v[..., 0::3], v[..., 1::3]
+    out[..., 0::3] = c * x - s * y
+    out[..., 1::3] = s * x + c * y
+    return out
+
+
+def tilted(vectors: np.ndarray, attitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(``T v`` (..., 3k) float32, h (...,) rad): the body vectors (gyro, accel, ...: 3k
+    columns) rotated by the tilt of ``attitude`` (..., 4) (w, x, y, z) body -> its reference
+    frame, and that attitude's heading h."""
+    att = geometry.unit(np.asarray(attitude, dtype=np.float64))
+    h = geometry.heading(att)
+    tilt = geometry.quat_mul(geometry.axis_angle_quat("z", -h), att)  # Rz(-h) A = T
+    v = np.asarray(vectors, dtype=np.float64)
+    k = v.shape[-1] // 3
+    parts = [geometry.rotate(tilt, v[..., 3 * i:3 * i + 3]) for i in range(k)]
+    return np.concatenate(parts, axis=-1).astype(np.float32), h
+
+
+def phone_heading(quat_marker: np.ndarray) -> np.ndarray:
+    """(...,) rad: the phone's world heading from the marker's attitude (w, x, y, z)."""
+    return geometry.heading(headings.phone_from_marker(np.asarray(quat_marker, np.float64)))
+
+
+def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
+                  quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Training windows in the level frame: ``inputs`` (n, T, 3k) body vectors, ``att``
+    (n, T, 4) the phone's attitude, ``pos`` (n, T, 3) and ``quat`` (n, T, 4) the ground
+    truth (world). Returns inputs (n, T, 3k), positions relative to the window's first
+    (n, T, 3) and the marker's attitude (n, T, 4), all in each window's F_s."""
+    u, h = tilted(inputs, att)
+    x = rotate_z(u, h - h[:, :1])
+    psi = phone_heading(quat[:, 0])  # (n,)
+    rel = pos - pos[:, :1]
+    turn = geometry.axis_angle_quat("z", -psi)[:, None, :]  # (n, 1, 4)
+    q = geometry.canonical(geometry.quat_mul(np.broadcast_to(turn, quat.shape), quat))[0]
+    return (x.astype(np.float32), rotate_z(rel, -psi[:, None]).astype(np.float32),
+            q.astype(np.float32))
+
+
+def augment(inputs, pos, quat, *, yaw: bool, gyro_bias_dps: float, generator):
+    """A training batch (torch tensors (B, T, F), (B, T, 3), (B, T, 4) | None) with each
+    window turned about z by a random angle (the inputs' 3-vectors, the positions and the
+    attitude alike: the same motion, the phone headed otherwise) and a random constant gyro
+    bias (deg/s an axis, standard deviation; approximated as constant in the level frame
+    over one window). The inputs are the raw features, before standardisation."""
+    import torch
+
+    b = inputs.shape[0]
+    if gyro_bias_dps > 0.0:
+        bias = torch.randn((b, 1, 3), generator=generator, device=inputs.device,
+                           dtype=inputs.dtype) * math.radians(gyro_bias_dps)
+        inputs = torch.cat([inputs[..., :3] + bias, inputs[..., 3:]], dim=-1)
+    if yaw:
+        a = torch.rand((b,), generator=generator, device=inputs.device) * (2 * math.pi)
+        c, s = torch.cos(a)[:, None, None], torch.sin(a)[:, None, None]
+
+        def turn(v):
+            x, y = v[..., 0::3], v[..., 1::3]
+            out = v.clone()
+            out[..., 0::3] = (c * x - s * y).to(v.dtype)
+            out[..., 1::3] = (s * x + c * y).to(v.dtype)
+            return out
+
+        inputs, pos = turn(inputs), turn(pos)
+        if quat is not None:
+            half = (a / 2)[:, None, None]
+            rz = torch.cat([torch.cos(half), torch.zeros_like(half), torch.zeros_like(half),
+                            torch.sin(half)], dim=-1).to(quat.dtype)  # (B, 1, 4)
+            quat = _qmul(rz.expand_as(quat), quat)
+    return inputs, pos, quat
+
+
+def _qmul(a, b):
+    import torch
+
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
