@@ -167,6 +167,11 @@ FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"
 FEATURES_IMU6 = "imu6"  #: gyro and accelerometer only (no magnetometer: nothing ties a model to a room)
 #: the frame a model's inputs and outputs are in (riotlog.train.frames)
+#: ``riotlog infer RUN --priors truth``: the version a run writes when fed the ground-truth
+#: position priors after t0 (not honest: the paper's test-time protocol, for comparison)
+TRUTH_PRIORS_SUFFIX = "-truth-priors"
+PRIORS_ESTIMATED = "estimated"  #: the honest recursion: a window's priors are the model's own
+PRIORS_TRUTH = "truth"  #: a window's priors from the ground truth (uses it after t0)
 FRAME_INPUT_BODY = "body"  #: the phone's IMU frame, world positions: the paper's, literal
 FRAME_INPUT_LEVEL = "level"  #: gravity-aligned, turned with the phone's heading at the window's start
 

@@ -61,11 +61,20 @@ class RunEstimator:
                                    f"run {self.version} was trained on windows of {self.window}")
 
     def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
+        return self._estimate(seqs, None)
+
+    def estimate_with_truth(self, seqs: list[SequenceInput],
+                            truth: list[np.ndarray]) -> list[Estimate]:
+        """NOT honest: each window's position priors from the ground truth ``truth`` (n, 3)
+        a sequence, as in training cycle 1 (``riotlog infer RUN --priors truth``)."""
+        return self._estimate(seqs, [t - t[:1] for t in truth])
+
+    def _estimate(self, seqs: list[SequenceInput], truth: list[np.ndarray] | None) -> list[Estimate]:
         if self.frame == names.FRAME_INPUT_BODY:
             rel = recursive_estimate(self.model, self.norm,
                                      [s.features(self.features) for s in seqs],
                                      window=self.window, stride=self.stride, passes=self.passes,
-                                     device=self.device)
+                                     device=self.device, truth=truth)
             return [Estimate(s.pos0[None, :] + r, heading.coremotion(s.attitude, s.quat0))
                     for s, r in zip(seqs, rel)]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
@@ -81,7 +90,7 @@ class RunEstimator:
             attitudes.append(heading.marker_attitude(src.quat))
         rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
                                  stride=self.stride, passes=self.passes, device=self.device,
-                                 rel_heading=rel_heading, world_heading=world_heading)
+                                 rel_heading=rel_heading, world_heading=world_heading, truth=truth)
         return [Estimate(s.pos0[None, :] + r, q) for s, r, q in zip(seqs, rel, attitudes)]
 
     def info(self) -> dict[str, str]:
@@ -107,7 +116,8 @@ def _starts(n: int, window: int, stride: int) -> list[int]:
 def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, stride: int,
                        passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
                        rel_heading: list[np.ndarray] | None = None,
-                       world_heading: list[np.ndarray] | None = None) -> list[np.ndarray]:
+                       world_heading: list[np.ndarray] | None = None,
+                       truth: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone.
 
     ``features``: (n_i, F) per sequence, not yet standardised. Sequences advance together:
@@ -118,6 +128,11 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
     ``world_heading`` (n_i,) the phone's world heading from a heading source, rad. Window w
     at s gets its inputs turned by ``rel_heading - rel_heading[s]``, its priors by
     ``-world_heading[s]`` and its outputs back by ``world_heading[s]``.
+
+    ``truth`` (n_i, 3) a sequence, relative to the first pose: NOT honest. Every window's
+    priors are then the true positions relative to the window's first, shifted a step, as
+    in training cycle 1 (the windows still chain: each new sample is the model's estimate
+    at s plus its output).
     """
     import torch
 
@@ -130,6 +145,8 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
         padded = f if n >= window else np.concatenate([f, np.repeat(f[-1:], window - n, 0)])
         est = np.zeros((max(n, window), 3), dtype=np.float64)
         s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)}
+        if truth is not None:
+            s["truth"] = _pad(truth[i], window)
         if level:
             s["x"] = np.ascontiguousarray(padded)
             s["h"] = _pad(rel_heading[i], window)
@@ -157,7 +174,7 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
 
 def _pad(a: np.ndarray, window: int) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
-    return a if a.shape[0] >= window else np.concatenate([a, np.repeat(a[-1:], window - a.shape[0])])
+    return a if a.shape[0] >= window else np.concatenate([a, np.repeat(a[-1:], window - a.shape[0], axis=0)])
 
 
 def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, passes: int,
@@ -177,9 +194,14 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
         if k > 1:
             prior[i, 1:k] = s["est"][a : a + k - 1] - anchor[i]
         prior[i, k:] = prior[i, k - 1]  # hold the last known relative position
+    if "truth" in group[0]:  # not honest: the true relative positions, shifted a step
+        for i, (s, a) in enumerate(zip(group, starts)):
+            rel_true = s["truth"][a : a + window] - s["truth"][a]
+            prior[i, 1:] = rel_true[:-1]
+    given = known if "truth" not in group[0] else np.full_like(known, window)  # priors known
     if psi is not None:
         prior = frames.rotate_z(prior, -psi[:, None])  # world -> the window's frame
-    unknown = torch.from_numpy(steps[None, :] >= known[:, None])[:, :, None].to(device)
+    unknown = torch.from_numpy(steps[None, :] >= given[:, None])[:, :, None].to(device)
     xt = torch.from_numpy(x).to(device)
     pt = torch.from_numpy(prior.astype(np.float32)).to(device)
     for _ in range(passes):

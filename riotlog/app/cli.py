@@ -138,7 +138,7 @@ def _cmd_infer(a: argparse.Namespace) -> int:
         raise RiotlogError("give either --split NAME [--part test] or --log LOG.mcap ...")
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
-                         passes=a.passes, device=a.device, log=console.out)
+                         passes=a.passes, device=a.device, priors=a.priors, log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
     return 0
@@ -309,6 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--passes", type=int, default=3,
                    help="refinement passes a window (default 3)")
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.add_argument("--priors", choices=["estimated", "truth"], default="estimated",
+                   help="estimated (default, honest): each window's position priors are the "
+                        "model's own; truth: from the ground truth after t0, as in training "
+                        "cycle 1 (NOT honest: written as RUN-truth-priors, marked in reports)")
     s.set_defaults(func=_cmd_infer)
 
     s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",

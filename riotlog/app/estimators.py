@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from riotlog.errors import RiotlogError
 from riotlog.odometry import baselines
 from riotlog.odometry import infer as odometry_infer
 from riotlog.odometry.estimator import Estimator
@@ -23,7 +24,14 @@ def estimator_for(name: str, lake: Path, *, passes: int | None = None,
 
 def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.SPLIT_TEST,
           log_paths: list[Path] | None = None, passes: int | None = None, device: str = "cpu",
-          log=print) -> odometry_infer.InferReport:
-    """``riotlog infer NAME``: estimate with the estimator ``name`` means, into the logs."""
+          priors: str = names.PRIORS_ESTIMATED, log=print) -> odometry_infer.InferReport:
+    """``riotlog infer NAME``: estimate with the estimator ``name`` means, into the logs.
+
+    ``priors`` ``truth`` (not honest): a run fed the ground-truth priors, written as
+    ``NAME-truth-priors``."""
+    if priors not in (names.PRIORS_ESTIMATED, names.PRIORS_TRUTH):
+        raise RiotlogError(f"--priors: expected {names.PRIORS_ESTIMATED} or {names.PRIORS_TRUTH}, "
+                           f"got {priors!r}")
     return odometry_infer.infer(estimator_for(name, lake, passes=passes, device=device),
-                                Path(lake), split=split, part=part, log_paths=log_paths, log=log)
+                                Path(lake), split=split, part=part, log_paths=log_paths,
+                                truth_priors=priors == names.PRIORS_TRUTH, log=log)

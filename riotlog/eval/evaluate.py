@@ -37,7 +37,7 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from riotlog.schemas.tables import EVAL_SCHEMA
-from riotlog.eval.results import (WEIGHTED_FIELDS, EvalResult, SequenceEval,
+from riotlog.eval.results import (WEIGHTED_FIELDS, truth_prior_versions, EvalResult, SequenceEval,
                                   SequenceInfo, Trajectory)
 
 # --- what is evaluated ------------------------------------------------------------------------
@@ -298,6 +298,8 @@ def format_summary(result: EvalResult) -> list[str]:
     where = f"split {result.split!r}, part {result.part!r}" if result.split else "the whole lake"
     lines = [f"evaluated {len(result.versions)} versions on {n_seq} sequences ({where})"]
     lines += report.weighted_lines(result.versions, result.weighted)
+    for v in truth_prior_versions(result.estimate_info):
+        lines.append(f"NOT HONEST: {v} was fed the ground-truth priors after t0 (--priors truth)")
     if not result.stationary:
         lines.append(f"note: no {names.VERSION_STATIONARY!r} baseline in the logs; "
                      "the numbers have no floor to compare with")

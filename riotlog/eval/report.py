@@ -29,7 +29,7 @@ import numpy as np
 from riotlog import __version__, atomic
 from riotlog.eval import metrics
 from riotlog.eval.results import (DIFF_METRICS, HEADING_METRICS, TABLE_METRICS, DiffResult,
-                                  EvalResult, SequenceEval, Trajectory)
+                                  EvalResult, SequenceEval, Trajectory, truth_prior_versions)
 from riotlog.schemas import names
 
 if TYPE_CHECKING:
@@ -378,6 +378,11 @@ def _group_label(group: tuple[str, str, str, str]) -> str:
     return " · ".join(group)
 
 
+TRUTH_PRIORS_NOTE = (
+    "**Not honest: {v}** was fed the ground-truth position priors of every window after t0 "
+    "(`riotlog infer RUN --priors truth`, the RIOT paper's test-time protocol as its figures "
+    "suggest); it shows what the priors give, not what the model does alone, and is not "
+    "comparable with the honest versions.")
 STATIONARY_NOTE = (
     "**The stationary baseline** ({v}) never moves from the first pose. In the Vicon room "
     "(about 3 × 5.5 m, loops) it scores an ATE of a few metres and a final drift near 0% "
@@ -494,6 +499,8 @@ def evaluation_markdown(result: EvalResult) -> str:
            f"truth travelled, in %. **Bold**: the lowest of the row. The weighted mean weighs "
            f"each sequence by its number of samples; a sequence without a value is left out "
            f"of its mean."), ""]
+    for v in truth_prior_versions(result.estimate_info):
+        out += [TRUTH_PRIORS_NOTE.format(v=f"`{_esc(v)}`"), ""]
     if result.stationary:
         out += [STATIONARY_NOTE.format(v=f"`{names.VERSION_STATIONARY}`"), ""]
     else:

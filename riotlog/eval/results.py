@@ -125,3 +125,9 @@ class DiffResult:
     paths: dict[str, Path] = field(default_factory=dict)  #: "table", "report" -> file
     plots: list[Path] = field(default_factory=list)
     created: str = ""
+
+
+def truth_prior_versions(estimate_info: dict[str, dict[str, str]]) -> list[str]:
+    """The versions whose ``riotlog.estimate`` record says they used the ground truth after
+    t0 (``riotlog infer RUN --priors truth``): not honest, marked in every report."""
+    return sorted(v for v, info in estimate_info.items() if info.get("priors") == "truth")

@@ -79,3 +79,17 @@ class Estimator(Protocol):
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         """Model windows :meth:`estimate` runs for ``seqs`` (0 for methods without any)."""
+
+
+@runtime_checkable
+class TruthPriorsEstimator(Protocol):
+    """A trained run fed the ground-truth position priors at test time, as in its first
+    training cycle: NOT honest (it sees the ground truth after t0). ``riotlog infer RUN
+    --priors truth`` only, never the default; its version says so
+    (``names.TRUTH_PRIORS_SUFFIX``), and so do its metadata and every report."""
+
+    version: str
+
+    def estimate_with_truth(self, seqs: list[SequenceInput],
+                            truth: list[np.ndarray]) -> list[Estimate]:
+        """As :meth:`Estimator.estimate`, with each sequence's ground-truth positions (n, 3)."""

@@ -25,7 +25,7 @@ import numpy as np
 from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.lake import estimates, logs, splits, tables
-from riotlog.odometry.estimator import Estimator, SequenceInput
+from riotlog.odometry.estimator import Estimator, SequenceInput, TruthPriorsEstimator
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 
@@ -113,21 +113,38 @@ def lake_logs(lake: Path, split: str | None, part: str) -> list[Path]:
 
 def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
           part: str = names.SPLIT_TEST, log_paths: list[Path] | None = None,
-          log=print) -> InferReport:
+          truth_priors: bool = False, log=print) -> InferReport:
     """Estimate the sequences of ``split``'s ``part`` (or the given logs) with ``estimator``
-    and write its version into each log and the estimates table."""
+    and write its version into each log and the estimates table.
+
+    ``truth_priors`` (not honest, never the default): feed a :class:`TruthPriorsEstimator`
+    the ground truth after t0 as its position priors; the version written is the
+    estimator's with ``names.TRUTH_PRIORS_SUFFIX`` and its record says what it used.
+    """
     lake = Path(lake)
     t0 = time.perf_counter()
     paths = [Path(p) for p in log_paths] if log_paths else lake_logs(lake, split, part)
     read = [read_sequence(p) for p in paths]
     inputs = [s for s, _ in read]
     estimator.check(inputs)
-    results = estimator.estimate(inputs)
-    info = estimator.info()
+    version = estimator.version
+    if truth_priors:
+        if not isinstance(estimator, TruthPriorsEstimator):
+            raise RiotlogError(f"{estimator.version}: --priors {names.PRIORS_TRUTH} is for trained "
+                               "runs (a window's position priors); this estimator has none")
+        lacking = [s.log for s, (_, gt) in zip(inputs, read) if gt is None]
+        if lacking:
+            raise RiotlogError(f"{lacking[0]}: no ground truth to take the priors from")
+        results = estimator.estimate_with_truth(inputs, [gt for _, gt in read])
+        version += names.TRUTH_PRIORS_SUFFIX
+        info = {**estimator.info(), "method": version, "priors": names.PRIORS_TRUTH,
+                "ground_truth_after_t0": "yes: the position priors of every window (not honest)"}
+    else:
+        results = estimator.estimate(inputs)
+        info = estimator.info()  # after estimating: it may say what the estimation found
     for s, (_, gt), e in zip(inputs, read, results):
-        estimates.write(lake, s.log, s.seq_id, estimator.version, s.t_ns, e.pos, e.quat, info,
-                        gt=gt)
+        estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat, info, gt=gt)
         if log:
             log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
-    return InferReport(estimator.version, [s.seq_id for s in inputs], paths,
+    return InferReport(version, [s.seq_id for s in inputs], paths,
                        estimator.windows(inputs), time.perf_counter() - t0)

@@ -153,3 +153,36 @@ def test_a_level_run_says_its_frame_and_heading_source(lake):
             if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == "tiny-level"]
     assert meta and meta[0]["input_frame"] == "level" and meta[0]["heading"] == "filter"
     assert meta[0]["alignment"] == "self"
+
+
+def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):
+    """--priors truth (not honest) writes RUN-truth-priors, says so, and its estimates do
+    move with the ground truth after t0: the opposite of the honesty test above."""
+
+    src = lake / "logs" / "handheld-data1-3.mcap"
+    log = tmp_path / "handheld-data1-3.mcap"
+    log.write_bytes(src.read_bytes())
+    r = estimators.infer("tiny", lake, log_paths=[log], priors="truth", log=None)
+    version = "tiny" + names.TRUTH_PRIORS_SUFFIX
+    assert r.version == version
+    meta = [m.metadata for m in logs.read_all(log).metadata
+            if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version]
+    assert meta[0]["priors"] == "truth" and meta[0]["ground_truth_after_t0"].startswith("yes")
+    before = _estimates(lake, version, log)
+    _corrupt_ground_truth_after_t0(log)
+    estimators.infer("tiny", lake, log_paths=[log], priors="truth", log=None)
+    assert not np.allclose(before, _estimates(lake, version, log))
+    with pytest.raises(RiotlogError, match="for trained runs"):
+        estimators.infer("pdr", lake, log_paths=[log], priors="truth", log=None)
+
+
+def test_reports_say_a_truth_priors_version_is_not_honest(lake):
+    from riotlog.eval import evaluate
+
+    all_logs = sorted((lake / "logs").glob("*.mcap"))
+    estimators.infer("stationary", lake, log_paths=all_logs, log=None)
+    estimators.infer("tiny", lake, log_paths=all_logs, priors="truth", log=None)
+    res = evaluate.evaluate(lake, versions=["tiny" + names.TRUTH_PRIORS_SUFFIX],
+                            out=lake / "reports" / "truth")
+    assert "**Not honest: `tiny-truth-priors`**" in res.report.read_text()
+    assert any(line.startswith("NOT HONEST: tiny-truth-priors") for line in evaluate.format_summary(res))
