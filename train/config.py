@@ -164,6 +164,10 @@ class TrainConfig:
     augment_yaw: bool = False
     #: a random constant gyro bias a window, this standard deviation an axis (deg/s); 0: off
     augment_gyro_bias_dps: float = 0.0
+    #: the share of training windows whose position priors are zeroed: the model must then
+    #: find the motion from the IMU alone, as recursive inference asks at its start and
+    #: wherever its own earlier estimates are off; 0: off (the paper)
+    prior_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT),
@@ -175,6 +179,8 @@ class TrainConfig:
                  "features", "imu9+att has no meaning in the level frame: use imu9 or imu6")
         _require(not (self.augment_yaw and self.input_frame != names.FRAME_INPUT_LEVEL),
                  "augment_yaw", "a random yaw is an augmentation of the level frame only")
+        _require(0.0 <= self.prior_dropout <= 1.0, "prior_dropout",
+                 f"expected a share in [0, 1], got {self.prior_dropout}")
         _require(self.augment_gyro_bias_dps >= 0.0, "augment_gyro_bias_dps",
                  f"expected >= 0, got {self.augment_gyro_bias_dps}")
         _require(self.batch_size >= 1, "batch_size", f"expected an integer >= 1, got {self.batch_size}")

@@ -73,7 +73,7 @@ from riotlog.schemas import names
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
 from riotlog.train import frames
-from riotlog.train.data import (Batch, NormStats, WindowLoader, model_inputs, n_features, part_labels,
+from riotlog.train.data import (Batch, ModelInputs, NormStats, WindowLoader, model_inputs, n_features, part_labels,
                                 read_windows)
 from riotlog.train.distributed import Distributed, resolve_device
 from riotlog.train.models import build_model
@@ -287,7 +287,7 @@ class _Trainer:
             aug.manual_seed(self.cfg.train.seed * 1_000_003 + self.epoch)
             for batch in self.train_loader.batches(self.epoch):
                 batch = self._augment(batch, aug)
-                inp = model_inputs(batch, self.norm)
+                inp = self._drop_priors(model_inputs(batch, self.norm), aug)
                 loss = train_step(net, self.model, opt, inp, cycle, grad_clip=self.cfg.train.grad_clip,
                                   frozen_attitude=self.frozen and cycle > 0)
                 total += loss.double() * len(inp)
@@ -332,6 +332,13 @@ class _Trainer:
                                            gyro_bias_dps=t.augment_gyro_bias_dps,
                                            generator=generator)
         return Batch(inputs, pos, quat, batch.index)
+
+    def _drop_priors(self, inp: ModelInputs, generator: torch.Generator) -> ModelInputs:
+        p = self.cfg.train.prior_dropout
+        if p <= 0.0 or inp.prior is None:
+            return inp
+        keep = (torch.rand((len(inp), 1, 1), generator=generator, device=self.device) >= p)
+        return ModelInputs(inp.imu, inp.target, inp.prior * keep.to(inp.prior.dtype), inp.quat)
 
     # -- the run folder --
 

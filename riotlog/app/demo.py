@@ -13,6 +13,7 @@ from pathlib import Path
 
 from riotlog.app import console
 from riotlog.errors import RiotlogError
+from riotlog.schemas import names
 
 MARKER = ".riotlog-demo"
 SEQUENCES = 6
@@ -75,6 +76,11 @@ def run(out: Path, seed: int = 0) -> int:
     ev = evaluate.evaluate(lake, split=SPLIT, out=lake / "reports" / "demo-eval")
     for line in evaluate.format_summary(ev):
         console.out("  " + line)
+    still = ev.weighted.get(names.VERSION_STATIONARY, {}).get("ate_m")
+    for version, _ in versions:
+        ate = ev.weighted[version]["ate_m"]
+        verdict = "beats" if ate < still else "does NOT beat"
+        console.out(f"  {version} {verdict} standing still on ATE: {ate:.3f} m against {still:.3f} m")
     (va, _), (vb, _) = versions
     console.out(f"7/{STEPS} diff {va} {vb} (riotlog diff exits 1 on a regression; the demo reports it)")
     d = diff.diff(lake, va, vb, split=SPLIT, out=lake / "reports" / f"demo-diff-{va}-vs-{vb}")

@@ -244,3 +244,34 @@ def test_a_copied_checkpoint_of_another_kind_is_refused(lake: Path, tmp_path: Pa
         train_run(lake, "seq", "riot", name="looks-riot", resume=True, log=None)
     with pytest.raises(RiotlogError, match="no run 'nothing-here'"):
         runs.load_run(lake, "nothing-here")
+
+
+def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: Path) -> None:
+    """The level frame, a random yaw, a gyro bias and dropped priors: the same seed gives the
+    same weights (the augmentation draws from the run's seed), another seed others, and the
+    run folder says its frame."""
+    opts = {"input_frame": "level", "features": "imu6", "augment_yaw": True,
+            "augment_gyro_bias_dps": 1.0, "prior_dropout": 0.5}
+    cfg = tiny("gru", **opts)
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, n_features=6))
+    train_run(lake, "seq", "gru", config=cfg, name="lvl-a", log=None)
+    train_run(lake, "seq", "gru", config=cfg, name="lvl-b", log=None)
+    assert_same_weights(weights(lake, "lvl-a"), weights(lake, "lvl-b"))
+    plain = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, prior_dropout=0.0))
+    train_run(lake, "seq", "gru", config=plain, name="lvl-c", log=None)
+    assert any(not torch.equal(weights(lake, "lvl-a")[k], v) for k, v in weights(lake, "lvl-c").items())
+    info = json.loads((runs.run_dir(lake, "lvl-a") / names.RUN_INFO).read_text())
+    assert info["input_frame"] == "level" and info["features"] == "imu6"
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("input_frame", "world", "expected body or level"),
+    ("prior_dropout", 1.5, "expected a share in"),
+    ("augment_yaw", True, "level frame only"),
+    ("features", "imu12", r"expected imu9, imu6 or imu9\+att"),
+])
+def test_bad_frame_options_are_one_line_errors(key: str, value, message: str) -> None:
+    cfg = builtin_config("riot-small").to_dict()
+    cfg["train"][key] = value
+    with pytest.raises(RiotlogError, match=message):
+        RunConfig.from_dict(cfg)
