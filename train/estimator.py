@@ -14,9 +14,11 @@ the estimate at s plus the model's output. The first window starts at the first 
 rest (OxIOD sequences start at rest), with zero priors. Sequences are advanced together,
 window w of every sequence in one batch.
 
-The attitude of an estimate is the phone's CoreMotion attitude aligned to the world at the
-first pose (:func:`riotlog.odometry.heading.coremotion`, the heading component the baselines
-share): the models estimate positions only.
+The models estimate positions only. The attitude written with them is, in the body frame,
+the phone's CoreMotion attitude aligned to the world at the first pose
+(:func:`riotlog.odometry.heading.coremotion`) and, in the level frame, the self-aligned
+magnetometer filter's, whose heading also turns the outputs into the world; both in the
+ground truth's terms (the marker's attitude), as the baselines write theirs.
 """
 
 from __future__ import annotations
@@ -75,7 +77,10 @@ class RunEstimator:
                                      [s.features(self.features) for s in seqs],
                                      window=self.window, stride=self.stride, passes=self.passes,
                                      device=self.device, truth=truth)
-            return [Estimate(s.pos0[None, :] + r, heading.coremotion(s.attitude, s.quat0))
+            # in the ground truth's terms: the marker's attitude (the phone's, turned by the
+            # phone-to-marker rotation), as the baselines write it
+            return [Estimate(s.pos0[None, :] + r,
+                             heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)))
                     for s, r in zip(seqs, rel)]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
