@@ -37,7 +37,7 @@ from riotlog.train.models import (
 )
 
 KINDS = ["riot", "ariot", "gru"]
-SIZES = ["paper", "small"]
+SIZES = ["paper", "small", "small-body"]
 
 # A model small enough that a few hundred steps take a second or two.
 TINY = dict(
@@ -58,9 +58,9 @@ def tiny(kind: str, **changes: object) -> ModelConfig:
     return ModelConfig(kind=kind, **{**TINY, **changes})  # type: ignore[arg-type]
 
 
-def inputs(B: int, T: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def inputs(B: int, T: int, seed: int = 0, features: int = 9) -> tuple[torch.Tensor, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return torch.randn(B, T, 9, generator=g), torch.randn(B, T, 3, generator=g)
+    return torch.randn(B, T, features, generator=g), torch.randn(B, T, 3, generator=g)
 
 
 # -- shapes -------------------------------------------------------------------------------
@@ -73,7 +73,7 @@ def test_output_shapes_of_shipped_configs(kind: str, size: str) -> None:
     model = build_model(cfg)
     assert model.config == cfg
     for T in (cfg.window, 37):
-        imu, prior = inputs(2, T)
+        imu, prior = inputs(2, T, features=cfg.n_features)
         out = model(imu, prior)
         assert set(out) == ({"pos", "quat"} if kind == "ariot" else {"pos"})
         assert out["pos"].shape == (2, T, 3)

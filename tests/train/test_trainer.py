@@ -39,8 +39,9 @@ def one_thread():  # type: ignore[no-untyped-def]
 
 
 def tiny(kind: str = "riot", **train: float) -> RunConfig:
-    """A few-second config: small widths, windows of 20, 1 + 1 epochs unless told."""
-    cfg = builtin_config(f"{kind}-small")
+    """A few-second config: small widths, windows of 20, 1 + 1 epochs unless told; the body
+    frame (``<kind>-small-body``), the frame these tests were written for."""
+    cfg = builtin_config(f"{kind}-small-body")
     model = dataclasses.replace(cfg.model, window=WINDOW, d_model=16, d_ff=32, gru_hidden=16,
                                 attitude=dataclasses.replace(cfg.model.attitude, d_model=8, d_ff=16))
     opts = {"batch_size": 32, "epochs_cycle1": 1, "epochs_cycle2": 1, "epochs_attitude": 0, "device": "cpu"}
@@ -271,7 +272,7 @@ def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: 
     ("features", "imu12", r"expected imu9, imu6 or imu9\+att"),
 ])
 def test_bad_frame_options_are_one_line_errors(key: str, value, message: str) -> None:
-    cfg = builtin_config("riot-small").to_dict()
+    cfg = builtin_config("riot-small-body").to_dict()
     cfg["train"][key] = value
     with pytest.raises(RiotlogError, match=message):
         RunConfig.from_dict(cfg)

@@ -1,0 +1,9 @@
+-- one held-out sequence of each placement group with at least two; val: the last 15% of
+-- every other sequence's windows
+select seq_id, win,
+  case when seq_id in ('handheld-data1-3', 'trolley-data2-2', 'multi_users-user3-4',
+                       'multi_users-user5-9', 'multi_devices-iphone_6-5', 'large_scale-floor4-5')
+         then 'test'
+       when start >= 0.85 * max(start) over (partition by seq_id) then 'val'
+       else 'train' end as split
+from windows
