@@ -84,11 +84,12 @@ class RunEstimator:
                     for s, r in zip(seqs, rel)]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
-        tilted, rel_heading, world_heading, attitudes = [], [], [], []
+        tilted, rel_heading, world_heading, attitudes, infos = [], [], [], [], []
         for s in seqs:
             u, h = frames.tilted(s.features(self.features), s.attitude)
-            src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0)
-            self._heading_info = dict(src.info)
+            src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0,
+                                   source=heading.SOURCE_AUTO)
+            infos.append(dict(src.info))
             tilted.append(u)
             rel_heading.append(h)
             world_heading.append(geometry.heading(src.quat))
@@ -96,7 +97,9 @@ class RunEstimator:
         rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
                                  stride=self.stride, passes=self.passes, device=self.device,
                                  rel_heading=rel_heading, world_heading=world_heading, truth=truth)
-        return [Estimate(s.pos0[None, :] + r, q) for s, r, q in zip(seqs, rel, attitudes)]
+        self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": heading.ALIGN_SELF}
+        return [Estimate(s.pos0[None, :] + r, q, i)
+                for s, r, q, i in zip(seqs, rel, attitudes, infos)]
 
     def info(self) -> dict[str, str]:
         return {"method": self.version, "kind": "run", "model": str(self.run_info.get("model")),

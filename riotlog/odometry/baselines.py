@@ -277,7 +277,8 @@ def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
     PDR_MAX_STEP_S before its peak) and holds between steps; height stays at ``pos0``'s.
     The attitude output is the filter's, as the marker's."""
     n = _check(t_ns, gyro, accel, mag, attitude, pos0, quat0)
-    q = heading_sources.estimate(t_ns, gyro, accel, mag, attitude, quat0).quat
+    q = heading_sources.estimate(t_ns, gyro, accel, mag, attitude, quat0,
+                                 source=heading_sources.SOURCE_AUTO).quat
     up, _ = heading_sources.body_up(t_ns, gyro, accel, attitude)
     t = _seconds(t_ns)
     peaks, swing = detect_steps(t_ns, accel)
@@ -316,7 +317,7 @@ BASELINE_INFO: dict[str, dict[str, str]] = {
     "stationary": {"heading": "first-pose"},
     "strapdown": {"heading": heading_sources.SOURCE_COREMOTION,
                   "alignment": heading_sources.ALIGN_FIRST_POSE},
-    "pdr": {"heading": heading_sources.SOURCE_FILTER, "alignment": heading_sources.ALIGN_SELF,
+    "pdr": {"heading": heading_sources.SOURCE_AUTO, "alignment": heading_sources.ALIGN_SELF,
             "tilt": "coremotion (accel without CoreMotion attitude)",
             "heading_tau_s": f"{heading_sources.SELF_GAINS.tau_s:g}",
             "heading_bias_tau_s": f"{heading_sources.SELF_GAINS.bias_tau_s:g}",
@@ -338,8 +339,18 @@ class BaselineEstimator:
         return None
 
     def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
-        return [Estimate(*self._fn(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.pos0, s.quat0))
-                for s in seqs]
+        out = []
+        for s in seqs:
+            e = Estimate(*self._fn(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.pos0, s.quat0))
+            if self.version == "pdr":  # its heading source, chosen for this sequence
+                steady, std = heading_sources.magnetometer_steady(s.mag)
+                e.info["heading"] = (heading_sources.SOURCE_FILTER if steady
+                                     else heading_sources.SOURCE_GYRO)
+                e.info["heading_choice"] = (f"auto: field magnitude std {std:.1f} uT "
+                                            f"{'<=' if steady else '>'} "
+                                            f"{heading_sources.MAG_STEADY_MAX_UT:g}")
+            out.append(e)
+        return out
 
     def info(self) -> dict[str, str]:
         return {"method": self.version, "kind": "baseline", **BASELINE_INFO[self.version]}

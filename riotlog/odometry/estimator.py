@@ -9,7 +9,7 @@ truth is never in it, so an estimator cannot see it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -58,6 +58,9 @@ class Estimate:
 
     pos: np.ndarray  #: (n, 3) m, world frame
     quat: np.ndarray  #: (n, 4) attitude (w, x, y, z)
+    #: what this sequence's estimate alone used (a heading source chosen for it), added to the
+    #: estimator's record in its log
+    info: dict[str, str] = field(default_factory=dict)
 
 
 @runtime_checkable

@@ -56,7 +56,15 @@ PHONE_TO_MARKER_YAW_DEG = 172.0
 SOURCE_COREMOTION = "coremotion"
 SOURCE_GYRO = "gyro"
 SOURCE_FILTER = "filter"
-SOURCES = (SOURCE_COREMOTION, SOURCE_GYRO, SOURCE_FILTER)
+#: the filter where the magnetometer is steady (:func:`magnetometer_steady`), the gyro elsewhere
+SOURCE_AUTO = "auto"
+SOURCES = (SOURCE_COREMOTION, SOURCE_GYRO, SOURCE_FILTER, SOURCE_AUTO)
+#: auto: the largest standard deviation of the field's magnitude (µT) over a sequence at
+#: which the magnetometer is trusted. Measured on the real corpus: 1.7-3.0 µT in OxIOD's Vicon
+#: room for the iPhones (4.9 for the uncalibrated nexus 5), 5.0-6.1 on large scale's floor 1,
+#: 6.1-14.3 on floor 4, where steel disturbs the field and the self-aligned filter's heading
+#: errs by 84-126° (median) against the gyro's 5-13°. Chosen on those sequences.
+MAG_STEADY_MAX_UT = 5.5
 ALIGN_FIRST_POSE = "first-pose"  #: coremotion, gyro: the first pose's heading, nothing more
 ALIGN_SELF = "self"  #: filter: the magnetometer aligned over the sequence's first seconds
 ALIGN_FIELD = "field"  #: filter: the magnetometer aligned to a field learned from training data
@@ -398,6 +406,15 @@ def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.nd
     return geometry.quat_mul(geometry.axis_angle_quat("z", psi), tilt)
 
 
+def magnetometer_steady(mag: np.ndarray) -> tuple[bool, float]:
+    """(whether to trust the magnetometer, the standard deviation of the field's magnitude in
+    µT over the samples that read a field): an IMU-only test, no ground truth."""
+    m = np.linalg.norm(np.asarray(mag, dtype=np.float64), axis=1)
+    ok = np.isfinite(m) & (m > 0)
+    std = float(np.std(m[ok])) if ok.sum() > 1 else math.inf
+    return std <= MAG_STEADY_MAX_UT, std
+
+
 def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
              attitude: np.ndarray | None, quat0: np.ndarray, *, source: str = SOURCE_FILTER,
              field: MagneticField | None = None, gains: FilterGains | None = None) -> Heading:
@@ -407,6 +424,13 @@ def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
     or :data:`FIELD_GAINS`. The returned info says what was used."""
     if source not in SOURCES:
         raise RiotlogError(f"unknown heading source {source!r} (known: {', '.join(SOURCES)})")
+    if source == SOURCE_AUTO:
+        steady, std = magnetometer_steady(mag)
+        h = estimate(t_ns, gyro, accel, mag, attitude, quat0,
+                     source=SOURCE_FILTER if steady else SOURCE_GYRO, field=field, gains=gains)
+        h.info["heading_choice"] = (f"auto: field magnitude std {std:.1f} uT "
+                                    f"{'<=' if steady else '>'} {MAG_STEADY_MAX_UT:g}")
+        return h
     if source == SOURCE_COREMOTION:
         if not has_attitude(attitude):
             raise RiotlogError("heading source 'coremotion': the sequence has no CoreMotion "

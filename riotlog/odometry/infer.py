@@ -143,7 +143,8 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
         results = estimator.estimate(inputs)
         info = estimator.info()  # after estimating: it may say what the estimation found
     for s, (_, gt), e in zip(inputs, read, results):
-        estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat, info, gt=gt)
+        estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
+                        {**info, **e.info}, gt=gt)
         if log:
             log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(version, [s.seq_id for s in inputs], paths,

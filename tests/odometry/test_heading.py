@@ -150,3 +150,23 @@ def test_the_sources_see_the_first_pose_only(moving: dict) -> None:
 def test_unknown_source_is_a_one_line_error(moving: dict) -> None:
     with pytest.raises(RiotlogError, match="unknown heading source 'vicon'"):
         run(moving, "vicon")
+
+
+def test_auto_trusts_a_steady_magnetometer_and_falls_back_to_the_gyro_in_a_disturbed_one() -> None:
+    """``auto``: the filter where the field's magnitude is steady (the room), the gyro where
+    steel disturbs it (large scale); the choice is read from the IMU alone and recorded."""
+    steady = spin(bias=0.0)
+    h = run(steady, H.SOURCE_AUTO)
+    assert h.info["heading"] == H.SOURCE_FILTER and h.info["heading_choice"].startswith("auto")
+    disturbed = dict(steady)
+    n = steady["mag"].shape[0]
+    wobble = 1.0 + 0.5 * np.sin(np.arange(n) / 300.0)  # the field's magnitude swings ±50%
+    disturbed["mag"] = steady["mag"] * wobble[:, None]
+    assert not H.magnetometer_steady(disturbed["mag"])[0]
+    h = run(disturbed, H.SOURCE_AUTO)
+    assert h.info["heading"] == H.SOURCE_GYRO and "> 5.5" in h.info["heading_choice"]
+    np.testing.assert_allclose(h.quat, run(disturbed, H.SOURCE_GYRO).quat)
+    # the distorted field pulls the filter off the true heading; the gyro (no bias) is not
+    err_filter = np.median(heading_error_deg(run(disturbed, H.SOURCE_FILTER).quat, steady["q_phone"]))
+    err_auto = np.median(heading_error_deg(h.quat, steady["q_phone"]))
+    assert err_auto < err_filter
