@@ -12,15 +12,24 @@ import pytest
 SAMPLE_ENV = "RIOTLOG_OXIOD_SAMPLE"
 
 
-@pytest.fixture(scope="session")
-def oxiod_sample() -> Path:
-    value = os.environ.get(SAMPLE_ENV)
+ROOT_ENV = "RIOTLOG_OXIOD_ROOT"
+
+
+def env_folder(env: str, what: str) -> Path:
+    """The folder the environment variable ``env`` names; the test skips, saying why,
+    where it is not set or not a folder."""
+    value = os.environ.get(env)
     if not value:
-        pytest.skip(f"{SAMPLE_ENV} is not set: no real OxIOD sample to test against")
+        pytest.skip(f"{env} is not set: no {what} to test against")
     path = Path(value)
     if not path.is_dir():
-        pytest.skip(f"{SAMPLE_ENV}={value} is not a folder")
+        pytest.skip(f"{env}={value} is not a folder")
     return path
+
+
+@pytest.fixture(scope="session")
+def oxiod_sample() -> Path:
+    return env_folder(SAMPLE_ENV, "real OxIOD sample")
 
 
 def imu_rows(n: int, seed: int = 0) -> np.ndarray:

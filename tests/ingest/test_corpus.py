@@ -7,7 +7,6 @@ The whole corpus, 32 sequences: about 15 s with --jobs 2 (measured), so no subse
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -15,8 +14,8 @@ import pytest
 from riotlog.ingest import oxiod, pipeline
 from riotlog.lake import logs, splits, tables
 from riotlog.schemas import names
+from tests.conftest import ROOT_ENV, env_folder
 
-ROOT_ENV = "RIOTLOG_OXIOD_ROOT"
 
 #: seq_id -> (applied lag, 2D distance m), docs/oxiod.md
 TANGO = {
@@ -30,12 +29,7 @@ TANGO = {
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory) -> tuple[Path, Path, pipeline.IngestReport]:
-    value = os.environ.get(ROOT_ENV)
-    if not value:
-        pytest.skip(f"{ROOT_ENV} is not set: no real OxIOD corpus to test against")
-    root = Path(value)
-    if not root.is_dir():
-        pytest.skip(f"{ROOT_ENV}={value} is not a folder")
+    root = env_folder(ROOT_ENV, "real OxIOD corpus")
     lake = tmp_path_factory.mktemp("corpus-lake")
     return root, lake, pipeline.ingest(root, lake, jobs=2)
 
