@@ -101,21 +101,19 @@ def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float) -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(x, axis=0) * gain, x.shape[0], axis=0)
 
 
-def shortest_arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(..., 4) the smallest rotation taking unit vectors ``u`` onto ``v`` (..., 3)."""
-    w = 1.0 + (u * v).sum(axis=-1, keepdims=True)
-    q = np.concatenate([w, np.cross(u, v)], axis=-1)
-    # u = -v: any half turn about an axis orthogonal to u
-    flip = w[..., 0] < 1e-9
-    if np.any(flip):
-        q[flip] = np.array([0.0, 1.0, 0.0, 0.0])
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 #: derived_attitude: the accelerometer's low-pass cut-off (FINDINGS of issue 9: 2.1° median
 #: tilt error against Vicon on the nexus 5 file, the best of 0.2-1 Hz and a complementary filter)
 DERIVED_TILT_CUTOFF_HZ = 0.5
 DERIVED_BIAS_S = 1.0  #: the gyro bias is the mean rate over the first second (sequences start at rest)
+
+
+def up_from_accel(accel: np.ndarray, rate_hz: float = 100.0) -> np.ndarray:
+    """(n, 3) the body's up vector (unit) for a device without CoreMotion attitude: the
+    specific force ``accel`` (m/s², up at rest) low-passed at :data:`DERIVED_TILT_CUTOFF_HZ`,
+    zero-phase (offline: it sees the whole stream)."""
+    a = lowpass(accel, DERIVED_TILT_CUTOFF_HZ, rate_hz)
+    norm = np.linalg.norm(a, axis=1, keepdims=True)
+    return np.where(norm > 1e-6, a / np.maximum(norm, 1e-12), np.array([0.0, 0.0, 1.0]))
 
 
 def derived_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
@@ -129,9 +127,7 @@ def derived_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     n = t.shape[0]
     if n == 0:
         return np.zeros((0, 4))
-    a = lowpass(accel, DERIVED_TILT_CUTOFF_HZ, rate_hz)
-    norm = np.linalg.norm(a, axis=1, keepdims=True)
-    up = np.where(norm > 1e-6, a / np.maximum(norm, 1e-12), np.array([0.0, 0.0, 1.0]))
+    up = up_from_accel(accel, rate_hz)
     g = np.asarray(gyro, dtype=np.float64)
     live = (g != 0).any(axis=1)  # the first rows of some devices are zeros: not at rest, absent
     first = t - t[0] < DERIVED_BIAS_S * 1e9
@@ -140,5 +136,4 @@ def derived_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     rate = ((g - bias) * up).sum(axis=1) * live
     dt = np.diff(t, prepend=t[0]) / 1e9
     yaw = np.cumsum(rate * dt)
-    tilt = shortest_arc(up, np.broadcast_to(np.array([0.0, 0.0, 1.0]), up.shape))
-    return canonical(quat_mul(axis_angle_quat("z", yaw), tilt))[0]
+    return canonical(quat_mul(axis_angle_quat("z", yaw), tilt(up)))[0]

@@ -343,12 +343,7 @@ class BaselineEstimator:
         for s in seqs:
             e = Estimate(*self._fn(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.pos0, s.quat0))
             if self.version == "pdr":  # its heading source, chosen for this sequence
-                steady, std = heading_sources.magnetometer_steady(s.mag)
-                e.info["heading"] = (heading_sources.SOURCE_FILTER if steady
-                                     else heading_sources.SOURCE_GYRO)
-                e.info["heading_choice"] = (f"auto: field magnitude std {std:.1f} uT "
-                                            f"{'<=' if steady else '>'} "
-                                            f"{heading_sources.MAG_STEADY_MAX_UT:g}")
+                e.info["heading"], e.info["heading_choice"] = heading_sources.auto_choice(s.mag)
             out.append(e)
         return out
 

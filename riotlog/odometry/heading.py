@@ -7,7 +7,7 @@ up vector onto world z (:func:`riotlog.geometry.tilt`), and ``psi`` the heading
 (:func:`riotlog.geometry.heading`). No Euler angles, so no gimbal lock with the phone
 upright. The tilt always comes from gravity: CoreMotion's (its attitude reproduces its
 gravity column to 2e-6 G), or for a device without CoreMotion attitude (Android) from the
-accelerometer (:func:`gravity_from_accel`). The sources differ in how ``psi`` evolves:
+accelerometer (:func:`riotlog.geometry.up_from_accel`). The sources differ in how ``psi`` evolves:
 
 - :data:`SOURCE_COREMOTION`: CoreMotion's attitude turned about z to match the first pose.
   Its yaw drifts (75-260° over a handheld OxIOD sequence; OXIOD.md), so it is the worst.
@@ -22,7 +22,7 @@ accelerometer (:func:`gravity_from_accel`). The sources differ in how ``psi`` ev
   :func:`learn_field`; valid in the room it was learned in only).
 
 Honesty: a source sees the IMU stream and the first pose only. The filter, the
-self-alignment and :func:`gravity_from_accel` are offline (they use the whole stream), never
+self-alignment and the accelerometer's tilt are offline (they use the whole stream), never
 the ground truth after t0. Only :func:`learn_field` reads ground truth, of other sequences.
 
 Frames (OXIOD.md): the Vicon marker's attitude is ``q_phone * Rz(172°)``
@@ -187,55 +187,13 @@ def up_from_attitude(attitude: np.ndarray) -> np.ndarray:
                                                                     att.shape[:-1] + (3,)))
 
 
-def gravity_from_accel(t_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, *,
-                       tau_s: float = 1.0, gate: float = 0.15) -> np.ndarray:
-    """(n, 3) the body's up vector (unit) for a device without CoreMotion attitude: a tilt
-    filter carrying up with the gyro (u' = u x w) and pulling it towards the specific force
-    ``accel`` (m/s^2, up at rest) with time constant ``tau_s``, the pull skipped where
-    | |accel| / G - 1 | > ``gate`` (the phone accelerating); run forwards and backwards and
-    averaged (offline, no lag). On 21 real iPhone sequences it is within 2.2° (median) of
-    CoreMotion's gravity."""
-    a = np.asarray(accel, dtype=np.float64)
-    n = a.shape[0]
-    t = _seconds(t_ns)
-    an = np.linalg.norm(a, axis=1)
-    meas = (a / np.where(an[:, None] > 0, an[:, None], 1.0)).tolist()
-    ok = (np.abs(an / names.G - 1.0) <= gate).tolist()
-    dt = np.diff(t).tolist()
-    w = np.asarray(gyro, dtype=np.float64).tolist()
-
-    def run(order: list[int], sign: float) -> np.ndarray:
-        out = np.empty((n, 3))
-        ux, uy, uz = meas[order[0]]
-        out[order[0]] = (ux, uy, uz)
-        prev = order[0]
-        for i in order[1:]:
-            d = dt[min(i, prev)]
-            wx, wy, wz = w[prev]
-            cx, cy, cz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
-            ux, uy, uz = ux + sign * d * cx, uy + sign * d * cy, uz + sign * d * cz
-            if ok[i]:
-                g = d / tau_s
-                mx, my, mz = meas[i]
-                ux, uy, uz = ux + g * (mx - ux), uy + g * (my - uy), uz + g * (mz - uz)
-            r = 1.0 / math.sqrt(ux * ux + uy * uy + uz * uz)
-            ux, uy, uz = ux * r, uy * r, uz * r
-            out[i] = (ux, uy, uz)
-            prev = i
-        return out
-
-    if n == 0:
-        return np.zeros((0, 3))
-    return geometry.unit(run(list(range(n)), 1.0) + run(list(range(n - 1, -1, -1)), -1.0))
-
-
 def body_up(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
             attitude: np.ndarray | None) -> tuple[np.ndarray, str]:
     """(n, 3) the body's up vector and where it came from (:data:`TILT_COREMOTION` or
     :data:`TILT_ACCEL`)."""
     if has_attitude(attitude):
         return up_from_attitude(attitude), TILT_COREMOTION
-    return gravity_from_accel(t_ns, accel, gyro), TILT_ACCEL
+    return geometry.up_from_accel(accel), TILT_ACCEL
 
 
 # --- pieces of the filter ------------------------------------------------------------------
@@ -415,6 +373,14 @@ def magnetometer_steady(mag: np.ndarray) -> tuple[bool, float]:
     return std <= MAG_STEADY_MAX_UT, std
 
 
+def auto_choice(mag: np.ndarray) -> tuple[str, str]:
+    """What :data:`SOURCE_AUTO` takes for a sequence's magnetometer: (source, why)."""
+    steady, std = magnetometer_steady(mag)
+    return (SOURCE_FILTER if steady else SOURCE_GYRO,
+            f"auto: field magnitude std {std:.1f} uT {'<=' if steady else '>'} "
+            f"{MAG_STEADY_MAX_UT:g}")
+
+
 def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
              attitude: np.ndarray | None, quat0: np.ndarray, *, source: str = SOURCE_FILTER,
              field: MagneticField | None = None, gains: FilterGains | None = None) -> Heading:
@@ -425,11 +391,10 @@ def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
     if source not in SOURCES:
         raise RiotlogError(f"unknown heading source {source!r} (known: {', '.join(SOURCES)})")
     if source == SOURCE_AUTO:
-        steady, std = magnetometer_steady(mag)
-        h = estimate(t_ns, gyro, accel, mag, attitude, quat0,
-                     source=SOURCE_FILTER if steady else SOURCE_GYRO, field=field, gains=gains)
-        h.info["heading_choice"] = (f"auto: field magnitude std {std:.1f} uT "
-                                    f"{'<=' if steady else '>'} {MAG_STEADY_MAX_UT:g}")
+        chosen, why = auto_choice(mag)
+        h = estimate(t_ns, gyro, accel, mag, attitude, quat0, source=chosen, field=field,
+                     gains=gains)
+        h.info["heading_choice"] = why
         return h
     if source == SOURCE_COREMOTION:
         if not has_attitude(attitude):
