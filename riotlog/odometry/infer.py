@@ -64,12 +64,12 @@ def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
         gt_t, gt_pos, gt_quat = logs.decode_poses(gt_msgs)
         o = np.argsort(gt_t, kind="stable")
         gt_t, gt_pos, gt_quat = gt_t[o], gt_pos[o], gt_quat[o]
+        at = _subset(gt_t, t) if 0 < gt_t.shape[0] < n else None
         if gt_t.shape[0] == n and np.array_equal(gt_t, t):
             gt = gt_pos
             pos0, quat0 = gt_pos[0].copy(), gt_quat[0].copy()
-        elif 0 < gt_t.shape[0] < n and _subset(gt_t, t) is not None:
+        elif at is not None:
             # ground truth on some samples only (Tango drop-outs): NaN elsewhere
-            at = _subset(gt_t, t)
             gt = np.full((n, 3), np.nan)
             gt[at] = gt_pos
             pos0, quat0 = gt_pos[0].copy(), gt_quat[0].copy()
