@@ -24,7 +24,7 @@ WINDOW = 20
 
 
 def tiny_config(path: Path) -> RunConfig:
-    cfg = builtin_config("riot-small")
+    cfg = builtin_config("riot-small-body")
     cfg = RunConfig(dataclasses.replace(cfg.model, window=WINDOW, d_model=16, d_ff=32),
                     dataclasses.replace(cfg.train, batch_size=16, epochs_cycle1=1, epochs_cycle2=1, device="cpu"))
     path.write_text(json.dumps(cfg.to_dict()))
@@ -111,7 +111,7 @@ dist.destroy_process_group()
 def test_ranks_end_with_the_same_weights(lake: Path, tmp_path: Path) -> None:
     """ARIOT (attitude stage, then a frozen attitude network): DDP keeps the ranks' weights equal."""
     cfg = tiny_config(tmp_path / "tiny.json")
-    ariot = builtin_config("ariot-small")
+    ariot = builtin_config("ariot-small-body")
     model = dataclasses.replace(ariot.model, window=WINDOW, d_model=16, d_ff=32,
                                 attitude=dataclasses.replace(ariot.model.attitude, d_model=8, d_ff=16))
     cfg = RunConfig(model, dataclasses.replace(cfg.train, epochs_attitude=1))
