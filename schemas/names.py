@@ -170,6 +170,9 @@ FEATURES_IMU6 = "imu6"  #: gyro and accelerometer only (no magnetometer: nothing
 #: ``riotlog infer RUN --priors truth``: the version a run writes when fed the ground-truth
 #: position priors after t0 (not honest: the paper's test-time protocol, for comparison)
 TRUTH_PRIORS_SUFFIX = "-truth-priors"
+#: a run inferred with the self-aligned heading filter though it learned a field (``riotlog
+#: infer RUN --alignment self``): the version its estimates are written under
+SELF_ALIGNED_SUFFIX = "-self-aligned"
 PRIORS_ESTIMATED = "estimated"  #: the honest recursion: a window's priors are the model's own
 PRIORS_TRUTH = "truth"  #: a window's priors from the ground truth (uses it after t0)
 FRAME_INPUT_BODY = "body"  #: the phone's IMU frame, world positions: the paper's, literal

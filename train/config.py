@@ -164,6 +164,12 @@ class TrainConfig:
     augment_yaw: bool = False
     #: a random constant gyro bias a window, this standard deviation an axis (deg/s); 0: off
     augment_gyro_bias_dps: float = 0.0
+    #: shift each training window's inputs against its targets by a random whole number of
+    #: samples in [-L, L] (an IMU-ground-truth lag, as OxIOD's two clocks carry); 0: off
+    augment_lag_samples: int = 0
+    #: a random constant hard-iron offset of the magnetometer a window, this standard
+    #: deviation an axis (µT); features with the magnetometer only; 0: off
+    augment_hard_iron_ut: float = 0.0
     #: the share of training windows whose position priors are zeroed: the model must then
     #: find the motion from the IMU alone, as recursive inference asks at its start and
     #: wherever its own earlier estimates are off; 0: off (the paper)
@@ -183,6 +189,12 @@ class TrainConfig:
                  f"expected a share in [0, 1], got {self.prior_dropout}")
         _require(self.augment_gyro_bias_dps >= 0.0, "augment_gyro_bias_dps",
                  f"expected >= 0, got {self.augment_gyro_bias_dps}")
+        _require(self.augment_lag_samples >= 0, "augment_lag_samples",
+                 f"expected an integer >= 0, got {self.augment_lag_samples}")
+        _require(self.augment_hard_iron_ut >= 0.0, "augment_hard_iron_ut",
+                 f"expected >= 0, got {self.augment_hard_iron_ut}")
+        _require(not (self.augment_hard_iron_ut > 0.0 and self.features == names.FEATURES_IMU6),
+                 "augment_hard_iron_ut", "imu6 inputs have no magnetometer to offset")
         _require(self.batch_size >= 1, "batch_size", f"expected an integer >= 1, got {self.batch_size}")
         _require(self.lr > 0.0, "lr", f"expected > 0, got {self.lr}")
         for key in ("weight_decay", "grad_clip"):

@@ -16,9 +16,11 @@ window w of every sequence in one batch.
 
 The models estimate positions only. The attitude written with them is, in the body frame,
 the phone's CoreMotion attitude aligned to the world at the first pose
-(:func:`riotlog.odometry.heading.coremotion`) and, in the level frame, the self-aligned
-magnetometer filter's, whose heading also turns the outputs into the world; both in the
-ground truth's terms (the marker's attitude), as the baselines write theirs.
+(:func:`riotlog.odometry.heading.coremotion`) and, in the level frame, the
+magnetometer filter's (aligned with the field the run learned from its training sequences
+where the sequence agrees with it, :mod:`riotlog.train.field`; self-aligned elsewhere), whose
+heading also turns the outputs into the world; both in the ground truth's terms (the
+marker's attitude), as the baselines write theirs.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from riotlog.odometry import heading
 from riotlog.odometry.estimator import Estimate, SequenceInput
 from riotlog.schemas import names
 from riotlog.train import frames
+from riotlog.train.field import run_field
 from riotlog.train.runs import load_run
 
 #: refinement passes a window: each fills one more step of the unknown priors exactly (for
@@ -44,11 +47,16 @@ class RunEstimator:
     """The run ``version`` of a lake (``LAKE/runs/<version>/``), loaded once."""
 
     def __init__(self, lake: Path, version: str, *, passes: int = DEFAULT_PASSES,
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", alignment: str = heading.ALIGN_FIELD) -> None:
         self.version = version
         self.passes = passes
         self.device = device
         self.model, self.run_info, self.norm = load_run(Path(lake), version, device=device)
+        if alignment not in (heading.ALIGN_FIELD, heading.ALIGN_SELF):
+            raise RiotlogError(f"alignment: expected {heading.ALIGN_FIELD} or {heading.ALIGN_SELF}, "
+                               f"got {alignment!r}")
+        #: the field learned with the run, used where a sequence agrees with it (level frame)
+        self.field = run_field(self.run_info) if alignment == heading.ALIGN_FIELD else None
         self.window = int(self.run_info["window"])
         self.stride = int(self.run_info.get("stride") or self.window // 2)
         self.features = self.run_info.get("features", names.FEATURES_IMU9)
@@ -88,7 +96,7 @@ class RunEstimator:
         for s in seqs:
             u, h = frames.tilted(s.features(self.features), s.attitude)
             src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0,
-                                   source=heading.SOURCE_AUTO)
+                                   source=heading.SOURCE_AUTO, field=self.field)
             infos.append(dict(src.info))
             tilted.append(u)
             rel_heading.append(h)
@@ -97,7 +105,9 @@ class RunEstimator:
         rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
                                  stride=self.stride, passes=self.passes, device=self.device,
                                  rel_heading=rel_heading, world_heading=world_heading, truth=truth)
-        self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": heading.ALIGN_SELF}
+        self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": (
+            heading.ALIGN_SELF if self.field is None else
+            f"{heading.ALIGN_FIELD} where it agrees with the sequence, else {heading.ALIGN_SELF}")}
         return [Estimate(s.pos0[None, :] + r, q, i)
                 for s, r, q, i in zip(seqs, rel, attitudes, infos)]
 

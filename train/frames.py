@@ -84,19 +84,38 @@ def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
             q.astype(np.float32))
 
 
-def augment(inputs, pos, quat, *, yaw: bool, gyro_bias_dps: float, generator):
-    """A training batch (torch tensors (B, T, F), (B, T, 3), (B, T, 4) | None) with each
-    window turned about z by a random angle (the inputs' 3-vectors, the positions and the
-    attitude alike: the same motion, the phone headed otherwise) and a random constant gyro
-    bias (deg/s an axis, standard deviation; approximated as constant in the level frame
-    over one window). The inputs are the raw features, before standardisation."""
+def augment(inputs, pos, quat, *, yaw: bool, gyro_bias_dps: float, generator,
+            lag_samples: int = 0, hard_iron_ut: float = 0.0):
+    """A training batch (torch tensors (B, T, F), (B, T, 3), (B, T, 4) | None) with, per window:
+
+    - a random constant gyro bias (deg/s an axis, standard deviation ``gyro_bias_dps``) and
+      a random constant hard-iron offset of the magnetometer (µT, ``hard_iron_ut``; the
+      columns 6:9 of imu9 inputs), both approximated as constant in the level frame over
+      one window (exact in the body frame);
+    - the inputs shifted against the targets by a random whole number of samples in
+      ``[-lag_samples, lag_samples]`` (the edge sample repeated): an IMU-ground-truth lag;
+    - with ``yaw``, a turn about z by a random angle (the inputs' 3-vectors, the positions
+      and the attitude alike: the same motion, the phone headed otherwise).
+
+    The inputs are the raw features, before standardisation."""
     import torch
 
-    b = inputs.shape[0]
+    b, steps = inputs.shape[0], inputs.shape[1]
     if gyro_bias_dps > 0.0:
         bias = torch.randn((b, 1, 3), generator=generator, device=inputs.device,
                            dtype=inputs.dtype) * math.radians(gyro_bias_dps)
         inputs = torch.cat([inputs[..., :3] + bias, inputs[..., 3:]], dim=-1)
+    if hard_iron_ut > 0.0:
+        if inputs.shape[-1] < 9:
+            raise RiotlogError("augment_hard_iron_ut: the inputs have no magnetometer columns")
+        off = torch.randn((b, 1, 3), generator=generator, device=inputs.device,
+                          dtype=inputs.dtype) * hard_iron_ut
+        inputs = torch.cat([inputs[..., :6], inputs[..., 6:9] + off, inputs[..., 9:]], dim=-1)
+    if lag_samples > 0:
+        k = torch.randint(-lag_samples, lag_samples + 1, (b, 1), generator=generator,
+                          device=inputs.device)
+        idx = (torch.arange(steps, device=inputs.device)[None, :] + k).clamp(0, steps - 1)
+        inputs = torch.gather(inputs, 1, idx[:, :, None].expand(-1, -1, inputs.shape[-1]))
     if yaw:
         a = torch.rand((b,), generator=generator, device=inputs.device) * (2 * math.pi)
         c, s = torch.cos(a)[:, None, None], torch.sin(a)[:, None, None]

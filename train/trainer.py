@@ -72,6 +72,7 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
+from riotlog.train import field as run_field
 from riotlog.train import frames
 from riotlog.train.data import (Batch, ModelInputs, NormStats, WindowLoader, model_inputs, n_features, part_labels,
                                 read_windows)
@@ -249,6 +250,8 @@ class _Trainer:
             torch.manual_seed(t.seed + dist.rank)
         self.resumed_from = self.epoch
         self.commit = runs.git_commit()
+        train_ids = set(part_labels(labels, names.SPLIT_TRAIN).column("seq_id").to_pylist())
+        self.field = run_field.learn_run_field(lake, train_ids) if dist.main else None
 
     # -- the loop --
 
@@ -326,10 +329,13 @@ class _Trainer:
 
     def _augment(self, batch: Batch, generator: torch.Generator) -> Batch:
         t = self.cfg.train
-        if not (t.augment_yaw or t.augment_gyro_bias_dps > 0.0):
+        if not (t.augment_yaw or t.augment_gyro_bias_dps > 0.0 or t.augment_lag_samples > 0
+                or t.augment_hard_iron_ut > 0.0):
             return batch
         inputs, pos, quat = frames.augment(batch.inputs, batch.pos, batch.quat, yaw=t.augment_yaw,
                                            gyro_bias_dps=t.augment_gyro_bias_dps,
+                                           lag_samples=t.augment_lag_samples,
+                                           hard_iron_ut=t.augment_hard_iron_ut,
                                            generator=generator)
         return Batch(inputs, pos, quat, batch.index)
 
@@ -373,6 +379,7 @@ class _Trainer:
             "stride": m.get("stride"),
             "features": self.features,
             "input_frame": self.cfg.train.input_frame,
+            "magnetic_field": self.field,
             "config": self.cfg.to_dict(),
             "norm": self.norm.to_dict(),
             "n_train": self.n_train,

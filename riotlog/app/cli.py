@@ -138,7 +138,8 @@ def _cmd_infer(a: argparse.Namespace) -> int:
         raise RiotlogError("give either --split NAME [--part test] or --log LOG.mcap ...")
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
-                         passes=a.passes, device=a.device, priors=a.priors, log=console.out)
+                         passes=a.passes, device=a.device, priors=a.priors,
+                         alignment=a.alignment, log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
     return 0
@@ -313,6 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="estimated (default, honest): each window's position priors are the "
                         "model's own; truth: from the ground truth after t0, as in training "
                         "cycle 1 (NOT honest: written as RUN-truth-priors, marked in reports)")
+    s.add_argument("--alignment", choices=["field", "self"], default="field",
+                   help="level-frame runs' heading filter: field (default) aligns the "
+                        "magnetometer with the field the run learned from its training "
+                        "sequences, where a sequence agrees with it (else self); self: every "
+                        "sequence's own first seconds, written as RUN-self-aligned")
     s.set_defaults(func=_cmd_infer)
 
     s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",

@@ -9,22 +9,34 @@ from riotlog.errors import RiotlogError
 from riotlog.odometry import baselines
 from riotlog.odometry import infer as odometry_infer
 from riotlog.odometry.estimator import Estimator
+from riotlog.odometry.heading import ALIGN_FIELD, ALIGN_SELF
 from riotlog.schemas import names
 
 
 def estimator_for(name: str, lake: Path, *, passes: int | None = None,
-                  device: str = "cpu") -> Estimator:
-    """The baseline ``name`` (stationary, strapdown, pdr), else the run ``LAKE/runs/<name>/``."""
+                  device: str = "cpu", alignment: str = ALIGN_FIELD) -> Estimator:
+    """The baseline ``name`` (stationary, strapdown, pdr), else the run ``LAKE/runs/<name>/``.
+
+    ``alignment`` (runs): ``field`` uses the magnetic field the run learned, where a sequence
+    agrees with it; ``self`` self-aligns every sequence, written as ``NAME-self-aligned``."""
     if name in baselines.BASELINES:
+        if alignment != ALIGN_FIELD:
+            raise RiotlogError(f"{name}: --alignment is for trained runs; the baselines learn "
+                               "nothing and always self-align")
         return baselines.BaselineEstimator(name)
     from riotlog.train.estimator import DEFAULT_PASSES, RunEstimator
 
-    return RunEstimator(Path(lake), name, passes=passes or DEFAULT_PASSES, device=device)
+    est = RunEstimator(Path(lake), name, passes=passes or DEFAULT_PASSES, device=device,
+                       alignment=alignment)
+    if alignment == ALIGN_SELF:
+        est.version = name + names.SELF_ALIGNED_SUFFIX
+    return est
 
 
 def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.SPLIT_TEST,
           log_paths: list[Path] | None = None, passes: int | None = None, device: str = "cpu",
-          priors: str = names.PRIORS_ESTIMATED, log=print) -> odometry_infer.InferReport:
+          priors: str = names.PRIORS_ESTIMATED, alignment: str = ALIGN_FIELD,
+          log=print) -> odometry_infer.InferReport:
     """``riotlog infer NAME``: estimate with the estimator ``name`` means, into the logs.
 
     ``priors`` ``truth`` (not honest): a run fed the ground-truth priors, written as
@@ -32,6 +44,7 @@ def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.
     if priors not in (names.PRIORS_ESTIMATED, names.PRIORS_TRUTH):
         raise RiotlogError(f"--priors: expected {names.PRIORS_ESTIMATED} or {names.PRIORS_TRUTH}, "
                            f"got {priors!r}")
-    return odometry_infer.infer(estimator_for(name, lake, passes=passes, device=device),
+    return odometry_infer.infer(estimator_for(name, lake, passes=passes, device=device,
+                                              alignment=alignment),
                                 Path(lake), split=split, part=part, log_paths=log_paths,
                                 truth_priors=priors == names.PRIORS_TRUTH, log=log)

@@ -233,6 +233,12 @@ def write_parquet(path: Path, table: pa.Table) -> None:
     atomic.write_bytes(path, buf.getvalue())
 
 
+#: riotlog.estimate keys that may differ between the sequences of one version (a heading
+#: source chosen for each, a learned field used where a sequence agrees with it): the report
+#: lists every value with its sequences
+PER_SEQUENCE_INFO = ("heading", "alignment")
+
+
 def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
              part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
              plots: bool = True,
@@ -252,6 +258,7 @@ def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None
     notes: dict[str, list[str]] = {}
     row_notes: dict[tuple[str, str], str] = {}
     est_info: dict[str, dict[str, str]] = {}
+    seen: dict[tuple[str, str], dict[str, list[str]]] = {}
     errors: dict[str, list[np.ndarray]] = {v: [] for v in chosen}
     plot_paths: list[Path] = []
     no_gt: list[str] = []
@@ -269,12 +276,20 @@ def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None
         row_notes.update({(seq.seq_id, v): n for v, n in ev.row_notes.items()})
         for v, d in ev.estimate_info.items():
             est_info.setdefault(v, d)
+            for key in PER_SEQUENCE_INFO:
+                if key in d:
+                    seen.setdefault((v, key), {}).setdefault(d[key], []).append(seq.seq_id)
         for v, e in ev.errors.items():
             errors[v].append(e)
         if plots:
             plot_paths.extend(report.sequence_plots(out, ev, styles))
         if progress:
             progress(i + 1, len(seqs))
+    for (v, key), values in seen.items():
+        if len(values) > 1:  # the record of one sequence would not say it of the others
+            est_info[v] = {**est_info[v], key: "; ".join(
+                f"{val} ({', '.join(ids) if len(ids) <= 2 else f'{len(ids)} sequences'})"
+                for val, ids in values.items())}
     result = EvalResult(lake, out, chosen, all_metrics, weighted(all_metrics, chosen), seqs,
                         notes, row_notes, est_info, split, part,
                         names.VERSION_STATIONARY in chosen, {}, plot_paths,

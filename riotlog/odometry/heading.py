@@ -68,6 +68,11 @@ MAG_STEADY_MAX_UT = 5.5
 ALIGN_FIRST_POSE = "first-pose"  #: coremotion, gyro: the first pose's heading, nothing more
 ALIGN_SELF = "self"  #: filter: the magnetometer aligned over the sequence's first seconds
 ALIGN_FIELD = "field"  #: filter: the magnetometer aligned to a field learned from training data
+#: a learned field is used for a sequence only where its direction lies within this many
+#: degrees of the one the sequence's own first seconds give (:func:`field_offset`). Measured
+#: on the holdout split's learned field: 0.2-8.7 deg on all 22 Vicon-room sequences, 2-106 deg
+#: on the 10 large-scale ones (another building, Tango's per-sequence world frame).
+FIELD_AGREE_MAX_DEG = 15.0
 TILT_COREMOTION = "coremotion"
 TILT_ACCEL = "accel"
 
@@ -299,6 +304,64 @@ def gyro_heading(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, quat0: np.n
     return geometry.quat_mul(geometry.axis_angle_quat("z", psi), tilt)
 
 
+@dataclass
+class _FilterInputs:
+    """What the filter derives from a sequence's IMU before its recursion."""
+
+    b0: np.ndarray  #: (3,) rad/s initial gyro bias
+    tilt: np.ndarray  #: (n, 4)
+    dpsi: np.ndarray  #: (n-1,) gyro heading increments
+    dt: np.ndarray  #: (n-1,) s
+    psi0: float  #: the first pose's phone heading, rad
+    phi: np.ndarray  #: (n,) the field's heading in the tilt-removed frame, rad
+    valid: np.ndarray  #: (n,) samples whose magnetometer reads a field
+    upm: np.ndarray  #: (n-1, 3) mid-step up vectors
+
+
+def _filter_inputs(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.ndarray,
+                   quat0: np.ndarray, gains: FilterGains) -> _FilterInputs:
+    n = np.asarray(t_ns).shape[0]
+    b0 = rest_bias(t_ns, gyro) if gains.rest_bias else np.zeros(3)
+    tilt = geometry.tilt(up)
+    dpsi, dt = _yaw_increments(t_ns, gyro, tilt)
+    psi0 = float(geometry.heading(geometry.quat_mul(phone_from_marker(quat0),
+                                                    geometry.quat_conj(tilt[0]))))
+    m = _field_in_level_frame(tilt, mag)
+    if gains.hard_iron:
+        c = hard_iron_circle(tilt, mag)
+        if math.hypot(c[0], c[1]) > HARD_IRON_MIN_UT:
+            m = m - np.array([c[0], c[1], 0.0])
+    phi, h = np.arctan2(m[:, 1], m[:, 0]), np.hypot(m[:, 0], m[:, 1])
+    valid = np.isfinite(phi) & (h > 1e-6) & np.any(np.asarray(mag) != 0, axis=1)
+    upm = 0.5 * (up[1:] + up[:-1]) if n > 1 else np.zeros((0, 3))  # the bias acts on up . b
+    return _FilterInputs(b0, tilt, dpsi, dt, psi0, phi, valid, upm)
+
+
+def _self_reference(t_ns: np.ndarray, f: _FilterInputs, gains: FilterGains) -> float | None:
+    """rad: the field's world heading as the sequence itself gives it, the circular mean over
+    the first ``align_s`` s of the gyro heading from the first pose plus the magnetometer's
+    heading in the phone's frame; None without a magnetometer."""
+    win = (_seconds(t_ns) <= gains.align_s) & f.valid
+    if not win.any():
+        win = f.valid
+    if not win.any():
+        return None
+    psi_g = f.psi0 + np.concatenate([[0.0], np.cumsum(f.dpsi - f.dt * (f.upm @ f.b0))])
+    return _circmean(geometry.wrap_angle(psi_g[win] + f.phi[win]))
+
+
+def field_offset(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.ndarray,
+                 quat0: np.ndarray, field: MagneticField,
+                 gains: FilterGains = None) -> float | None:  # type: ignore[assignment]
+    """rad: how far a learned ``field``'s direction lies from the one the sequence's own first
+    seconds give (:func:`_self_reference`, from the first pose): a few degrees in the room
+    the field was learned in, anything elsewhere (another building, a ground truth whose
+    world frame is not that room's). None without a magnetometer. IMU and first pose only."""
+    g = gains or FIELD_GAINS
+    ref = _self_reference(t_ns, _filter_inputs(t_ns, gyro, up, mag, quat0, g), g)
+    return None if ref is None else float(geometry.wrap_angle(np.array(field.direction - ref)))
+
+
 def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.ndarray,
                   quat0: np.ndarray, *, field: MagneticField | None = None,
                   gains: FilterGains = SELF_GAINS) -> np.ndarray:
@@ -313,37 +376,21 @@ def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.nd
     heading from the first pose. Magnetometer rows of zeros are not used."""
     t_ns = np.asarray(t_ns, dtype=np.int64)
     n = t_ns.shape[0]
-    b0 = rest_bias(t_ns, gyro) if gains.rest_bias else np.zeros(3)
-    tilt = geometry.tilt(up)
-    dpsi, dt = _yaw_increments(t_ns, gyro, tilt)
-    psi0 = float(geometry.heading(geometry.quat_mul(phone_from_marker(quat0),
-                                                    geometry.quat_conj(tilt[0]))))
-    m = _field_in_level_frame(tilt, mag)
-    if gains.hard_iron:
-        c = hard_iron_circle(tilt, mag)
-        if math.hypot(c[0], c[1]) > HARD_IRON_MIN_UT:
-            m = m - np.array([c[0], c[1], 0.0])
-    phi, h = np.arctan2(m[:, 1], m[:, 0]), np.hypot(m[:, 0], m[:, 1])
-    valid = np.isfinite(phi) & (h > 1e-6) & np.any(np.asarray(mag) != 0, axis=1)
-    upm = 0.5 * (up[1:] + up[:-1]) if n > 1 else np.zeros((0, 3))  # the bias acts on up . b
+    f = _filter_inputs(t_ns, gyro, up, mag, quat0, gains)
     if field is None:
-        win = (_seconds(t_ns) <= gains.align_s) & valid
-        if not win.any():
-            win = valid
-        if not win.any():  # no magnetometer at all: the gyro alone
-            return gyro_heading(t_ns, gyro, up, quat0, bias=b0)
-        psi_g = psi0 + np.concatenate([[0.0], np.cumsum(dpsi - dt * (upm @ b0))])
-        psi_ref = _circmean(geometry.wrap_angle(psi_g[win] + phi[win]))
+        psi_ref = _self_reference(t_ns, f, gains)
+        if psi_ref is None:  # no magnetometer at all: the gyro alone
+            return gyro_heading(t_ns, gyro, up, quat0, bias=f.b0)
     else:
         psi_ref = field.direction
-    target = np.where(valid, geometry.wrap_angle(psi_ref - phi), 0.0)  # e = wrap(target - psi)
+    target = np.where(f.valid, geometry.wrap_angle(psi_ref - f.phi), 0.0)  # e = wrap(target - psi)
     kp = 1.0 / gains.tau_s
     ki = 1.0 / (gains.tau_s * gains.bias_tau_s) if gains.bias_tau_s > 0 else 0.0
     psi = np.empty(n)
-    p = psi0
-    bx, by, bz = (float(v) for v in b0)
-    dp, dtl, tg, use = dpsi.tolist(), dt.tolist(), target.tolist(), valid.tolist()
-    ux, uy, uz = upm[:, 0].tolist(), upm[:, 1].tolist(), upm[:, 2].tolist()
+    p = f.psi0
+    bx, by, bz = (float(v) for v in f.b0)
+    dp, dtl, tg, use = f.dpsi.tolist(), f.dt.tolist(), target.tolist(), f.valid.tolist()
+    ux, uy, uz = f.upm[:, 0].tolist(), f.upm[:, 1].tolist(), f.upm[:, 2].tolist()
     two_pi, mb2 = 2.0 * math.pi, gains.max_bias_rad_s ** 2
     if n:
         psi[0] = p
@@ -361,7 +408,7 @@ def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.nd
                     r = gains.max_bias_rad_s / math.sqrt(nb)
                     bx, by, bz = bx * r, by * r, bz * r
         psi[k + 1] = p
-    return geometry.quat_mul(geometry.axis_angle_quat("z", psi), tilt)
+    return geometry.quat_mul(geometry.axis_angle_quat("z", psi), f.tilt)
 
 
 def magnetometer_steady(mag: np.ndarray) -> tuple[bool, float]:
@@ -407,6 +454,18 @@ def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
     if source == SOURCE_GYRO:
         return Heading(gyro_heading(t_ns, gyro, up, quat0),
                        {"heading": source, "alignment": ALIGN_FIRST_POSE, "tilt": tilt_from})
+    check = None
+    if field is not None:
+        off = field_offset(t_ns, gyro, up, mag, quat0, field, gains)
+        if off is None or abs(math.degrees(off)) > FIELD_AGREE_MAX_DEG:
+            check = (f"learned field {field.text()} uT "
+                     + ("unusable: no magnetometer" if off is None else
+                        f"{abs(math.degrees(off)):.1f} deg from the sequence's own")
+                     + f" (> {FIELD_AGREE_MAX_DEG:g}): self-aligned")
+            field = None
+        else:
+            check = (f"learned field {abs(math.degrees(off)):.1f} deg from the sequence's own "
+                     f"(<= {FIELD_AGREE_MAX_DEG:g})")
     g = gains or (SELF_GAINS if field is None else FIELD_GAINS)
     q = complementary(t_ns, gyro, up, mag, quat0, field=field, gains=g)
     info = {"heading": source, "alignment": ALIGN_SELF if field is None else ALIGN_FIELD,
@@ -416,4 +475,6 @@ def estimate(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
         info["heading_align_s"] = f"{g.align_s:g}"
     else:
         info["field_ut"] = field.text()
+    if check is not None:
+        info["field_check"] = check
     return Heading(q, info)

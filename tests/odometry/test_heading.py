@@ -101,13 +101,26 @@ def test_a_learned_field_aligns_the_filter_to_the_room(moving: dict) -> None:
     assert h.info["alignment"] == H.ALIGN_FIELD and h.info["field_ut"] == field.text()
     err = heading_error_deg(h.quat, moving["q_phone"])
     assert np.median(err) < 2.0 and np.median(err[-2000:]) < 1.0
-    # a wrong first heading: self-alignment inherits it, the learned field corrects it
-    wrong = dict(moving, marker=geometry.quat_mul(geometry.axis_angle_quat("z", 0.5),
-                                                  moving["marker"]))
+    # a first heading off by 8.6 deg: self-alignment inherits it, the learned field corrects it
     late = slice(-3000, None)
-    assert np.median(heading_error_deg(run(wrong, "filter").quat, moving["q_phone"])[late]) > 20
-    assert np.median(heading_error_deg(run(wrong, "filter", field=field).quat,
-                                       moving["q_phone"])[late]) < 3.0
+    off = dict(moving, marker=geometry.quat_mul(geometry.axis_angle_quat("z", 0.15),
+                                                moving["marker"]))
+    assert np.median(heading_error_deg(run(off, "filter").quat, moving["q_phone"])[late]) > 6
+    h = run(off, "filter", field=field)
+    assert h.info["alignment"] == H.ALIGN_FIELD and "<= 15" in h.info["field_check"]
+    assert np.median(heading_error_deg(h.quat, moving["q_phone"])[late]) < 3.0
+    # a world frame turned by 29 deg (another room, another ground-truth system): the field
+    # disagrees with the sequence's own first seconds and is not used
+    other = dict(moving, marker=geometry.quat_mul(geometry.axis_angle_quat("z", 0.5),
+                                                  moving["marker"]))
+    h = run(other, "filter", field=field)
+    assert h.info["alignment"] == H.ALIGN_SELF and "self-aligned" in h.info["field_check"]
+    assert "field_ut" not in h.info
+    np.testing.assert_allclose(h.quat, run(other, "filter").quat)
+    off_deg = math.degrees(H.field_offset(moving["t_ns"], moving["gyro"],
+                                          H.up_from_attitude(moving["attitude"]),
+                                          moving["mag"], other["marker"][0], field))
+    assert off_deg == pytest.approx(-28.6, abs=3.0)
 
 
 def test_without_coremotion_the_tilt_comes_from_the_accelerometer(moving: dict) -> None:

@@ -152,7 +152,20 @@ def test_a_level_run_says_its_frame_and_heading_source(lake):
     meta = [m.metadata for m in logs.read_all(log).metadata
             if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == "tiny-level"]
     assert meta and meta[0]["input_frame"] == "level" and meta[0]["heading"] == "filter"
-    assert meta[0]["alignment"] == "self"
+    # the run learned the field of its training sequences and says what it made of this one
+    run = json.loads((lake / "runs" / "tiny-level" / names.RUN_INFO).read_text())
+    assert run["magnetic_field"]["gt_source"] == names.GT_VICON
+    assert run["magnetic_field"]["sequences"] >= 1
+    assert meta[0]["alignment"] in ("field", "self") and "learned field" in meta[0]["field_check"]
+    assert (meta[0]["alignment"] == "field") == ("field_ut" in meta[0])
+    # --alignment self: the sequence's own first seconds, under another version
+    r = estimators.infer("tiny-level", lake, log_paths=[log], alignment="self", log=None)
+    assert r.version == "tiny-level" + names.SELF_ALIGNED_SUFFIX
+    selfa = [m.metadata for m in logs.read_all(log).metadata
+             if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == r.version]
+    assert selfa[0]["alignment"] == "self" and "field_check" not in selfa[0]
+    with pytest.raises(RiotlogError, match="always self-align"):
+        estimators.infer("pdr", lake, log_paths=[log], alignment="self", log=None)
 
 
 def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):

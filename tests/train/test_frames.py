@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import pytest
 
 from riotlog import geometry
+from riotlog.errors import RiotlogError
 from riotlog.odometry import heading
 from riotlog.train import frames
 
@@ -78,3 +80,33 @@ def test_yaw_augmentation_turns_inputs_and_targets_alike():
     bias = x2[..., :3] - inputs[..., :3]
     assert torch.allclose(bias, bias[:, :1].expand_as(bias), atol=1e-6)  # one bias a window
     assert torch.equal(x2[..., 3:], inputs[..., 3:])
+
+
+def test_lag_and_hard_iron_augmentations():
+    """The lag shifts a window's inputs as a whole against its targets by a whole number of
+    samples within the bound; the hard-iron offset moves the magnetometer columns only, by
+    one constant vector a window."""
+    g = torch.Generator().manual_seed(1)
+    steps = torch.arange(20, dtype=torch.float32)
+    inputs = steps[None, :, None].expand(64, 20, 9).clone()  # every column = the step index
+    pos = torch.randn(64, 20, 3)
+    x, p, _ = frames.augment(inputs, pos, None, yaw=False, gyro_bias_dps=0.0, generator=g,
+                             lag_samples=3)
+    assert torch.equal(p, pos)
+    middle = x[:, 5:15, 0] - steps[5:15]  # away from the clamped edges: the shift itself
+    shift = middle[:, :1]
+    assert torch.equal(middle, shift.expand_as(middle))
+    assert set(shift.flatten().tolist()) <= {-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0}
+    assert len(set(shift.flatten().tolist())) > 3  # the lag varies between windows
+    assert x.min() >= 0 and x.max() <= 19  # the edge sample repeated, nothing from outside
+
+    inputs = torch.randn(8, 20, 9)
+    x, _, _ = frames.augment(inputs, pos[:8], None, yaw=False, gyro_bias_dps=0.0,
+                             generator=torch.Generator().manual_seed(2), hard_iron_ut=10.0)
+    assert torch.equal(x[..., :6], inputs[..., :6])
+    off = x[..., 6:9] - inputs[..., 6:9]
+    assert torch.allclose(off, off[:, :1].expand_as(off), atol=1e-5)
+    assert 3.0 < off[:, 0].std().item() < 20.0
+    with pytest.raises(RiotlogError, match="no magnetometer"):
+        frames.augment(inputs[..., :6], pos[:8], None, yaw=False, gyro_bias_dps=0.0,
+                       generator=g, hard_iron_ut=1.0)

@@ -252,7 +252,7 @@ def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: 
     same weights (the augmentation draws from the run's seed), another seed others, and the
     run folder says its frame."""
     opts = {"input_frame": "level", "features": "imu6", "augment_yaw": True,
-            "augment_gyro_bias_dps": 1.0, "prior_dropout": 0.5}
+            "augment_gyro_bias_dps": 1.0, "augment_lag_samples": 2, "prior_dropout": 0.5}
     cfg = tiny("gru", **opts)
     cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, n_features=6))
     train_run(lake, "seq", "gru", config=cfg, name="lvl-a", log=None)
@@ -270,9 +270,21 @@ def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: 
     ("prior_dropout", 1.5, "expected a share in"),
     ("augment_yaw", True, "level frame only"),
     ("features", "imu12", r"expected imu9, imu6 or imu9\+att"),
+    ("augment_lag_samples", -1, "expected an integer >= 0"),
+    ("augment_hard_iron_ut", -2.0, "expected >= 0"),
 ])
 def test_bad_frame_options_are_one_line_errors(key: str, value, message: str) -> None:
     cfg = builtin_config("riot-small-body").to_dict()
     cfg["train"][key] = value
     with pytest.raises(RiotlogError, match=message):
         RunConfig.from_dict(cfg)
+
+
+def test_hard_iron_needs_the_magnetometer() -> None:
+    cfg = builtin_config("riot-small").to_dict()  # imu6
+    cfg["train"]["augment_hard_iron_ut"] = 5.0
+    with pytest.raises(RiotlogError, match="no magnetometer"):
+        RunConfig.from_dict(cfg)
+    body = builtin_config("riot-small-body").to_dict()  # imu9
+    body["train"]["augment_hard_iron_ut"] = 5.0
+    assert RunConfig.from_dict(body).train.augment_hard_iron_ut == 5.0
