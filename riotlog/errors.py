@@ -22,3 +22,10 @@ class InputError(RiotlogError):
         self.detail = message
         where = f"{self.path}:{line}" if line is not None else f"{self.path}"
         super().__init__(f"{where}: {message}")
+
+
+class QueryError(RiotlogError):
+    """A user's SQL that DuckDB refused: the CLI exits with status 2, not 1, so a script can
+    tell bad SQL from a bad lake."""
+
+    exit_status = 2

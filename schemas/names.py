@@ -88,6 +88,12 @@ TABLE_SAMPLES = "samples"  #: tables/samples/seq_id=<id>/part-0.parquet, one row
 TABLE_WINDOWS = "windows"  #: tables/windows/seq_id=<id>/part-0.parquet, one row a window
 TABLE_ESTIMATES = "estimates"
 LOG_SUFFIX = ".mcap"
+#: views of ``riotlog sql`` / ``riotlog catalog`` (riotlog.lake.catalog) beyond the tables above
+VIEW_SPLITS = "splits"  #: every saved split: (name, seq_id, win, start, label)
+VIEW_RUNS = "runs"  #: one row a run folder's run.json
+VIEW_METRICS = "metrics"  #: every eval report's metrics.parquet, one row a (report, seq_id, version)
+VIEW_ERRORS = "errors"  #: per estimated sample and version: the position error against the raw truth
+CATALOG_FILE = "lake.duckdb"  #: LAKE/lake.duckdb: the views, with paths relative to the lake
 INGEST_STATE = "ingest-state.json"  #: tables/ingest-state.json: source hashes per sequence
 
 # --- quality flags (bit mask per sample) --------------------------------------------------

@@ -201,6 +201,35 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sql(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import catalog
+
+    if bool(a.query) == bool(a.file):
+        raise RiotlogError("give either a QUERY or -f FILE")
+    sql = a.query if a.query else catalog.read_sql_file(Path(a.file))
+    result = catalog.run_query(Path(a.lake), sql)
+    if result is None:
+        return 0
+    if a.out:
+        catalog.write_result(result, Path(a.out))
+        console.err(f"wrote {result.num_rows:,} rows to {a.out}")
+        return 0
+    print(catalog.format_result(result, a.format))
+    return 0
+
+
+def _cmd_catalog(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import catalog
+
+    c = catalog.write_catalog(Path(a.lake))
+    console.out(f"wrote {c.path}: views {', '.join(c.views)}"
+                + (f" (empty so far: {', '.join(c.empty)})" if c.empty else ""))
+    console.out(f"open it from the lake folder: cd {Path(a.lake)} && duckdb {c.path.name}")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog.app import demo
 
@@ -375,6 +404,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("out", metavar="OUT.json")
     s.set_defaults(func=_cmd_layout)
 
+    views = ("sequences, samples, windows, splits, runs, estimates, metrics (of the eval "
+             "reports under LAKE/reports/) and errors (per estimated sample: the position error)")
+    s = sub.add_parser("sql", help="query the whole lake with DuckDB SQL",
+                       description=f"One DuckDB session over the lake's views: {views}. Only "
+                                   "the views a query names are opened, and only the columns it "
+                                   "uses are read. Bad SQL: DuckDB's message in one line, exit "
+                                   "status 2.")
+    _lake(s)
+    s.add_argument("query", nargs="?", metavar="QUERY", help="the SQL (or -f FILE)")
+    s.add_argument("-f", "--file", metavar="FILE", help="a file holding the SQL")
+    s.add_argument("--format", choices=["table", "csv", "json"], default="table",
+                   help="how to print the result (default table: the first 100 rows)")
+    s.add_argument("--out", metavar="FILE.parquet",
+                   help="write the whole result to this Parquet file instead of printing it")
+    s.set_defaults(func=_cmd_sql)
+
+    s = sub.add_parser("catalog", help="write LAKE/lake.duckdb: the sql views, for any DuckDB client",
+                       description=f"Write LAKE/{names.CATALOG_FILE} holding the views of "
+                                   f"riotlog sql ({views}) with paths relative to the lake, "
+                                   "so the lake can move: open it from the lake folder "
+                                   f"(cd LAKE && duckdb {names.CATALOG_FILE}) or SET "
+                                   "file_search_path to the lake first.")
+    _lake(s)
+    s.set_defaults(func=_cmd_catalog)
+
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "
                                    "how to open it in Foxglove.")
@@ -404,7 +458,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except RiotlogError as e:
         print(f"riotlog: error: {e}", file=sys.stderr)
-        return 1
+        return getattr(e, "exit_status", 1)
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,381 @@
+"""SQL over the whole lake: one DuckDB session whose views are every table a lake holds.
+
+The views (names in :mod:`riotlog.schemas.names`), each over the lake's own files, with paths
+relative to the lake folder:
+
+``sequences``  ``tables/sequences.parquet``: one row a sequence
+``samples``    ``tables/samples/*.parquet``: one row a 100 Hz sample (wide)
+``windows``    ``tables/windows/*.parquet``: one row a window, tensors as lists (wide)
+``splits``     ``splits/*.parquet``: (name, seq_id, win, start, label), one row a labelled window
+``runs``       ``runs/*/run.json``: one row a run (version, model, split, hashes, config as
+               JSON, epochs, best validation loss, ...)
+``estimates``  ``tables/estimates/<version>/*.parquet``: (version, seq_id, sample, t_ns,
+               pos_*, quat_*, honest), one row an estimated sample
+``metrics``    ``reports/*/metrics.parquet`` (what ``riotlog eval`` writes under the lake):
+               (report, seq_id, version, ATE, RTE, drift, heading errors, ..., honest)
+``errors``     estimates joined to samples on (seq_id, t_ns): the position error in the x-y
+               plane (``error_m``) and in 3D, and the sample's quality ``flags``, per sample and
+               version; NULL where the sample has no ground truth (so aggregates skip it). The ground truth is the raw one the log holds; ``metrics`` repair its
+               Vicon jumps first (:func:`riotlog.eval.metrics.repair_jumps`), so the two differ
+               where a sample is flagged.
+
+``honest`` is false for versions written with the ground truth's priors (``riotlog infer RUN
+--priors truth``, versions ending in ``-truth-priors``).
+
+Laziness: DuckDB reads a Parquet file's rows only for the columns a query uses, and a view's
+files only when the query reaches the view. :func:`run_query` creates only the views a query
+names (and the ones those are built on), so a query on ``sequences`` opens no samples file; in
+:func:`write_catalog`'s ``lake.duckdb`` every view is stored as SQL text and bound when a query
+uses it. A view whose files do not exist yet (no eval report, no run) is empty, with its
+columns.
+
+``lake.duckdb`` resolves its relative paths against the working directory (DuckDB's rule):
+open it from the lake folder, or ``SET file_search_path = '/path/to/LAKE'`` first. The catalog
+is a snapshot of which views are empty: make it again after a first ``train`` or ``eval``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from riotlog import atomic
+from riotlog.errors import QueryError, RiotlogError
+from riotlog.lake import tables
+from riotlog.schemas import names
+from riotlog.schemas import tables as ts
+
+FORMATS = ("table", "csv", "json")
+TABLE_MAX_ROWS = 100  #: rows the ``table`` format prints; csv, json and --out have them all
+
+_LAST_DIR = r"([^/\\]+)[/\\][^/\\]+$"  # the folder a file is in
+_STEM = r"([^/\\]+)\.parquet$"
+
+_RUNS_COLUMNS = {
+    "version": "VARCHAR", "model": "VARCHAR", "split": "VARCHAR",
+    "split_sql_sha256": "VARCHAR", "table_hashes": "JSON", "window": "INTEGER",
+    "stride": "INTEGER", "features": "VARCHAR", "input_frame": "VARCHAR", "config": "JSON",
+    "n_train": "BIGINT", "n_val": "BIGINT", "code_version": "VARCHAR", "git_commit": "VARCHAR",
+    "device": "VARCHAR", "epochs": "INTEGER", "epochs_planned": "INTEGER", "cycle": "INTEGER",
+    "steps": "BIGINT", "best_val_loss": "DOUBLE", "best_epoch": "INTEGER", "seconds": "DOUBLE",
+    "created": "VARCHAR", "updated": "VARCHAR",
+}
+
+
+def _honest(column: str = "version") -> str:
+    return f"NOT ends_with({column}, '{names.TRUTH_PRIORS_SUFFIX}') AS honest"
+
+
+@dataclass(frozen=True)
+class View:
+    """A view: the glob of its files (relative to the lake), its SQL when they exist, and its
+    columns when none does. ``needs``: the views its SQL is built on."""
+
+    name: str
+    glob: str | None
+    sql: str
+    empty: pa.Schema
+    doc: str
+    needs: tuple[str, ...] = ()
+
+
+def _str(name: str) -> pa.Field:
+    return pa.field(name, pa.string())
+
+
+def _views(window: int) -> dict[str, View]:
+    seqs = f"{names.LAKE_TABLES}/{names.TABLE_SEQUENCES}.parquet"
+    samples = f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}/*.parquet"
+    windows = f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}/*.parquet"
+    splits = f"{names.LAKE_SPLITS}/*{names.SPLIT_SUFFIX}"
+    runs = f"{names.LAKE_RUNS}/*/{names.RUN_INFO}"
+    est = f"{names.LAKE_TABLES}/{names.TABLE_ESTIMATES}/*/*.parquet"
+    mets = f"{names.LAKE_REPORTS}/*/{names.REPORT_METRICS}"
+    est_schema = pa.schema([_str("version"), *ts.ESTIMATES_SCHEMA,
+                            pa.field("honest", pa.bool_())])
+    run_types = {"VARCHAR": pa.string(), "JSON": pa.string(), "INTEGER": pa.int32(),
+                 "BIGINT": pa.int64(), "DOUBLE": pa.float64()}
+    cols = ", ".join(f"'{k}': '{v}'" for k, v in _RUNS_COLUMNS.items())
+    err = names.VIEW_ERRORS
+    est_version = f"regexp_extract(filename, '{_LAST_DIR}', 1)"
+    out = [
+        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet('{seqs}')",
+             ts.SEQUENCES, "one row a sequence"),
+        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet('{samples}')",
+             ts.SAMPLES, "one row a 100 Hz sample"),
+        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet('{windows}')",
+             ts.windows_schema(window), "one row a window"),
+        View(names.VIEW_SPLITS, splits,
+             f"SELECT regexp_extract(filename, '{_STEM}', 1) AS name, seq_id, win, start, "
+             f"split AS label FROM read_parquet('{splits}', filename = true)",
+             pa.schema([_str("name"), _str("seq_id"), pa.field("win", pa.int32()),
+                        pa.field("start", pa.int32()), _str("label")]),
+             "one row a labelled window of a saved split"),
+        View(names.VIEW_RUNS, runs,
+             f"SELECT * FROM read_json('{runs}', columns = {{{cols}}})",
+             pa.schema([pa.field(k, run_types[v]) for k, v in _RUNS_COLUMNS.items()]),
+             "one row a trained run (run.json)"),
+        View(names.TABLE_ESTIMATES, est,
+             f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
+             f"FROM read_parquet('{est}', filename = true)",
+             est_schema, "one row an estimated sample of a version"),
+        View(names.VIEW_METRICS, mets,
+             f"SELECT regexp_extract(filename, '{_LAST_DIR}', 1) AS report, "
+             f"* EXCLUDE (filename), {_honest()} "
+             f"FROM read_parquet('{mets}', filename = true, union_by_name = true)",
+             pa.schema([_str("report"), *ts.EVAL_SCHEMA, pa.field("honest", pa.bool_())]),
+             "one row a (report, sequence, version) of riotlog eval"),
+    ]
+    known = "isfinite(s.pos_x) AND isfinite(e.pos_x)"  # NULL where either has no position
+    out.append(View(
+        err, None,
+        f"SELECT e.version, e.seq_id, e.sample, e.t_ns, "
+        f"CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + (e.pos_y - s.pos_y) ** 2) "
+        f"END AS error_m, CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + "
+        f"(e.pos_y - s.pos_y) ** 2 + (e.pos_z - s.pos_z) ** 2) END AS error_3d_m, "
+        f"s.flags, e.honest FROM {names.TABLE_ESTIMATES} e "
+        f"JOIN {names.TABLE_SAMPLES} s USING (seq_id, t_ns)",
+        pa.schema([]), "per estimated sample and version: the position error (x-y plane, m)",
+        needs=(names.TABLE_ESTIMATES, names.TABLE_SAMPLES)))
+    return {v.name: v for v in out}
+
+
+VIEW_NAMES = tuple(_views(names.DEFAULT_WINDOW))
+
+
+def _check_lake(lake: Path) -> Path:
+    lake = Path(lake)
+    if not tables.sequences_path(lake).is_file():
+        raise RiotlogError(f"{lake}: not a lake (no {tables.sequences_path(lake).relative_to(lake)}; "
+                           "run riotlog ingest first)")
+    return lake.resolve()
+
+
+def _window(lake: Path) -> int:
+    try:
+        meta = pq.read_schema(next((tables.tables_dir(lake) / names.TABLE_WINDOWS).glob("*.parquet")))
+        return int((meta.metadata or {}).get(b"window", names.DEFAULT_WINDOW))
+    except StopIteration:
+        return names.DEFAULT_WINDOW
+
+
+def _has_files(lake: Path, glob: str | None) -> bool:
+    return glob is None or next(iter(lake.glob(glob)), None) is not None
+
+
+def _create(con, lake: Path, views: dict[str, View], wanted: list[str]) -> list[str]:
+    """Create the ``wanted`` views and those they need; returns the ones made empty."""
+    import duckdb
+
+    empty = []
+    done: set[str] = set()
+
+    def make(name: str) -> None:
+        if name in done:
+            return
+        view = views[name]
+        for dep in view.needs:
+            make(dep)
+        if _has_files(lake, view.glob):
+            try:
+                con.execute(f"CREATE VIEW {name} AS {view.sql}")
+            except duckdb.Error as e:
+                raise RiotlogError(f"{lake / (view.glob or '')}: view {name}: "
+                                   f"{_one_line(e)}") from e
+        else:
+            holder = f"_empty_{name}"
+            con.register(f"{holder}_arrow", view.empty.empty_table())
+            con.execute(f"CREATE TABLE {holder} AS SELECT * FROM {holder}_arrow")
+            con.unregister(f"{holder}_arrow")
+            con.execute(f"CREATE VIEW {name} AS SELECT * FROM {holder}")
+            empty.append(name)
+        done.add(name)
+
+    for name in wanted:
+        make(name)
+    return empty
+
+
+def views_named(sql: str) -> list[str]:
+    """The lake's views ``sql`` names. DuckDB's parser answers without the views; where it
+    cannot, a word match outside comments, which may only over-count."""
+    import duckdb
+
+    try:
+        found = set(duckdb.connect().get_table_names(sql, qualified=False))
+    except duckdb.Error:
+        code = re.sub(r"--[^\n]*", "", sql)
+        found = {v for v in VIEW_NAMES if re.search(rf"\b{v}\b", code, re.IGNORECASE)}
+    return [v for v in VIEW_NAMES if v in {f.lower() for f in found}]
+
+
+def connect(lake: Path, wanted: list[str] | None = None):
+    """An in-memory DuckDB connection on ``lake`` with the ``wanted`` views (default all),
+    its relative paths resolved against the lake."""
+    import duckdb
+
+    lake = _check_lake(lake)
+    con = duckdb.connect()
+    con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
+    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted))
+    return con
+
+
+def _quote(text: str) -> str:
+    return text.replace("'", "''")
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def run_query(lake: Path, sql: str) -> pa.Table | None:
+    """Run ``sql`` (one or more statements) on the lake's views; the last statement's result,
+    or None when it returns none. DuckDB's refusal is a :class:`QueryError` in one line."""
+    import duckdb
+
+    if not sql.strip():
+        raise QueryError("empty query")
+    try:
+        statements = duckdb.connect().extract_statements(sql)
+    except duckdb.Error as e:
+        raise QueryError(_one_line(e)) from e
+    con = connect(lake, views_named(sql))
+    try:
+        for st in statements[:-1]:
+            con.execute(st.query)
+        rel = con.sql(statements[-1].query)
+        if rel is None:
+            return None
+        out = rel.to_arrow_table() if hasattr(rel, "to_arrow_table") else rel.arrow()
+        return out.read_all() if isinstance(out, pa.RecordBatchReader) else out
+    except duckdb.Error as e:
+        raise QueryError(_one_line(e)) from e
+    finally:
+        con.close()
+
+
+# --- output -----------------------------------------------------------------------------------
+
+def _cell(v: object) -> str:
+    if v is None:
+        return "NULL"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return str(v)
+
+
+def format_table(result: pa.Table, max_rows: int = TABLE_MAX_ROWS) -> str:
+    """Aligned text: a header, a rule, the rows (numbers right-aligned), and a line saying how
+    many rows were left out past ``max_rows``."""
+    cols = result.column_names
+    rows = result.slice(0, max_rows).to_pylist()
+    cells = [[_cell(r[c]) for c in cols] for r in rows]
+    numeric = [pa.types.is_integer(f.type) or pa.types.is_floating(f.type) for f in result.schema]
+    widths = [max([len(c)] + [len(row[i]) for row in cells]) for i, c in enumerate(cols)]
+
+    def line(values: list[str]) -> str:
+        return "  ".join(v.rjust(w) if num else v.ljust(w)
+                         for v, w, num in zip(values, widths, numeric)).rstrip()
+
+    out = [line(cols), "  ".join("-" * w for w in widths)] + [line(r) for r in cells]
+    more = result.num_rows - len(rows)
+    out.append(f"({result.num_rows} row{'s' if result.num_rows != 1 else ''}"
+               + (f"; {more} not shown: --format csv or --out FILE.parquet has them all)"
+                  if more else ")"))
+    return "\n".join(out)
+
+
+def _plain(v: object) -> object:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return v
+
+
+def format_csv(result: pa.Table) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(result.column_names)
+    for r in result.to_pylist():
+        w.writerow(["" if v is None else (json.dumps(_plain(v)) if isinstance(v, (list, dict))
+                                          else v) for v in r.values()])
+    return buf.getvalue().rstrip("\n")
+
+
+def format_json(result: pa.Table) -> str:
+    """A JSON array of row objects; NaN and infinities become null (JSON has neither)."""
+    return json.dumps([_plain(r) for r in result.to_pylist()], default=str, indent=1)
+
+
+def format_result(result: pa.Table, fmt: str) -> str:
+    if fmt not in FORMATS:
+        raise RiotlogError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    return {"table": format_table, "csv": format_csv, "json": format_json}[fmt](result)
+
+
+def write_result(result: pa.Table, out: Path) -> None:
+    if out.suffix != ".parquet":
+        raise RiotlogError(f"--out {out}: expected a .parquet file")
+    buf = io.BytesIO()
+    pq.write_table(result, buf)
+    atomic.write_bytes(out, buf.getvalue())
+
+
+def read_sql_file(path: Path) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise RiotlogError(f"{path}: cannot read the query ({_one_line(e)})") from e
+
+
+# --- the catalog ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Catalog:
+    path: Path
+    views: list[str]
+    empty: list[str]  #: views with no files yet: empty, with their columns
+
+
+def write_catalog(lake: Path) -> Catalog:
+    """Write ``LAKE/lake.duckdb`` (atomically) holding every view, paths relative to the lake."""
+    import duckdb
+
+    lake = _check_lake(lake)
+    path = lake / names.CATALOG_FILE
+    tmp = atomic.temp_path(path)
+    for p in (tmp, Path(f"{tmp}.wal")):
+        p.unlink(missing_ok=True)
+    try:
+        con = duckdb.connect(str(tmp))
+        try:
+            con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
+            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES))
+            con.execute("CHECKPOINT")
+        finally:
+            con.close()
+        os.replace(tmp, path)
+    except duckdb.Error as e:
+        raise RiotlogError(f"{path}: cannot write the catalog ({_one_line(e)})") from e
+    finally:
+        for p in (tmp, Path(f"{tmp}.wal")):
+            p.unlink(missing_ok=True)
+    return Catalog(path, list(VIEW_NAMES), empty)
+
+
+def describe() -> list[tuple[str, str]]:
+    """(view, what a row is) for every view."""
+    return [(v.name, v.doc) for v in _views(names.DEFAULT_WINDOW).values()]
