@@ -120,6 +120,11 @@ def _message_class(schema_name: str, schema_data: bytes) -> type[Message]:
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema_name))
 
 
+def message_type(schema: ChannelSchema) -> type[Message]:
+    """The protobuf message class of a schema, to build messages of it."""
+    return _message_class(schema.name, bytes(schema.data))
+
+
 def decoder(schema_name: str, schema_data: bytes):
     """A function from message bytes to a protobuf message of the given schema."""
     cls = _message_class(schema_name, bytes(schema_data))

@@ -45,6 +45,11 @@ def topic_est_tf(version: str) -> str:
     return f"{EST_PREFIX}{version}/tf"
 
 
+def topic_est_attention(version: str) -> str:
+    """foxglove.CompressedImage (PNG), one a window: the encoders' self-attention maps."""
+    return f"{EST_PREFIX}{version}/attention"
+
+
 def est_prefix(version: str) -> str:
     """Every channel of version ``version`` starts with this."""
     return f"{EST_PREFIX}{version}/"
@@ -70,11 +75,14 @@ SCHEMA_ERROR = "riotlog.PositionError"
 SCHEMA_POSE = "foxglove.PoseInFrame"
 SCHEMA_POSES = "foxglove.PosesInFrame"
 SCHEMA_TF = "foxglove.FrameTransform"
+SCHEMA_COMPRESSED_IMAGE = "foxglove.CompressedImage"  #: every viewer's Image panel shows it
+IMAGE_FORMAT_PNG = "png"
 ENCODING_PROTOBUF = "protobuf"
 
 # --- MCAP metadata and attachments ------------------------------------------------------
 METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
 METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
+METADATA_ATTENTION = "riotlog.attention"  #: one a version with /est/V/attention: what it shows
 MEDIA_TYPE_CSV = "text/csv"
 MCAP_PROFILE = ""
 

@@ -106,6 +106,20 @@ class MultiHeadAttention(nn.Module):
         y = y.transpose(1, 2).contiguous().view(B, T, C)  # (B, T, C)
         return self.out_proj(y)  # (B, T, C)
 
+    def weights(self, x: Tensor, memory: Tensor, causal: bool) -> Tensor:
+        """The attention weights ``forward`` uses, without dropout: (B, H, T, S), each row a
+        distribution over the keys (``causal``: 0 for key j > query i)."""
+        B, T, C = x.shape
+        S = memory.shape[1]
+        H = self.n_heads
+        q = self.q_proj(x).view(B, T, H, C // H).transpose(1, 2)  # (B, H, T, hs)
+        k = self.kv_proj(memory).split(C, dim=2)[0].view(B, S, H, C // H).transpose(1, 2)  # (B, H, S, hs)
+        scores = q @ k.transpose(-2, -1) / math.sqrt(C // H)  # (B, H, T, S)
+        if causal:
+            mask = torch.ones(T, S, dtype=torch.bool, device=x.device).tril()
+            scores = scores.masked_fill(~mask, float("-inf"))
+        return scores.softmax(dim=-1)  # (B, H, T, S)
+
 
 class FeedForward(nn.Module):
     """``FFN(H) = LeakyReLU(H W1 + b1) W2 + b2``, with dropout after the activation."""

@@ -196,7 +196,7 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.view import layout
 
-    out = layout.write_layout(Path(a.out), a.version or [])
+    out = layout.write_layout(Path(a.out), a.version or [], attention=a.attention or [])
     console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
     return 0
 
@@ -227,6 +227,21 @@ def _cmd_catalog(a: argparse.Namespace) -> int:
     console.out(f"wrote {c.path}: views {', '.join(c.views)}"
                 + (f" (empty so far: {', '.join(c.empty)})" if c.empty else ""))
     console.out(f"open it from the lake folder: cd {Path(a.lake)} && duckdb {c.path.name}")
+    return 0
+
+
+def _cmd_attention(a: argparse.Namespace) -> int:
+    from riotlog.app import attention, console
+
+    with console.progress("attention", "windows") as bar:
+        r = attention.run(a.run, Path(a.log), lake=Path(a.lake) if a.lake else None, at=a.at,
+                          out=Path(a.out) if a.out else None, into_log=a.into_log,
+                          device=a.device, progress=bar.update)
+    for p in r.pngs:
+        console.out(f"wrote {p}")
+    if r.topic:
+        console.out(f"wrote {r.topic} ({r.windows} windows, networks {', '.join(r.networks)}) "
+                    f"into {r.log}; riotlog layout --version {r.version} shows it")
     return 0
 
 
@@ -401,8 +416,33 @@ def build_parser() -> argparse.ArgumentParser:
                                    "position error over time, and raw messages.")
     s.add_argument("--version", action="append", metavar="V",
                    help="an estimate version to show (repeatable)")
+    s.add_argument("--attention", action="append", metavar="V",
+                   help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
+                        "repeatable)")
     s.add_argument("out", metavar="OUT.json")
     s.set_defaults(func=_cmd_layout)
+
+    s = sub.add_parser("attention", help="a run's self-attention maps on a log: PNGs, image channel",
+                       description="The self-attention weights of every encoder layer and head "
+                                   "of run RUN (RIOT; ARIOT: its attitude and its position "
+                                   "networks; a GRU has none) on the windows of LOG at the "
+                                   "given times, under honest inference: PNGs in the layout of "
+                                   "the RIOT paper's Figures 6-7 (one map a head, axes in time "
+                                   "steps, a colour bar) and, with --into-log, the image channel "
+                                   "/est/RUN/attention (foxglove.CompressedImage) at the "
+                                   "windows' times.")
+    s.add_argument("run", metavar="RUN", help="a RIOT or ARIOT run under LAKE/runs/")
+    s.add_argument("--log", required=True, metavar="LOG.mcap", help="the sequence's log")
+    s.add_argument("--lake", help="the lake of RUN (default: the folder above the log's folder)")
+    s.add_argument("--at", type=float, nargs="+", metavar="SECONDS",
+                   help="times from the first sample; the window holding each is shown "
+                        "(default: the middle window for the PNGs, every window for --into-log)")
+    s.add_argument("--out", metavar="DIR",
+                   help="folder for the PNGs (default LAKE/reports/attention-RUN)")
+    s.add_argument("--into-log", action="store_true",
+                   help="also write /est/RUN/attention into the log (replacing an earlier one)")
+    s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.set_defaults(func=_cmd_attention)
 
     views = ("sequences, samples, windows, splits, runs, estimates, metrics (of the eval "
              "reports under LAKE/reports/) and errors (per estimated sample: the position error)")

@@ -159,6 +159,33 @@ def write_estimates(contents: LogContents, version: str, t_ns: np.ndarray, pos: 
                    keep_metadata_record=keep_meta, add=add)
 
 
+def write_images(contents: LogContents, topic: str, t_ns: np.ndarray, pngs: list[bytes],
+                 frame_id: str, meta: tuple[str, dict[str, str]] | None = None) -> int:
+    """Replace the channel ``topic`` with ``foxglove.CompressedImage`` PNG messages at
+    ``t_ns`` (and a metadata record ``meta`` = (name, record), replacing one of that name
+    whose ``topic`` key is ``topic``). Every other record is kept unchanged."""
+    schema = ch.foxglove_schema(names.SCHEMA_COMPRESSED_IMAGE)
+    cls = ch.message_type(schema)
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    payloads = []
+    for t, png in zip(t_ns.tolist(), pngs):
+        m = cls(frame_id=frame_id, data=png, format=names.IMAGE_FORMAT_PNG)
+        m.timestamp.seconds, m.timestamp.nanos = divmod(int(t), names.NS_PER_S)
+        payloads.append(m.SerializeToString())
+
+    def add(w: LogWriter) -> None:
+        cid = w.add_channel(topic, schema)
+        w.add_raw_messages(cid, t_ns, t_ns, np.arange(len(payloads)), payloads)
+        if meta is not None:
+            w.add_metadata(meta[0], {"topic": topic, **meta[1]})
+
+    def keep_meta(m) -> bool:
+        return meta is None or not (m.name == meta[0] and m.metadata.get("topic") == topic)
+
+    return rewrite(contents, keep_channel=lambda t: t != topic, keep_metadata_record=keep_meta,
+                   add=add)
+
+
 def versions(topics) -> list[str]:
     """The estimate versions among a log's channel ``topics`` (those with an
     ``/est/V/pose`` channel)."""

@@ -10,7 +10,9 @@ of splits that places the panels. The layout built here has:
   (``/tf``), and each estimate version's trail, pose and transform in a colour of its own;
 - a Plot panel of the IMU: rotation rate and specific force, x, y, z, the last 10 s;
 - a Plot panel of each version's 2D position error (``/est/V/error.error_m``) over time;
-- a Raw Messages panel on ``/gt/pose``.
+- a Raw Messages panel on ``/gt/pose``;
+- with ``attention`` versions, an Image panel a version on ``/est/V/attention`` (the maps
+  ``riotlog attention V --into-log`` writes).
 
 The panel settings keys are those of Lichtblick's panels (``ThreeDeeRender``: ``topics``
 with ``visible``, ``type``, ``color``, ``gradient``, ``lineWidth``; ``Plot``: ``paths``
@@ -51,6 +53,7 @@ PANEL_3D = "3D!riotlog"
 PANEL_IMU = "Plot!riotlog-imu"
 PANEL_ERROR = "Plot!riotlog-error"
 PANEL_RAW = "RawMessages!riotlog"
+PANEL_IMAGE_PREFIX = "Image!riotlog-attention-"  #: + the version's index
 #: the panel title key of each app (Lichtblick renamed Foxglove's)
 TITLE_KEYS = ("foxglovePanelTitle", "lichtblickPanelTitle")
 FOLLOW_FRAMES = (names.FRAME_WORLD, names.FRAME_GT)
@@ -152,6 +155,20 @@ def _panel_error(versions: list[str]) -> dict:
     return _plot("2D position error (m)", paths, minYValue=0, yAxisLabel="m")
 
 
+def _panel_image(version: str) -> dict:
+    return _titled(f"{version}: self-attention (encoder layers down, heads across)", {
+        "cameraState": {"distance": 20, "perspective": True, "phi": 60, "target": [0, 0, 0],
+                        "targetOffset": [0, 0, 0], "targetOrientation": [0, 0, 0, 1],
+                        "thetaOffset": 45, "fovy": 45, "near": 0.5, "far": 5000},
+        "followMode": "follow-pose", "scene": {}, "transforms": {}, "topics": {},
+        "layers": {}, "publish": {"type": "point"},
+        "imageMode": {"imageTopic": names.topic_est_attention(version), "colorMode": "rgb",
+                      "calibrationTopic": None, "synchronize": False, "rotation": 0,
+                      "flipHorizontal": False, "flipVertical": False, "minValue": 0,
+                      "maxValue": 1},
+    })
+
+
 def _check(versions: list[str], follow: str) -> list[str]:
     versions = list(versions)
     for v in versions:
@@ -165,11 +182,14 @@ def _check(versions: list[str], follow: str) -> list[str]:
     return versions
 
 
-def build_layout(versions: list[str], *, follow: str = names.FRAME_WORLD) -> dict:
+def build_layout(versions: list[str], *, follow: str = names.FRAME_WORLD,
+                 attention: list[str] | None = None) -> dict:
     """The layout of a log holding estimate versions ``versions`` (in colour order);
-    ``follow``: the 3D panel's frame, ``world`` or ``phone_gt``."""
+    ``follow``: the 3D panel's frame, ``world`` or ``phone_gt``; ``attention``: versions
+    whose ``/est/V/attention`` image channel gets an Image panel."""
     versions = _check(versions, follow)
-    return {
+    attention = _check(list(attention or []), follow)
+    layout = {
         "configById": {
             PANEL_3D: _panel_3d(versions, follow),
             PANEL_IMU: _panel_imu(),
@@ -188,16 +208,27 @@ def build_layout(versions: list[str], *, follow: str = names.FRAME_WORLD) -> dic
                                   "first": PANEL_ERROR, "second": PANEL_RAW}},
         },
     }
+    if attention:
+        images = [f"{PANEL_IMAGE_PREFIX}{i}" for i in range(len(attention))]
+        for panel, v in zip(images, attention):
+            layout["configById"][panel] = _panel_image(v)
+        tree: str | dict = images[-1]
+        for panel in reversed(images[:-1]):
+            tree = {"direction": "column", "first": panel, "second": tree}
+        layout["layout"] = {"direction": "row", "splitPercentage": 70,
+                            "first": layout["layout"], "second": tree}
+    return layout
 
 
 def dumps(layout: dict) -> str:
     return json.dumps(layout, indent=2, ensure_ascii=False) + "\n"
 
 
-def write_layout(out: Path, versions: list[str], *, follow: str = names.FRAME_WORLD) -> Path:
+def write_layout(out: Path, versions: list[str], *, follow: str = names.FRAME_WORLD,
+                 attention: list[str] | None = None) -> Path:
     """Write :func:`build_layout` to ``out`` (atomically, replacing it); returns ``out``."""
     out = Path(out)
-    text = dumps(build_layout(versions, follow=follow))
+    text = dumps(build_layout(versions, follow=follow, attention=attention))
     if out.is_dir():
         raise RiotlogError(f"{out}: is a folder, expected a layout file name (layout.json)")
     try:
