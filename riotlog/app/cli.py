@@ -245,6 +245,20 @@ def _cmd_attention(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(a: argparse.Namespace) -> int:
+    from riotlog.app import console, reproduce
+
+    r = reproduce.reproduce(Path(a.root), Path(a.out), config=a.config, models=a.models,
+                            resume=a.resume, dry_run=a.dry_run, jobs=a.jobs)
+    if a.dry_run:
+        console.print_rows(("#", "stage", "status", "why"), reproduce.format_plan(r.plan),
+                           title=f"reproduce {a.root} -> {a.out} (dry run: nothing written)")
+        return 0
+    console.out(f"{len(r.ran)} stages run, {len(r.skipped)} skipped (inputs unchanged); "
+                f"the report: {r.report}")
+    return 0
+
+
 def _cmd_demo(a: argparse.Namespace) -> int:
     from riotlog.app import demo
 
@@ -421,6 +435,30 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable)")
     s.add_argument("out", metavar="OUT.json")
     s.set_defaults(func=_cmd_layout)
+
+    s = sub.add_parser("reproduce", help="from the OxIOD archive to the paper's Table 1, one command",
+                       description="Ingest ROOT into OUT/lake, build the official split (oxiod) "
+                                   "and the paper's protocol split (paper, and paper-unseen: its "
+                                   "held-out whole sequences), train the models on both, run "
+                                   "honest inference and, marked NOT honest, the ground-truth "
+                                   "priors inference, evaluate, and write OUT/report.md in the "
+                                   "layout of the paper's Table 1 with the published figures "
+                                   "beside ours. A stage whose inputs' hashes are unchanged is "
+                                   "skipped (OUT/reproduce.json), so a killed run continues.")
+    s.add_argument("root", metavar="ROOT", help="the OxIOD dataset root")
+    s.add_argument("--out", required=True, metavar="DIR", help="the reproduction folder")
+    s.add_argument("--config", choices=["small", "paper"], default="small",
+                   help="the built-in MODEL-small (CPU minutes) or MODEL-paper configurations "
+                        "(default small)")
+    s.add_argument("--models", default="riot,ariot,gru", metavar="LIST",
+                   help="comma-separated models to train (default riot,ariot,gru)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue a training run killed half-way from its checkpoint (without "
+                        "it, that run starts again); done stages are skipped either way")
+    s.add_argument("--dry-run", action="store_true",
+                   help="print the plan: each stage, done or to do and why; write nothing")
+    s.add_argument("--jobs", type=int, default=2, help="ingest: sequences in parallel (default 2)")
+    s.set_defaults(func=_cmd_reproduce)
 
     s = sub.add_parser("attention", help="a run's self-attention maps on a log: PNGs, image channel",
                        description="The self-attention weights of every encoder layer and head "
