@@ -78,7 +78,8 @@ def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | 
                               "version": version, "model": model, "networks": ",".join(networks),
                               "layout": "columns: heads of each network in this order; rows: "
                                         "encoder layers; each map query (down) by key (across), "
-                                        "scaled to its own largest weight",
+                                        "its colour scale ending at the 99.5th percentile "
+                                        "of its nonzero weights",
                               "at": "every window" if at is None else
                                     ",".join(f"{a:g}" for a in at)}))
         report.topic = topic

@@ -7,9 +7,10 @@ nothing about models.
 - :func:`figure_png`: one map a head and layer (rows: layers, columns: heads), axes in time
   steps of the window (query down, key across), a colour bar each, darker for a higher
   weight, as the paper's Figures 6 and 7 draw them; the scale ends at :func:`colour_top`.
-- :func:`frame_png`: every network's maps side by side in one image, each scaled to its own
-  largest weight (a colour bar does not fit a viewer's Image panel at a glance), upscaled so
-  that a step is a few pixels; fast enough for every window of a sequence.
+- :func:`frame_png`: every network's maps side by side in one image, each on its own scale
+  ending at :func:`colour_top` (a colour bar does not fit a viewer's Image panel at a
+  glance), upscaled so that a step is a few pixels; fast enough for every window of a
+  sequence.
 """
 
 from __future__ import annotations
@@ -68,13 +69,13 @@ def figure_png(maps: np.ndarray, title: str) -> bytes:
 
 def frame_rgb(networks: list[np.ndarray]) -> np.ndarray:
     """(height, width, 3) uint8: for each network (in order, left to right) its layers down
-    and heads across, each map scaled to its own largest weight."""
+    and heads across, each map on its own scale (:func:`colour_top`)."""
     from matplotlib import colormaps
 
     cmap = colormaps[CMAP]
 
     def tile(m: np.ndarray) -> np.ndarray:
-        rgb = (cmap(m / (float(m.max()) or 1.0))[:, :, :3] * 255).astype(np.uint8)  # (T, S, 3)
+        rgb = (cmap(np.clip(m / colour_top(m), 0, 1))[:, :, :3] * 255).astype(np.uint8)  # (T, S, 3)
         return rgb.repeat(FRAME_SCALE, 0).repeat(FRAME_SCALE, 1)
 
     # a column a head of a network, its layers down (networks may differ in depth)
