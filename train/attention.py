@@ -22,11 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from riotlog.schemas import names
+from riotlog.train.estimator import RunEstimator, _starts
 
 from riotlog.errors import RiotlogError
 from riotlog.odometry.infer import read_sequence
-from riotlog.schemas import names
-from riotlog.train.estimator import RunEstimator, _starts
 
 NETWORK_POSITION = "position"
 NETWORK_ATTITUDE = "attitude"
@@ -61,7 +61,6 @@ def encoder_attention(net, enc_in) -> np.ndarray:
 def model_attention(model, imu, prior) -> dict[str, np.ndarray]:
     """Network name -> (B, L, H, T, T) for a RIOT or an ARIOT on one batch of inputs."""
     import torch
-
     from riotlog.train.models import ARIOT, RIOT
 
     if isinstance(model, RIOT):

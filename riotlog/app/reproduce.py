@@ -337,14 +337,14 @@ def report_markdown(lake: Path, root: Path, models: list[str], label: str,
     from riotlog.lake import catalog
 
     lines = [f"# Reproduction of the RIOT paper's Table 1 on {root}", "",
-             f"Models {', '.join(models)} with the `{label}` configurations; metrics in the x-y "
+             (f"Models {', '.join(models)} with the `{label}` configurations; metrics in the x-y "
              "plane, ATE and RTE (Δt = 1 s) in metres, sample-weighted means over the "
              "evaluated sequences that have each column's value, `(n)` sequences. "
              "*Published*: the paper's Table 1. *honest*: each window's priors are the "
              "model's own estimates, from the ground-truth pose at the first sample only. "
              "*truth priors (NOT honest)*: the ground-truth position priors of every window, "
              "the test-time protocol that gives figures of the paper's magnitude "
-             "(docs/models.md). `stationary`: never moving from the first pose.", ""]
+             "(docs/models.md). `stationary`: never moving from the first pose."), ""]
     for split, report in reports.items():
         rows = catalog.run_query(lake, (
             "SELECT m.version, m.seq_id, m.n_samples, m.ate_m, m.rte_m, s.user, s.attachment, "
@@ -364,9 +364,9 @@ def report_markdown(lake: Path, root: Path, models: list[str], label: str,
                                    by_version.get(names.VERSION_STATIONARY, [])))
         seqs = sorted({r["seq_id"] for r in rows})
         lines += table1.markdown(SPLIT_TITLES[split], ours, models)
-        lines += [f"Evaluated sequences ({len(seqs)}): {', '.join(seqs) or 'none'}; the full "
-                  f"report with plots: `lake/{names.LAKE_REPORTS}/{report}/"
-                  f"{names.REPORT_MARKDOWN}`.", ""]
+        lines += [(f"Evaluated sequences ({len(seqs)}): {', '.join(seqs) or 'none'}; the full "
+                   f"report with plots: `lake/{names.LAKE_REPORTS}/{report}/"
+                   f"{names.REPORT_MARKDOWN}`."), ""]
     return "\n".join(lines)
 
 

@@ -13,18 +13,18 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
-
-from riotlog.app import attention as app_attention
-from riotlog.app.cli import main
-from riotlog.errors import RiotlogError
-from riotlog.lake import logs
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from riotlog.train import attention
 from riotlog.train.models import MultiHeadAttention
 from riotlog.train.trainer import train_run
+
+from riotlog.app import attention as app_attention
+from riotlog.app.cli import main
+from riotlog.errors import RiotlogError
+from riotlog.lake import logs
 from riotlog.view import layout
-from tests.train.test_trainer import WINDOW, STRIDE, make_lake, tiny
+from tests.train.test_trainer import STRIDE, WINDOW, make_lake, tiny
 
 
 @pytest.fixture(autouse=True)

@@ -12,15 +12,15 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 import torch
+from riotlog.ingest import synth
+from riotlog.schemas import names
+from riotlog.train.config import RunConfig, builtin_config
 
 from riotlog.app import reproduce
 from riotlog.app.cli import main
 from riotlog.errors import RiotlogError
 from riotlog.eval import table1
-from riotlog.ingest import synth
 from riotlog.lake import splits, tables
-from riotlog.schemas import names
-from riotlog.train.config import RunConfig, builtin_config
 
 OXIOD = "Oxford Inertial Odometry Dataset"
 

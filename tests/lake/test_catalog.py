@@ -18,14 +18,14 @@ import duckdb
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from riotlog.ingest import pipeline
+from riotlog.schemas import names
 
 from riotlog.app.cli import main
 from riotlog.eval import evaluate
-from riotlog.ingest import pipeline
 from riotlog.lake import catalog, splits, tables
 from riotlog.odometry import baselines
 from riotlog.odometry import infer as odometry_infer
-from riotlog.schemas import names
 from tests.conftest import write_pair
 
 SPECS = [("handheld/data1", 1, 600), ("pocket/data1", 1, 500), ("trolley/data1", 1, 450)]
