@@ -67,6 +67,8 @@ class Stage:
     key: Callable[[], str | None]
     run: Callable[[Any], None]  #: called with a progress bar (update(done, total))
     outputs: Callable[[], bool]
+    #: what is left of an interrupted run of the stage, if anything (for the plan)
+    partial: Callable[[], str | None] = lambda: None
 
 
 @dataclass
@@ -236,13 +238,22 @@ def _stages(root: Path, out: Path, models: list[str], configs: dict[str, Any], l
         d = json.loads(info.read_text())
         return d.get("epochs") == d.get("epochs_planned")
 
+    def half_trained(kind: str, split: str) -> str | None:
+        info = runs_dir / version(kind, split) / names.RUN_INFO
+        if not info.is_file():
+            return None
+        d = json.loads(info.read_text())
+        return (f"interrupted after {d.get('epochs')} of {d.get('epochs_planned')} epochs: "
+                + ("continues its checkpoint" if resume else "starts again (--resume continues)"))
+
     for split in TRAIN_SPLITS:
         for kind in models:
             stages.append(Stage(
                 f"train {version(kind, split)}",
                 lambda kind=kind, split=split: None if not split_file(split).is_file() else
                 _sha_json(["train", kind, config_json(kind), _sha_file(split_file(split))]),
-                train(kind, split), lambda kind=kind, split=split: trained(kind, split)))
+                train(kind, split), lambda kind=kind, split=split: trained(kind, split),
+                lambda kind=kind, split=split: half_trained(kind, split)))
 
     # 4. inference
     def estimated(v: str, split: str) -> bool:
@@ -398,7 +409,7 @@ def plan(stages: list[Stage], state: dict[str, str]) -> list[PlanLine]:
             out.append(PlanLine(i, s.name, _DONE, "inputs unchanged"))
             continue
         why = ("its inputs are not there yet" if key is None else
-               "never done" if s.name not in state else
+               (s.partial() or "never done") if s.name not in state else
                "its outputs are gone" if state.get(s.name) == key else "its inputs changed")
         out.append(PlanLine(i, s.name, _TODO, why))
         waiting = waiting or s.name
