@@ -59,7 +59,7 @@ def figure_png(maps: np.ndarray, title: str) -> bytes:
                                extend="max" if top < m.max() else "neither")
             bar.ax.tick_params(labelsize=7)
             bar.set_label("attention weight", fontsize=7)
-    fig.suptitle(textwrap.fill(title, width=int(60 * H)), fontsize=9)
+    fig.suptitle(textwrap.fill(title, width=int(50 * H)), fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
