@@ -45,6 +45,11 @@ def topic_est_tf(version: str) -> str:
     return f"{EST_PREFIX}{version}/tf"
 
 
+def topic_est_attention(version: str) -> str:
+    """foxglove.CompressedImage (PNG), one a window: the encoders' self-attention maps."""
+    return f"{EST_PREFIX}{version}/attention"
+
+
 def est_prefix(version: str) -> str:
     """Every channel of version ``version`` starts with this."""
     return f"{EST_PREFIX}{version}/"
@@ -70,11 +75,14 @@ SCHEMA_ERROR = "riotlog.PositionError"
 SCHEMA_POSE = "foxglove.PoseInFrame"
 SCHEMA_POSES = "foxglove.PosesInFrame"
 SCHEMA_TF = "foxglove.FrameTransform"
+SCHEMA_COMPRESSED_IMAGE = "foxglove.CompressedImage"  #: every viewer's Image panel shows it
+IMAGE_FORMAT_PNG = "png"
 ENCODING_PROTOBUF = "protobuf"
 
 # --- MCAP metadata and attachments ------------------------------------------------------
 METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
 METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
+METADATA_ATTENTION = "riotlog.attention"  #: one a version with /est/V/attention: what it shows
 MEDIA_TYPE_CSV = "text/csv"
 MCAP_PROFILE = ""
 
@@ -88,6 +96,12 @@ TABLE_SAMPLES = "samples"  #: tables/samples/seq_id=<id>/part-0.parquet, one row
 TABLE_WINDOWS = "windows"  #: tables/windows/seq_id=<id>/part-0.parquet, one row a window
 TABLE_ESTIMATES = "estimates"
 LOG_SUFFIX = ".mcap"
+#: views of ``riotlog sql`` / ``riotlog catalog`` (riotlog.lake.catalog) beyond the tables above
+VIEW_SPLITS = "splits"  #: every saved split: (name, seq_id, win, start, label)
+VIEW_RUNS = "runs"  #: one row a run folder's run.json
+VIEW_METRICS = "metrics"  #: every eval report's metrics.parquet, one row a (report, seq_id, version)
+VIEW_ERRORS = "errors"  #: per estimated sample and version: the position error against the raw truth
+CATALOG_FILE = "lake.duckdb"  #: LAKE/lake.duckdb: the views, with paths relative to the lake
 INGEST_STATE = "ingest-state.json"  #: tables/ingest-state.json: source hashes per sequence
 
 # --- quality flags (bit mask per sample) --------------------------------------------------

@@ -197,8 +197,66 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.view import layout
 
-    out = layout.write_layout(Path(a.out), a.version or [])
+    out = layout.write_layout(Path(a.out), a.version or [], attention=a.attention or [])
     console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
+    return 0
+
+
+def _cmd_sql(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import catalog
+
+    if bool(a.query) == bool(a.file):
+        raise RiotlogError("give either a QUERY or -f FILE")
+    sql = a.query if a.query else catalog.read_sql_file(Path(a.file))
+    result = catalog.run_query(Path(a.lake), sql)
+    if result is None:
+        return 0
+    if a.out:
+        catalog.write_result(result, Path(a.out))
+        console.err(f"wrote {result.num_rows:,} rows to {a.out}")
+        return 0
+    print(catalog.format_result(result, a.format))
+    return 0
+
+
+def _cmd_catalog(a: argparse.Namespace) -> int:
+    from riotlog.app import console
+    from riotlog.lake import catalog
+
+    c = catalog.write_catalog(Path(a.lake))
+    console.out(f"wrote {c.path}: views {', '.join(c.views)}"
+                + (f" (empty so far: {', '.join(c.empty)})" if c.empty else ""))
+    console.out(f"open it from the lake folder: cd {Path(a.lake)} && duckdb {c.path.name}")
+    return 0
+
+
+def _cmd_attention(a: argparse.Namespace) -> int:
+    from riotlog.app import attention, console
+
+    with console.progress("attention", "windows") as bar:
+        r = attention.run(a.run, Path(a.log), lake=Path(a.lake) if a.lake else None, at=a.at,
+                          out=Path(a.out) if a.out else None, into_log=a.into_log,
+                          device=a.device, progress=bar.update)
+    for p in r.pngs:
+        console.out(f"wrote {p}")
+    if r.topic:
+        console.out(f"wrote {r.topic} ({r.windows} windows, networks {', '.join(r.networks)}) "
+                    f"into {r.log}; riotlog layout --version {r.version} shows it")
+    return 0
+
+
+def _cmd_reproduce(a: argparse.Namespace) -> int:
+    from riotlog.app import console, reproduce
+
+    r = reproduce.reproduce(Path(a.root), Path(a.out), config=a.config, models=a.models,
+                            resume=a.resume, dry_run=a.dry_run, jobs=a.jobs)
+    if a.dry_run:
+        console.print_rows(("#", "stage", "status", "why"), reproduce.format_plan(r.plan),
+                           title=f"reproduce {a.root} -> {a.out} (dry run: nothing written)")
+        return 0
+    console.out(f"{len(r.ran)} stages run, {len(r.skipped)} skipped (inputs unchanged); "
+                f"the report: {r.report}")
     return 0
 
 
@@ -378,8 +436,82 @@ def build_parser() -> argparse.ArgumentParser:
                                    "position error over time, and raw messages.")
     s.add_argument("--version", action="append", metavar="V",
                    help="an estimate version to show (repeatable)")
+    s.add_argument("--attention", action="append", metavar="V",
+                   help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
+                        "repeatable)")
     s.add_argument("out", metavar="OUT.json")
     s.set_defaults(func=_cmd_layout)
+
+    s = sub.add_parser("reproduce", help="from the OxIOD archive to the paper's Table 1, one command",
+                       description="Ingest ROOT into OUT/lake, build the official split (oxiod) "
+                                   "and the paper's protocol split (paper, and paper-unseen: its "
+                                   "held-out whole sequences), train the models on both, run "
+                                   "honest inference and, marked NOT honest, the ground-truth "
+                                   "priors inference, evaluate, and write OUT/report.md in the "
+                                   "layout of the paper's Table 1 with the published figures "
+                                   "beside ours. A stage whose inputs' hashes are unchanged is "
+                                   "skipped (OUT/reproduce.json), so a killed run continues.")
+    s.add_argument("root", metavar="ROOT", help="the OxIOD dataset root")
+    s.add_argument("--out", required=True, metavar="DIR", help="the reproduction folder")
+    s.add_argument("--config", choices=["small", "paper"], default="small",
+                   help="the built-in MODEL-small (CPU minutes) or MODEL-paper configurations "
+                        "(default small)")
+    s.add_argument("--models", default="riot,ariot,gru", metavar="LIST",
+                   help="comma-separated models to train (default riot,ariot,gru)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue a training run killed half-way from its checkpoint (without "
+                        "it, that run starts again); done stages are skipped either way")
+    s.add_argument("--dry-run", action="store_true",
+                   help="print the plan: each stage, done or to do and why; write nothing")
+    s.add_argument("--jobs", type=int, default=2, help="ingest: sequences in parallel (default 2)")
+    s.set_defaults(func=_cmd_reproduce)
+
+    s = sub.add_parser("attention", help="a run's self-attention maps on a log: PNGs, image channel",
+                       description="The self-attention weights of every encoder layer and head "
+                                   "of run RUN (RIOT; ARIOT: its attitude and its position "
+                                   "networks; a GRU has none) on the windows of LOG at the "
+                                   "given times, under honest inference: PNGs in the layout of "
+                                   "the RIOT paper's Figures 6-7 (one map a head, axes in time "
+                                   "steps, a colour bar) and, with --into-log, the image channel "
+                                   "/est/RUN/attention (foxglove.CompressedImage) at the "
+                                   "windows' times.")
+    s.add_argument("run", metavar="RUN", help="a RIOT or ARIOT run under LAKE/runs/")
+    s.add_argument("--log", required=True, metavar="LOG.mcap", help="the sequence's log")
+    s.add_argument("--lake", help="the lake of RUN (default: the folder above the log's folder)")
+    s.add_argument("--at", type=float, nargs="+", metavar="SECONDS",
+                   help="times from the first sample; the window holding each is shown "
+                        "(default: the middle window for the PNGs, every window for --into-log)")
+    s.add_argument("--out", metavar="DIR",
+                   help="folder for the PNGs (default LAKE/reports/attention-RUN)")
+    s.add_argument("--into-log", action="store_true",
+                   help="also write /est/RUN/attention into the log (replacing an earlier one)")
+    s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.set_defaults(func=_cmd_attention)
+
+    views = ("sequences, samples, windows, splits, runs, estimates, metrics (of the eval "
+             "reports under LAKE/reports/) and errors (per estimated sample: the position error)")
+    s = sub.add_parser("sql", help="query the whole lake with DuckDB SQL",
+                       description=f"One DuckDB session over the lake's views: {views}. Only "
+                                   "the views a query names are opened, and only the columns it "
+                                   "uses are read. Bad SQL: DuckDB's message in one line, exit "
+                                   "status 2.")
+    _lake(s)
+    s.add_argument("query", nargs="?", metavar="QUERY", help="the SQL (or -f FILE)")
+    s.add_argument("-f", "--file", metavar="FILE", help="a file holding the SQL")
+    s.add_argument("--format", choices=["table", "csv", "json"], default="table",
+                   help="how to print the result (default table: the first 100 rows)")
+    s.add_argument("--out", metavar="FILE.parquet",
+                   help="write the whole result to this Parquet file instead of printing it")
+    s.set_defaults(func=_cmd_sql)
+
+    s = sub.add_parser("catalog", help="write LAKE/lake.duckdb: the sql views, for any DuckDB client",
+                       description=f"Write LAKE/{names.CATALOG_FILE} holding the views of "
+                                   f"riotlog sql ({views}) with paths relative to the lake, "
+                                   "so the lake can move: open it from the lake folder "
+                                   f"(cd LAKE && duckdb {names.CATALOG_FILE}) or SET "
+                                   "file_search_path to the lake first.")
+    _lake(s)
+    s.set_defaults(func=_cmd_catalog)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "
@@ -410,7 +542,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except RiotlogError as e:
         print(f"riotlog: error: {e}", file=sys.stderr)
-        return 1
+        return getattr(e, "exit_status", 1)
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)
         return 130
