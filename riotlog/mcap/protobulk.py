@@ -9,7 +9,9 @@ write MCAP message records around the messages (see riotlog.mcap.writer).
 
 Every field is written, zeros included: valid proto3 (a parser reads an explicit default
 like any other value) that decodes to the same messages as any other encoder's bytes.
-Varints are canonical (minimal length).
+Varints are canonical (minimal length), embedded-message lengths included: a length
+whose size is only known once the message is written gets one byte first, and the message
+moves up by the bytes its length turns out to need.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ OP_CONST = 0  #: copy consts[a : a + b]
 OP_F32 = 1  #: tag byte b, then float column a as little-endian float32
 OP_F64 = 2  #: tag byte b, then float column a as little-endian float64
 OP_VARINT = 3  #: integer column a (>= 0) as a varint
-OP_BEGIN_LEN = 4  #: reserve the one-byte length of an embedded message (< 128 bytes)
-OP_END_LEN = 5  #: write the length reserved by the matching OP_BEGIN_LEN
+OP_BEGIN_LEN = 4  #: reserve a byte for the length of an embedded message
+OP_END_LEN = 5  #: write that length as a varint (moving the message up if it needs more bytes)
 OP_SKIP_UNLESS = 6  #: skip the next b operations where integer column a is 0
 OP_BYTES = 7  #: copy blob[icol a : icol a + icol b] (pre-encoded payloads)
 OP_RECORD_BEGIN = 8  #: an MCAP Message record header; a = record index, b = first of 4 int cols
@@ -39,10 +41,13 @@ _WIRE_LEN = 2
 _WIRE_I32 = 5
 _MCAP_MESSAGE = 0x05
 RECORD_HEADER_BYTES = 31  #: opcode, length, channel, sequence, log time, publish time
+MAX_NESTING = 64  #: embedded messages inside embedded messages, at most (the kernel's stack)
+_MAX_VARINT_BYTES = 10
 
 _FLOAT_OPS = (OP_F32, OP_F64)
 _INT_OPS = (OP_VARINT, OP_SKIP_UNLESS, OP_U8, OP_U64)
-_MAX_BYTES = {OP_F32: 5, OP_F64: 9, OP_VARINT: 10, OP_BEGIN_LEN: 1, OP_END_LEN: 0,
+_MAX_BYTES = {OP_F32: 5, OP_F64: 9, OP_VARINT: _MAX_VARINT_BYTES, OP_BEGIN_LEN: _MAX_VARINT_BYTES,
+              OP_END_LEN: 0,
               OP_SKIP_UNLESS: 0, OP_RECORD_BEGIN: RECORD_HEADER_BYTES, OP_RECORD_END: 0,
               OP_U8: 1, OP_U64: 8}
 
@@ -61,6 +66,7 @@ class Encoded:
 
     def run(self) -> tuple[memoryview, np.ndarray, np.ndarray]:
         """Encode: all bytes, the start of each row (n + 1,), and of each record (n, R, 2)."""
+        _check_nesting(self.ops)
         ops = np.array(_merge_consts(self.ops), dtype=np.int64).reshape(-1, 3)
         consts = np.frombuffer(self.consts, dtype=np.uint8) if self.consts else np.zeros(1, np.uint8)
         # float columns go in as the bit patterns the kernel writes out
@@ -154,7 +160,21 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
             elif code == 5:  # OP_END_LEN
                 depth -= 1
                 start = stack[depth]
-                out[start] = np.uint8(pos - start - 1)
+                length = pos - start - 1
+                extra = 0  # bytes the varint needs beyond the one reserved
+                v = length >> 7
+                while v > 0:
+                    extra += 1
+                    v >>= 7
+                if extra:  # move the message up, last byte first (the ranges overlap)
+                    for j in range(pos - 1, start, -1):
+                        out[j + extra] = out[j]
+                    pos += extra
+                v = length
+                for j in range(extra):
+                    out[start + j] = np.uint8((v & 0x7F) | 0x80)
+                    v >>= 7
+                out[start + extra] = np.uint8(v)
             elif code == 6:  # OP_SKIP_UNLESS
                 if icols[r, a] == 0:
                     i += b
@@ -199,6 +219,24 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
             return -1
     rows[n] = pos
     return pos
+
+
+def _check_nesting(ops: list[tuple[int, int, int]]) -> None:
+    """Refuse, before encoding, a program whose embedded-message lengths do not pair up or
+    nest deeper than :data:`MAX_NESTING`."""
+    depth = 0
+    for code, _, _ in ops:
+        if code == OP_BEGIN_LEN:
+            depth += 1
+            if depth > MAX_NESTING:
+                raise ValueError(f"embedded messages nested deeper than {MAX_NESTING} levels "
+                                 "are not encoded here")
+        elif code == OP_END_LEN:
+            depth -= 1
+            if depth < 0:
+                raise ValueError("unbalanced embedded-message lengths in an encoding program")
+    if depth:
+        raise ValueError("unbalanced embedded-message lengths in an encoding program")
 
 
 def _merge_consts(ops: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
@@ -337,7 +375,7 @@ def field_string(field_no: int, n: int, text: str) -> Encoded:
 
 
 def field_message(field_no: int, body: Encoded) -> Encoded:
-    """An embedded message field (its body under 128 bytes): tag, length, body."""
+    """An embedded message field: tag, length (a varint of any size), body."""
     n = body.n
     if all(code in (OP_CONST, OP_F32, OP_F64) for code, _, _ in body.ops):
         size = sum(b if code == OP_CONST else _MAX_BYTES[code] for code, _, b in body.ops)
