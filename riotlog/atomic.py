@@ -4,19 +4,50 @@ Data goes to a hidden temporary file in the same folder (so the rename cannot cr
 systems) and is renamed into place. Files are not fsync'd: a killed process leaves no
 partial file behind; surviving a power cut is left to the file system. If anything fails, or the
 process is killed, only the temporary file is left; :func:`remove_stale` clears those.
+A temporary name holds the process id, the thread id and a counter, so that two writers
+of one path (threads or processes) never share a temporary file.
+
+Kill-safety tests set :data:`KILL_AT_ENV` to ``K`` (or ``K:INT``): the process then sends
+itself SIGKILL (or SIGINT) at its K-th atomic write, once the temporary file is complete
+and before it is renamed into place: a kill at every write, one run each, reproducibly.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
+import signal
+import threading
 from pathlib import Path
 from typing import BinaryIO
 
 TMP_MARK = ".riotlog-tmp-"
+KILL_AT_ENV = "RIOTLOG_KILL_AT"  #: "K" or "K:INT": kill this process at its K-th atomic write
+
+_names = itertools.count()  # next() of a count is atomic under the GIL
+_commits = itertools.count(1)
 
 
 def temp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}")
+    """A hidden name beside ``path`` that no other thread or process uses at the same time."""
+    path = Path(path)
+    return path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}-{threading.get_ident()}-"
+                          f"{next(_names)}")
+
+
+def _temp_pid(name: str) -> int | None:
+    """The process id a temporary file's name holds (None if it is not one of ours)."""
+    pid = name.rsplit(TMP_MARK, 1)[-1].split("-", 1)[0]
+    return int(pid) if pid.isdigit() else None
+
+
+def _maybe_killed() -> None:
+    at = os.environ.get(KILL_AT_ENV)
+    if not at:
+        return
+    k, _, sig = at.partition(":")
+    if next(_commits) == int(k):
+        os.kill(os.getpid(), signal.SIGINT if sig == "INT" else signal.SIGKILL)
 
 
 class AtomicFile:
@@ -37,6 +68,7 @@ class AtomicFile:
         try:
             self._f.close()
             if exc_type is None:
+                _maybe_killed()
                 os.replace(self.tmp, self.path)
         finally:
             if self.tmp.exists():
@@ -54,8 +86,8 @@ def remove_stale(folder: Path) -> int:
     if not folder.exists():
         return 0
     for p in folder.rglob(f"*{TMP_MARK}*"):
-        pid = p.name.rsplit(TMP_MARK, 1)[-1]
-        if pid.isdigit() and int(pid) != os.getpid() and _alive(int(pid)):
+        pid = _temp_pid(p.name)
+        if pid is not None and pid != os.getpid() and _alive(pid):
             continue
         if p.is_dir():
             import shutil

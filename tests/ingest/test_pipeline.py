@@ -3,10 +3,10 @@ their real readers (mcap with CRCs, DuckDB, polars, pyarrow)."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
+from riotlog import atomic
 from riotlog.lake import logs
 from riotlog.lake import tables
 from riotlog.ingest import oxiod, pipeline
@@ -158,20 +159,20 @@ def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_pa
 
 
 def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_path):
+    """Killed (SIGKILL, or SIGINT) at its k-th atomic write, for writes spread over the
+    run: what is visible is complete and readable, and the next run completes the lake."""
     root = tmp_path / "root"
-    for k in range(1, 7):
-        write_pair(root, "handheld/data1", k, n=20000, seed=k)
+    for k in range(1, 5):
+        write_pair(root, "handheld/data1", k, n=2000, seed=k)
     lake = tmp_path / "lake"
-    for sig in (signal.SIGKILL, signal.SIGINT):
-        proc = subprocess.Popen([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
-                                 "--lake", str(lake), "--force"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        deadline = time.time() + 60
-        while time.time() < deadline and not list((lake / "logs").glob("*.mcap")):
-            time.sleep(0.02)
-        time.sleep(0.3)
-        proc.send_signal(sig)
-        proc.wait(timeout=60)
+    for at, sig in ((1, ""), (4, ":INT"), (6, ""), (11, "")):
+        r = subprocess.run([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
+                            "--lake", str(lake), "--force"], capture_output=True, text=True,
+                           timeout=120, env={**os.environ, atomic.KILL_AT_ENV: f"{at}{sig}"})
+        if sig:  # interrupted: says so in one line, exit status 1, nothing half-written
+            assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+        else:
+            assert r.returncode == -signal.SIGKILL, r.stderr
         visible = [p for p in lake.rglob("*") if p.is_file() and not p.name.startswith(".")]
         for p in visible:
             if p.suffix == ".mcap":
@@ -179,7 +180,7 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
             else:
                 pq.read_table(p)
         done = {r["seq_id"] for r in tables.read_sequences(lake).to_pylist()}
-        assert len(done) < 6
+        assert len(done) < 4
     r = _riotlog("ingest", str(root), "--lake", str(lake))
     assert r.returncode == 0, r.stderr
     assert not [p for p in lake.rglob(".*")]

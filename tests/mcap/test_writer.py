@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from riotlog.mcap import protobulk as pb
@@ -66,15 +65,29 @@ def test_indexed_reads_by_topic_and_time(tmp_path):
 
 
 def test_a_flipped_byte_in_a_chunk_is_caught(tmp_path):
+    """In the compressed records (zstd or the CRC notices, whichever first) and in the
+    chunk's CRC itself (the mcap package's CRC check), and one line from riotlog's reader."""
+    import zstandard
+    from mcap.stream_reader import CRCValidationError
+
+    from riotlog.errors import RiotlogError
+    from riotlog.mcap import reader
+
     path = tmp_path / "x.mcap"
     _write(path)
     with open(path, "rb") as f:
         chunk = make_reader(f).get_summary().chunk_indexes[3]
-    data = bytearray(path.read_bytes())
-    data[chunk.chunk_start_offset + chunk.chunk_length - 10] ^= 0xFF
-    path.write_bytes(bytes(data))
-    with open(path, "rb") as f, pytest.raises((McapError, Exception)):
-        list(make_reader(f, validate_crcs=True).iter_messages())
+    good = path.read_bytes()
+    crc_at = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8  # opcode, length, times, size
+    for at, expected in ((chunk.chunk_start_offset + chunk.chunk_length - 10,
+                          (CRCValidationError, zstandard.ZstdError)), (crc_at, CRCValidationError)):
+        data = bytearray(good)
+        data[at] ^= 0xFF
+        path.write_bytes(bytes(data))
+        with open(path, "rb") as f, pytest.raises(expected):
+            list(make_reader(f, validate_crcs=True).iter_messages())
+        with pytest.raises(RiotlogError, match=f"^{path}: not a valid MCAP file"):
+            reader.read_all(path)
 
 
 def test_refuses_to_overwrite_and_leaves_nothing_on_failure(tmp_path):
