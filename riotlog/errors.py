@@ -1,12 +1,18 @@
 """The one exception type riotlog raises for anything a user can fix.
 
-The CLI turns a :class:`RiotlogError` into one line on stderr and exit status 1; anything
-else is a bug and keeps its traceback.
+The CLI turns a :class:`RiotlogError` into one line on stderr and exit status
+:data:`EXIT_ERROR`; anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+# exit statuses of every command (the README's "Exit status")
+EXIT_OK = 0  #: the work is done
+EXIT_GATE = 1  #: a gate failed: ``diff`` found a regression, ``ingest`` refused bad input
+EXIT_ERROR = 2  #: the command could not do its work (bad arguments, missing version, ...)
+EXIT_INTERRUPTED = 130  #: stopped by Ctrl-C (SIGINT)
 
 
 class RiotlogError(Exception):

@@ -1,7 +1,14 @@
 """The ``riotlog`` command: parses arguments and calls one library function per command.
 
 Heavy modules are imported inside the commands so that ``riotlog --help`` is instant.
-A :class:`riotlog.errors.RiotlogError` becomes one line on stderr and exit status 1.
+
+Exit status (:mod:`riotlog.errors`), the same for every command: ``EXIT_OK`` (0) the work is done;
+``EXIT_GATE`` (1) a gate failed (``diff`` found a regression, ``ingest`` refused some
+sequences' bad input: the rest is ingested); ``EXIT_ERROR`` (2) the command could not do
+its work: bad arguments (argparse's own status), a missing version or split, an unreadable
+lake or log, a lock held with ``--no-wait``. A :class:`riotlog.errors.RiotlogError` or an
+``OSError`` becomes one line on stderr; anything else is a bug and keeps its traceback, also
+with status 2, so that 1 always means "worse", never "broken". Interrupted (Ctrl-C): 130.
 """
 
 from __future__ import annotations
@@ -11,7 +18,7 @@ import sys
 from pathlib import Path
 
 from riotlog import __version__
-from riotlog.errors import RiotlogError
+from riotlog.errors import EXIT_ERROR, EXIT_GATE, EXIT_INTERRUPTED, EXIT_OK, RiotlogError
 from riotlog.schemas import names
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
@@ -50,7 +57,9 @@ def _cmd_ingest(a: argparse.Namespace) -> int:
                                  stride=a.stride, force=a.force,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
-    return 1 if report.failed or report.interrupted else 0
+    if report.interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_GATE if report.failed else EXIT_OK
 
 
 def _cmd_info(a: argparse.Namespace) -> int:
@@ -167,7 +176,7 @@ def _cmd_diff(a: argparse.Namespace) -> int:
                       plots=not a.no_plots, progress=bar.update)
     for line in diff.format_summary(r):
         console.out(line)
-    return 1 if r.failed else 0
+    return EXIT_GATE if r.failed else EXIT_OK
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
@@ -239,7 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",
                        description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
                                    "and the tables under LAKE/tables/. Unchanged sequences are "
-                                   "skipped; exit status 1 if any sequence failed.")
+                                   "skipped; exit status 1 if any sequence's input was "
+                                   "refused (the others are ingested).")
     s.add_argument("root", metavar="ROOT", help="the dataset root (any name, any depth)")
     s.add_argument("--lake", required=True, help="the lake folder to write into")
     s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
@@ -329,11 +339,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     s.set_defaults(func=_cmd_eval)
 
-    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A",
+    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A, 2 on "
+                                      "an error",
                        description="Per sequence and metric both versions and the change, the "
                                    "sequences that got worse, a summary and plots; exit status "
                                    "1 when any weighted metric of VB is worse than VA's by more "
-                                   "than --tolerance percent, so CI can gate on it.")
+                                   "than --tolerance percent, so CI can gate on it; exit "
+                                   "status 2 when the diff could not be made (a missing "
+                                   "version, no lake).")
     s.add_argument("version_a", metavar="VA", help="the reference version")
     s.add_argument("version_b", metavar="VB", help="the version under test")
     _lake(s)
@@ -399,15 +412,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # bad arguments: exit status 2 (argparse)
     try:
         return args.func(args)
     except RiotlogError as e:
         print(f"riotlog: error: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
+    except OSError as e:  # a lake or output folder that cannot be written, a full disk
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"riotlog: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print("riotlog: internal error (the traceback above is a bug in riotlog)",
+              file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

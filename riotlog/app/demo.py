@@ -12,7 +12,7 @@ import shutil
 from pathlib import Path
 
 from riotlog.app import console
-from riotlog.errors import RiotlogError
+from riotlog.errors import EXIT_ERROR, RiotlogError
 from riotlog.schemas import names
 
 MARKER = ".riotlog-demo"
@@ -47,7 +47,7 @@ def run(out: Path, seed: int = 0) -> int:
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
     if report.failed:
-        return 1
+        return EXIT_ERROR  # the demo's own synthetic data must all ingest
     from riotlog.lake import splits
     from riotlog.train import runs, trainer
 

@@ -43,18 +43,52 @@ def test_help_does_not_import_the_heavy_modules():
     assert r.stdout.strip() == "[]", r.stdout + r.stderr
 
 
-def test_errors_are_one_line_with_exit_status_1(tmp_path):
+def test_errors_are_one_line_with_exit_status_2(tmp_path):
     r = _run("info", str(tmp_path / "missing.mcap"))
-    assert r.returncode == 1
+    assert r.returncode == 2
     assert r.stderr.strip() == f"riotlog: error: {tmp_path / 'missing.mcap'}: no such file"
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 100)
     r = _run("info", str(bad))
-    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr
     r = _run("ingest", str(tmp_path / "nowhere"), "--lake", str(tmp_path / "lake"))
-    assert r.returncode == 1 and "not a folder" in r.stderr
+    assert r.returncode == 2 and "not a folder" in r.stderr
     assert not (tmp_path / "lake").exists()
+
+
+@pytest.mark.parametrize("argv", [["info"], ["diff", "a", "b"], ["eval", "--lake", "x", "--nope"],
+                                  ["bench", "everything"], ["nonsense"]],
+                         ids=["missing-arg", "missing-option", "unknown-flag", "bad-choice",
+                              "unknown-command"])
+def test_bad_arguments_exit_2_in_one_usage_line(argv, capsys):
+    from riotlog.app import cli
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == cli.EXIT_ERROR == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].startswith("riotlog") and "error:" in err.splitlines()[-1]
+
+
+def test_os_errors_are_one_line_and_bugs_keep_their_traceback_both_exit_2(tmp_path, capsys,
+                                                                           monkeypatch):
+    from riotlog.app import cli
+
+    def unwritable(a):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "lake"))
+
+    monkeypatch.setattr(cli, "_cmd_info", unwritable)
+    assert cli.main(["info", "x.mcap"]) == 2
+    assert capsys.readouterr().err == f"riotlog: error: {tmp_path / 'lake'}: Permission denied\n"
+
+    def bug(a):
+        return {}["missing"]
+
+    monkeypatch.setattr(cli, "_cmd_info", bug)
+    assert cli.main(["info", "x.mcap"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "KeyError" in err and "a bug in riotlog" in err
 
 
 def test_the_cli_knows_the_models_the_trainer_knows():

@@ -107,3 +107,22 @@ def test_change_in_percent() -> None:
     assert diff.change(0.0, 0.0) == (0.0, 0.0)
     assert diff.change(0.0, 1.0) == (1.0, math.inf)
     assert all(math.isnan(x) for x in diff.change(math.nan, 1.0))
+
+
+def test_the_cli_gate_tells_a_regression_from_an_error(lake, tmp_path, capsys):
+    """Exit status 0: passed; 1: B is worse; 2: the diff could not be made (a missing
+    version, no lake there, a bad tolerance)."""
+    from riotlog.app import cli
+
+    def run(*args: str) -> int:
+        return cli.main(["diff", *args, "--no-plots", "--out", str(tmp_path / "out")])
+
+    assert run("stationary", "same", "--lake", str(lake)) == 0
+    assert run("stationary", "offset", "--lake", str(lake)) == 1
+    assert "FAILED: " in capsys.readouterr().out
+    for args in (("stationary", "riot", "--lake", str(lake)),
+                 ("stationary", "same", "--lake", str(tmp_path / "nowhere")),
+                 ("stationary", "same", "--lake", str(lake), "--tolerance", "-3")):
+        assert run(*args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("riotlog: error: ") and err.count("\n") == 1, err

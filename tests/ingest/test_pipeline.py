@@ -169,8 +169,8 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
         r = subprocess.run([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
                             "--lake", str(lake), "--force"], capture_output=True, text=True,
                            timeout=120, env={**os.environ, atomic.KILL_AT_ENV: f"{at}{sig}"})
-        if sig:  # interrupted: says so in one line, exit status 1, nothing half-written
-            assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+        if sig:  # interrupted: says so, exit status 130, nothing half-written
+            assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
         else:
             assert r.returncode == -signal.SIGKILL, r.stderr
         visible = [p for p in lake.rglob("*") if p.is_file() and not p.name.startswith(".")]

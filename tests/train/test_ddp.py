@@ -125,8 +125,8 @@ def test_ranks_end_with_the_same_weights(lake: Path, tmp_path: Path) -> None:
     assert "AGREE 3" in r.stdout, r.stdout  # rank 1 saw other batches: its gradients were averaged
 
 
-def test_module_entry_turns_errors_into_one_line_and_exit_1(tmp_path: Path) -> None:
+def test_module_entry_turns_errors_into_one_line_and_exit_2(tmp_path: Path) -> None:
     r = subprocess.run(trainer_cmd("--lake", str(tmp_path / "nowhere"), "--split", "seq", "--model", "riot"),
                        capture_output=True, text=True, timeout=120, env=env(), check=False)
-    assert r.returncode == 1
+    assert r.returncode == 2
     assert r.stderr.startswith("riotlog: error: ") and r.stderr.count("\n") == 1
