@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from riotlog import atomic
-from riotlog.lake import logs
+from riotlog.lake import lock, logs
 from riotlog.lake import tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
@@ -117,9 +117,11 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
 
 
 def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT_WINDOW,
-           stride: int = names.DEFAULT_STRIDE, force: bool = False,
+           stride: int = names.DEFAULT_STRIDE, force: bool = False, wait: bool = True,
            on_progress: Callable[[SequenceResult, int, int], None] | None = None) -> IngestReport:
-    """Ingest every sequence under ``root`` into ``lake``; see the module docstring."""
+    """Ingest every sequence under ``root`` into ``lake``; see the module docstring.
+    Holds the lake's lock while it writes (``wait=False``: fail at once if another writer
+    has it)."""
     if window < 1 or stride < 1:
         raise RiotlogError(f"--window and --stride must be positive (got {window}, {stride})")
     if jobs < 1:
@@ -130,6 +132,12 @@ def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT
         raise RiotlogError(f"{root}: no syn/imuK.csv + viK.csv (or tangoK.csv) pairs found "
                            "under this folder")
     lake.mkdir(parents=True, exist_ok=True)
+    with lock.lake_locked(lake, "riotlog ingest", wait=wait):
+        return _ingest(found, lake, jobs, window, stride, force, on_progress)
+
+
+def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: int, force: bool,
+            on_progress: Callable[[SequenceResult, int, int], None] | None) -> IngestReport:
     atomic.remove_stale(lake)
     rows = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
     report = IngestReport(lake, skipped=found.skipped)

@@ -83,6 +83,8 @@ LAKE_LOGS = "logs"
 LAKE_TABLES = "tables"
 LAKE_SPLITS = "splits"
 LAKE_RUNS = "runs"
+LAKE_LOCKS = ".riotlog-locks"  #: lock files of the lake's writers (riotlog.lake.lock)
+LAKE_JOURNAL = ".riotlog-journal"  #: writes in progress, for repairs (riotlog.lake.estimates)
 TABLE_SEQUENCES = "sequences"  #: tables/sequences.parquet, one row a sequence
 TABLE_SAMPLES = "samples"  #: tables/samples/seq_id=<id>/part-0.parquet, one row a sample
 TABLE_WINDOWS = "windows"  #: tables/windows/seq_id=<id>/part-0.parquet, one row a window

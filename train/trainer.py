@@ -56,7 +56,9 @@ Under torchrun, through the one CLI::
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -69,6 +71,7 @@ from torch import nn
 
 import riotlog
 from riotlog.errors import RiotlogError
+from riotlog.lake import lock
 from riotlog.schemas import names
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
@@ -114,7 +117,7 @@ def _now() -> str:
 
 def train_run(lake: Path | str, split: str, model_kind: str, *,
               config: RunConfig | Path | str | None = None, name: str | None = None,
-              resume: bool = False, progress: Progress | None = None,
+              resume: bool = False, wait: bool = True, progress: Progress | None = None,
               log: Callable[[str], None] | None = print) -> RunSummary:
     """Train ``model_kind`` on ``split`` of ``lake`` into ``LAKE/runs/<name>/``; see the module docstring.
 
@@ -128,19 +131,34 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
     Raises :class:`RiotlogError`, having written nothing, for a missing lake or split, a lake
     whose tables changed since the split was made, an empty train or val part, an existing
     run (without ``resume``), or, with ``resume``, a run of another model kind or split or a
-    config that cannot continue it.
+    config that cannot continue it. Holds the run's lock (:mod:`riotlog.lake.lock`) from its
+    checks to its last checkpoint: a second ``train`` of the same version waits, or with
+    ``wait=False`` fails at once. A run killed before its first checkpoint starts again.
     """
     lake = Path(lake)
     if model_kind not in MODEL_KINDS:
         raise RiotlogError(f"unknown model {model_kind!r} (known: {', '.join(MODEL_KINDS)})")
     version = runs.check_version(name or f"{model_kind}-{split}")
-    rdir = runs.run_dir(lake, version)
     if not lake.is_dir():
         raise RiotlogError(f"{lake}: no such lake (make one with riotlog ingest ROOT --lake {lake})")
+    # under torchrun rank 0 alone writes the run folder, and alone holds its lock
+    held = (lock.locked(lock.run_lock_path(lake, version), f"riotlog train {version}", wait=wait)
+            if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext())
+    with held:
+        return _train_run(lake, split, model_kind, version, config, resume, progress, log)
 
+
+def _train_run(lake: Path, split: str, model_kind: str, version: str,
+               config: RunConfig | Path | str | None, resume: bool, progress: Progress | None,
+               log: Callable[[str], None] | None) -> RunSummary:
+    rdir = runs.run_dir(lake, version)
     ckpt: dict[str, Any] | None = None
-    if resume:
-        cpath = rdir / names.RUN_CHECKPOINT
+    cpath = rdir / names.RUN_CHECKPOINT
+    restart = rdir.exists() and not cpath.is_file()
+    if restart and log and int(os.environ.get("RANK", "0")) == 0:
+        # killed before its first checkpoint: nothing to continue, nothing to keep
+        log(f"run {version} was stopped before its first checkpoint ({rdir}): starting it again")
+    if resume and not restart:
         if not cpath.is_file():
             raise RiotlogError(f"{rdir}: no run {version} to resume (no {names.RUN_CHECKPOINT}); "
                                "train it without --resume first")
@@ -153,7 +171,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
         cfg = saved if config is None else resolve_config(model_kind, config)
         runs.check_resumable(saved, cfg, [int(r["cycle"]) for r in ckpt["history"]], cpath)
     else:
-        if rdir.exists():
+        if rdir.exists() and not restart:
             raise RiotlogError(f"run {version} exists ({rdir}); use --resume or another --name")
         cfg = resolve_config(model_kind, config)
 

@@ -29,6 +29,12 @@ def _lake(s: argparse.ArgumentParser) -> None:
     s.add_argument("--lake", required=True, help="the lake folder")
 
 
+def _no_wait(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--no-wait", action="store_true",
+                   help="fail at once (exit status 2) if another riotlog process is writing "
+                        "the lake, instead of waiting for it")
+
+
 def _selection(s: argparse.ArgumentParser, what: str) -> None:
     """--split and --part: the sequences a command works on."""
     s.add_argument("--split", help=what)
@@ -54,7 +60,7 @@ def _cmd_ingest(a: argparse.Namespace) -> int:
 
     with console.progress("ingest", "sequences") as bar:
         report = pipeline.ingest(Path(a.root), Path(a.lake), jobs=a.jobs, window=a.window,
-                                 stride=a.stride, force=a.force,
+                                 stride=a.stride, force=a.force, wait=not a.no_wait,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
     if report.interrupted:
@@ -82,7 +88,7 @@ def _cmd_split(a: argparse.Namespace) -> int:
 
     info = splits.make_split(Path(a.lake), a.name, sql=a.query,
                              sql_file=Path(a.sql) if a.sql else None, builtin=a.builtin,
-                             params=splits.parse_params(a.param))
+                             params=splits.parse_params(a.param), wait=not a.no_wait)
     console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits([info]),
                        title=f"split {info.name} -> {info.path}")
     leaked = sum(info.leakage.values())
@@ -112,7 +118,8 @@ def _cmd_train(a: argparse.Namespace) -> int:
 
     with console.progress(f"train {a.name or a.model + '-' + a.split}", "steps") as bar:
         s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
-                              resume=a.resume, progress=bar.update, log=console.out)
+                              resume=a.resume, wait=not a.no_wait, progress=bar.update,
+                              log=console.out)
     if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
         best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
         console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
@@ -147,7 +154,8 @@ def _cmd_infer(a: argparse.Namespace) -> int:
         raise RiotlogError("give either --split NAME [--part test] or --log LOG.mcap ...")
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
-                         passes=a.passes, device=a.device, priors=a.priors, log=console.out)
+                         passes=a.passes, device=a.device, priors=a.priors,
+                         wait=not a.no_wait, log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
     return 0
@@ -160,7 +168,7 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     with console.progress("eval", "sequences") as bar:
         r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
                               part=a.part, out=Path(a.out) if a.out else None,
-                              plots=not a.no_plots, progress=bar.update)
+                              plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
     for line in evaluate.format_summary(r):
         console.out(line)
     return 0
@@ -173,7 +181,7 @@ def _cmd_diff(a: argparse.Namespace) -> int:
     with console.progress("diff", "sequences") as bar:
         r = diff.diff(Path(a.lake), a.version_a, a.version_b, tolerance_pct=a.tolerance,
                       split=a.split, part=a.part, out=Path(a.out) if a.out else None,
-                      plots=not a.no_plots, progress=bar.update)
+                      plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
     for line in diff.format_summary(r):
         console.out(line)
     return EXIT_GATE if r.failed else EXIT_OK
@@ -256,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--window", type=int, default=100, help="window length in samples (100)")
     s.add_argument("--stride", type=int, default=50, help="window stride in samples (50)")
     s.add_argument("--force", action="store_true", help="rebuild unchanged sequences too")
+    _no_wait(s)
     s.set_defaults(func=_cmd_ingest)
 
     s = sub.add_parser("info", help="show a log's channels, counts, metadata and attachments",
@@ -279,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--builtin", metavar="NAME", help="a built-in split under another name")
     s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a ${KEY} parameter of the SQL (repeatable)")
+    _no_wait(s)
     s.set_defaults(func=_cmd_split)
 
     s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
@@ -298,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "riot-paper, ...; default MODEL-small)")
     s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
     s.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    _no_wait(s)
     s.set_defaults(func=_cmd_train)
 
     s = sub.add_parser("runs", help="list the trained runs of a lake",
@@ -323,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="estimated (default, honest): each window's position priors are the "
                         "model's own; truth: from the ground truth after t0, as in training "
                         "cycle 1 (NOT honest: written as RUN-truth-priors, marked in reports)")
+    _no_wait(s)
     s.set_defaults(func=_cmd_infer)
 
     s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",
@@ -337,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _no_wait(s)
     s.set_defaults(func=_cmd_eval)
 
     s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A, 2 on "
@@ -355,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/diff-VA-vs-VB)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _no_wait(s)
     s.set_defaults(func=_cmd_diff)
 
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",

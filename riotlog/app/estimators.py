@@ -24,7 +24,8 @@ def estimator_for(name: str, lake: Path, *, passes: int | None = None,
 
 def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.SPLIT_TEST,
           log_paths: list[Path] | None = None, passes: int | None = None, device: str = "cpu",
-          priors: str = names.PRIORS_ESTIMATED, log=print) -> odometry_infer.InferReport:
+          priors: str = names.PRIORS_ESTIMATED, wait: bool = True,
+          log=print) -> odometry_infer.InferReport:
     """``riotlog infer NAME``: estimate with the estimator ``name`` means, into the logs.
 
     ``priors`` ``truth`` (not honest): a run fed the ground-truth priors, written as
@@ -34,4 +35,4 @@ def infer(name: str, lake: Path, *, split: str | None = None, part: str = names.
                            f"got {priors!r}")
     return odometry_infer.infer(estimator_for(name, lake, passes=passes, device=device),
                                 Path(lake), split=split, part=part, log_paths=log_paths,
-                                truth_priors=priors == names.PRIORS_TRUTH, log=log)
+                                truth_priors=priors == names.PRIORS_TRUTH, wait=wait, log=log)

@@ -29,6 +29,7 @@ import pyarrow as pa
 from riotlog import atomic
 from riotlog.eval import report
 from riotlog.eval import evaluate as ev
+from riotlog.lake import lock
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.schemas.tables import DIFF_SCHEMA
@@ -75,10 +76,20 @@ def _fmt(f: str, v: float) -> str:
 
 def diff(lake: Path, version_a: str, version_b: str, *, tolerance_pct: float = 5.0,
          split: str | None = None, part: str = names.SPLIT_TEST, out: Path | None = None,
-         plots: bool = True, progress: Callable[[int, int], None] | None = None) -> DiffResult:
+         plots: bool = True, wait: bool = True,
+         progress: Callable[[int, int], None] | None = None) -> DiffResult:
     """Compare ``version_b`` against ``version_a`` over the lake's sequences (or those with
     windows labelled ``part`` in ``split``); write ``diff.md``, ``diff.parquet`` and plots
-    to ``out`` (default ``LAKE/reports/diff-A-vs-B/``). Both versions must be in every log."""
+    to ``out`` (default ``LAKE/reports/diff-A-vs-B/``). Both versions must be in every log.
+    Holds the lake's lock (``wait=False``: fail at once if another writer has it)."""
+    with lock.lake_locked(lake, f"riotlog diff {version_a} {version_b}", wait=wait):
+        return _diff(Path(lake), version_a, version_b, tolerance_pct, split, part, out, plots,
+                     progress)
+
+
+def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, split: str | None,
+          part: str, out: Path | None, plots: bool,
+          progress: Callable[[int, int], None] | None) -> DiffResult:
     if not (math.isfinite(tolerance_pct) and tolerance_pct >= 0):
         raise RiotlogError(f"tolerance: expected a percentage >= 0, got {tolerance_pct}")
     if version_a == version_b:

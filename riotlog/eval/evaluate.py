@@ -32,7 +32,7 @@ import pyarrow as pa
 from riotlog import atomic
 from riotlog.lake import logs
 from riotlog.eval import metrics, report
-from riotlog.lake import splits, tables
+from riotlog.lake import lock, splits, tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
@@ -235,13 +235,20 @@ def write_parquet(path: Path, table: pa.Table) -> None:
 
 def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
              part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
-             plots: bool = True,
+             plots: bool = True, wait: bool = True,
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``versions`` (None: every version in the logs) over the lake's sequences, or
     those with windows labelled ``part`` in ``split``; write the report to ``out`` (default
     ``LAKE/reports/eval-<name or UTC time>/``). ``plots=False`` writes no PNGs. Calls
-    ``progress(done, total)`` after each sequence."""
-    lake = Path(lake)
+    ``progress(done, total)`` after each sequence. Holds the lake's lock, so that the logs
+    do not change under it (``wait=False``: fail at once if another writer has it)."""
+    with lock.lake_locked(lake, "riotlog eval", wait=wait):
+        return _evaluate(Path(lake), versions, split, part, out, name, plots, progress)
+
+
+def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: str,
+              out: Path | None, name: str | None, plots: bool,
+              progress: Callable[[int, int], None] | None) -> EvalResult:
     now = datetime.now(UTC)
     seqs = select_sequences(lake, split, part)
     chosen, _ = resolve_versions(seqs, versions)

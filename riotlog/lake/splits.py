@@ -58,7 +58,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from riotlog import __version__, atomic
-from riotlog.lake import tables
+from riotlog.lake import lock, tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.schemas.tables import SPLIT_SCHEMA
@@ -442,13 +442,21 @@ def _counts(split: pa.Table) -> dict[str, int]:
 # --- the public API -------------------------------------------------------------------------
 
 def make_split(lake: Path, name: str, *, sql: str | None = None, sql_file: Path | None = None,
-               builtin: str | None = None, params: dict[str, str] | None = None) -> SplitInfo:
+               builtin: str | None = None, params: dict[str, str] | None = None,
+               wait: bool = True) -> SplitInfo:
     """Run a split's query over the lake's tables and save ``LAKE/splits/<name>.parquet``.
 
     Exactly one of ``sql`` (the query text), ``sql_file`` or ``builtin`` (a built-in's name);
     with none, ``name`` must be a built-in's name and that built-in runs. Replaces a split of
-    the same name. Any problem raises :class:`RiotlogError` and writes nothing."""
-    lake = Path(lake)
+    the same name. Any problem raises :class:`RiotlogError` and writes nothing. Holds the
+    lake's lock, so that the tables do not change under the query (``wait=False``: fail at
+    once if another writer has it)."""
+    with lock.lake_locked(lake, f"riotlog split {name}", wait=wait):
+        return _make_split(Path(lake), name, sql, sql_file, builtin, params)
+
+
+def _make_split(lake: Path, name: str, sql: str | None, sql_file: Path | None,
+                builtin: str | None, params: dict[str, str] | None) -> SplitInfo:
     check_name(name)
     given = [x for x in (sql, sql_file, builtin) if x is not None]
     if len(given) > 1:

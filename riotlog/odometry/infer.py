@@ -7,6 +7,10 @@ estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`
 the inputs and nothing else.
 
 Every input is read and checked before any log is touched: on an error no log changes.
+The estimates are written under the lake's lock (:mod:`riotlog.lake.lock`): two ``infer``
+runs of one lake estimate at the same time and write one after the other, each log read
+again under the lock, so neither loses the other's version. The writer first finishes what
+a killed run left half done (:func:`riotlog.lake.estimates.repair`) and says so.
 
 Devices without CoreMotion (the nexus 5: its /imu messages have no orientation) get the
 attitude :func:`riotlog.geometry.derived_attitude` makes from their accelerometer and gyro,
@@ -24,7 +28,7 @@ import numpy as np
 
 from riotlog import geometry
 from riotlog.errors import RiotlogError
-from riotlog.lake import estimates, logs, splits, tables
+from riotlog.lake import estimates, lock, logs, splits, tables
 from riotlog.odometry.estimator import Estimator, SequenceInput, TruthPriorsEstimator
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
@@ -113,13 +117,14 @@ def lake_logs(lake: Path, split: str | None, part: str) -> list[Path]:
 
 def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
           part: str = names.SPLIT_TEST, log_paths: list[Path] | None = None,
-          truth_priors: bool = False, log=print) -> InferReport:
+          truth_priors: bool = False, wait: bool = True, log=print) -> InferReport:
     """Estimate the sequences of ``split``'s ``part`` (or the given logs) with ``estimator``
     and write its version into each log and the estimates table.
 
     ``truth_priors`` (not honest, never the default): feed a :class:`TruthPriorsEstimator`
     the ground truth after t0 as its position priors; the version written is the
     estimator's with ``names.TRUTH_PRIORS_SUFFIX`` and its record says what it used.
+    ``wait=False``: fail at once, writing nothing, if another writer holds the lake's lock.
     """
     lake = Path(lake)
     t0 = time.perf_counter()
@@ -142,10 +147,14 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
     else:
         results = estimator.estimate(inputs)
         info = estimator.info()  # after estimating: it may say what the estimation found
-    for s, (_, gt), e in zip(inputs, read, results):
-        estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
-                        {**info, **e.info}, gt=gt)
-        if log:
-            log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
+    with lock.lake_locked(lake, f"riotlog infer {version}", wait=wait):
+        for line in estimates.repair(lake):
+            if log:
+                log(line)
+        for s, (_, gt), e in zip(inputs, read, results):
+            estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
+                            {**info, **e.info}, gt=gt)
+            if log:
+                log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(version, [s.seq_id for s in inputs], paths,
                        estimator.windows(inputs), time.perf_counter() - t0)

@@ -28,6 +28,11 @@ def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
+def _hidden(lake: Path) -> list[Path]:
+    """Hidden files and folders left in the lake, but for its lock files."""
+    return [p for p in lake.rglob(".*") if names.LAKE_LOCKS not in p.relative_to(lake).parts]
+
+
 def check_lake_against_sources(root: Path, lake: Path) -> None:
     """Every CSV row is in the samples table and in /imu, values equal after conversion;
     logs read back with CRCs; attachments are byte-identical to the sources."""
@@ -155,7 +160,7 @@ def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_pa
     assert "2 ingested, 0 unchanged, 1 failed" in r.stdout
     assert sorted(p.name for p in (lake / "logs").iterdir()) == [
         "handheld-data1-2.mcap", "slow_walking-data1-1.mcap"]
-    assert not list(lake.rglob(".*"))
+    assert not _hidden(lake)
 
 
 def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_path):
@@ -173,7 +178,8 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
             assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
         else:
             assert r.returncode == -signal.SIGKILL, r.stderr
-        visible = [p for p in lake.rglob("*") if p.is_file() and not p.name.startswith(".")]
+        visible = [p for p in lake.rglob("*") if p.is_file()
+                   and not any(part.startswith(".") for part in p.relative_to(lake).parts)]
         for p in visible:
             if p.suffix == ".mcap":
                 logs.info(p)  # complete and valid, or not there at all
@@ -183,7 +189,7 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
         assert len(done) < 4
     r = _riotlog("ingest", str(root), "--lake", str(lake))
     assert r.returncode == 0, r.stderr
-    assert not [p for p in lake.rglob(".*")]
+    assert not _hidden(lake)
     check_lake_against_sources(root, lake)
 
 
