@@ -1,0 +1,136 @@
+"""``riotlog infer`` as users run it: two at once on one lake, and killed at any write.
+
+Each run is a real ``riotlog infer`` process; logs are read back with the CRC-checked reader
+and tables with pyarrow, and each estimates table is compared with its log's channel."""
+
+from __future__ import annotations
+
+import os
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from riotlog import atomic
+from riotlog.lake import estimates, lock, logs, tables
+from riotlog.schemas import names
+from tests.eval.test_evaluate import make_lake
+
+
+@pytest.fixture(scope="module")
+def base_lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_lake(tmp_path_factory.mktemp("infer"), sequences=3, minutes=0.3, versions=())
+
+
+@pytest.fixture
+def lake(base_lake: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(base_lake, tmp_path / "lake"))
+
+
+def infer(lake: Path, version: str, *extra: str, env: dict | None = None,
+          **kw) -> subprocess.Popen:
+    logs_ = sorted(str(p) for p in (lake / names.LAKE_LOGS).glob("*.mcap"))
+    return subprocess.Popen([sys.executable, "-m", "riotlog", "infer", version, "--lake",
+                             str(lake), "--log", *logs_, *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})},
+                            **kw)
+
+
+def read_line_with(stream, text: str, deadline_s: float = 120) -> str:
+    """The first line of ``stream`` holding ``text`` (fails after ``deadline_s``)."""
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        ready, _, _ = select.select([stream], [], [], end - time.monotonic())
+        if ready:
+            line = stream.readline()
+            if not line:
+                break
+            if text in line:
+                return line
+    raise AssertionError(f"no line with {text!r}")
+
+
+def table_matches_log(lake: Path, seq_id: str, version: str) -> bool:
+    """The estimates table of (seq_id, version) holds exactly the log's /est/V/pose."""
+    log = logs.log_path(lake, seq_id)
+    t, pos, quat = logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))
+    path = estimates.estimates_path(lake, version, seq_id)
+    return path.is_file() and pq.read_table(path).equals(
+        estimates.estimates_table(seq_id, t, pos, quat))
+
+
+def seq_ids(lake: Path) -> list[str]:
+    return tables.read_sequences(lake)["seq_id"].to_pylist()
+
+
+def test_two_infers_at_once_keep_both_versions_in_every_log_and_table(lake):
+    """Both runs read every log before either writes (the lake is held until both wait);
+    each then writes under the lock, reading the logs again: neither version is lost."""
+    with lock.lake_locked(lake, "the test"):
+        runs = {v: infer(lake, v) for v in ("stationary", "pdr")}
+        for v, p in runs.items():
+            line = read_line_with(p.stderr, "waiting for")
+            assert line.strip() == (f"riotlog: waiting for pid {os.getpid()} (the test) to "
+                                    f"release {lock.lake_lock_path(lake)}")
+        refused = infer(lake, "strapdown", "--no-wait")
+        _, err = refused.communicate(timeout=120)
+        assert refused.returncode == 2
+        assert err.splitlines() == [f"riotlog: error: {lock.lake_lock_path(lake)}: held by pid "
+                                    f"{os.getpid()} (the test); not waiting (--no-wait)"]
+    for v, p in runs.items():
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    for seq_id in seq_ids(lake):
+        log = logs.log_path(lake, seq_id)
+        assert logs.log_versions(log) == ["pdr", "stationary"]
+        for v in ("pdr", "stationary"):
+            assert table_matches_log(lake, seq_id, v)
+    assert "strapdown" not in logs.log_versions(log)
+
+
+def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake):
+    """``pdr`` into a lake holding ``stationary``; per sequence infer writes a journal entry,
+    the log, then the table. Killed before the first table is renamed into place (write 3),
+    then, in a run that starts by repairing that table (write 1), before the second log is
+    (write 6): every log reads back, ``stationary`` untouched, ``pdr`` whole or absent, and
+    each run that repairs says so; the last run leaves logs and tables consistent."""
+    p = infer(lake, "stationary")
+    assert p.wait(timeout=300) == 0
+    before = {s: logs.read_all(logs.log_path(lake, s)).topic(names.topic_est_pose("stationary")).data
+              for s in seq_ids(lake)}
+
+    def check() -> None:
+        for s in seq_ids(lake):
+            contents = logs.read_all(logs.log_path(lake, s))  # CRCs checked
+            assert contents.topic(names.topic_est_pose("stationary")).data == before[s]
+            pdr = contents.topic(names.topic_est_pose("pdr"))
+            assert pdr is None or len(pdr.data) == len(before[s])
+
+    first = seq_ids(lake)[0]
+    for at, says_repaired in ((3, False), (6, True)):
+        p = infer(lake, "pdr", env={atomic.KILL_AT_ENV: str(at)})
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == -9, err
+        assert ("repaired" in out) is says_repaired, out
+        check()
+        if at == 3:  # the first log has pdr, its table does not: the journal says so
+            assert "pdr" in logs.log_versions(logs.log_path(lake, first))
+            assert not estimates.estimates_path(lake, "pdr", first).exists()
+            assert len(list((lake / names.LAKE_JOURNAL).glob("*.json"))) == 1
+    p = infer(lake, "pdr")
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    assert "removed" in out and "temporary files" in out  # the killed runs' renames never made
+    check()
+    for s in seq_ids(lake):
+        assert logs.log_versions(logs.log_path(lake, s)) == ["pdr", "stationary"]
+        for v in ("pdr", "stationary"):
+            assert table_matches_log(lake, s, v)
+    assert not list((lake / names.LAKE_JOURNAL).iterdir())
+    assert not list(lake.rglob(f"*{atomic.TMP_MARK}*"))
