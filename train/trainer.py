@@ -70,6 +70,7 @@ import torch
 from torch import nn
 
 import riotlog
+from riotlog import atomic
 from riotlog.errors import RiotlogError
 from riotlog.lake import lock
 from riotlog.schemas import names
@@ -155,6 +156,8 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
     ckpt: dict[str, Any] | None = None
     cpath = rdir / names.RUN_CHECKPOINT
     restart = rdir.exists() and not cpath.is_file()
+    if rdir.exists() and int(os.environ.get("RANK", "0")) == 0:
+        atomic.remove_stale(rdir)  # what killed runs left (under the run's lock)
     if restart and log and int(os.environ.get("RANK", "0")) == 0:
         # killed before its first checkpoint: nothing to continue, nothing to keep
         log(f"run {version} was stopped before its first checkpoint ({rdir}): starting it again")

@@ -14,7 +14,7 @@ without ground truth has NaN metrics and is left out of the means.
 
 Output folder, default ``LAKE/reports/diff-<A>-vs-<B>/`` (replaced on a rerun, file by
 file): ``diff.parquet`` (:data:`DIFF_SCHEMA`), ``traj-<seq_id>.png`` (ground truth, A and
-B) and ``diff.md``, written last.
+B) and ``diff.md``, written last (an earlier run's is removed first).
 """
 
 from __future__ import annotations
@@ -100,6 +100,8 @@ def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, spli
     pair, _ = ev.resolve_versions(seqs, [version_a, version_b], add_stationary=False)
     out = Path(out) if out is not None else default_out(lake, version_a, version_b)
     out.mkdir(parents=True, exist_ok=True)
+    (out / names.DIFF_MARKDOWN).unlink(missing_ok=True)  # written last: there, it is complete
+    atomic.remove_stale(out)
     pair = [version_a, version_b]  # A then B, whatever resolve_versions' order
     styles = report.version_styles(pair)
     result = DiffResult(lake, out, version_a, version_b, float(tolerance_pct), split, part,

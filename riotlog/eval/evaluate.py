@@ -13,8 +13,10 @@ samples, as the RIOT paper's "sequence length weighted" means.
 The output folder (default ``LAKE/reports/eval-<name or UTC time>/``) gets
 ``metrics.parquet`` (one row a sequence and version: :data:`EVAL_SCHEMA`), plots
 (:mod:`riotlog.eval.report`) and ``report.md``, written last: a folder with a ``report.md`` is
-complete. Files are replaced atomically; files of an earlier run that this one does not
-write (the plots of sequences no longer evaluated) are left as they are.
+complete (an earlier run's ``report.md`` is removed first, so a run killed half way leaves
+no report that disagrees with its tables). Files are replaced atomically; files of an
+earlier run that this one does not write (the plots of sequences no longer evaluated) are
+left as they are.
 
 The stationary baseline (version ``names.VERSION_STATIONARY``) is shown whenever a log
 has it, asked for or not: in a 3 x 5.5 m room it is the floor every model must beat.
@@ -254,6 +256,9 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     chosen, _ = resolve_versions(seqs, versions)
     out = Path(out) if out is not None else default_out(lake, name, now)
     out.mkdir(parents=True, exist_ok=True)
+    # a folder with a report.md is complete: an earlier run's goes before this one's files
+    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
+    atomic.remove_stale(out)
     styles = report.version_styles(chosen)
     all_metrics: list[metrics.SequenceMetrics] = []
     notes: dict[str, list[str]] = {}

@@ -510,6 +510,7 @@ def _make_split(lake: Path, name: str, sql: str | None, sql_file: Path | None,
         "riotlog_version": __version__,
     }
     path = split_path(lake, name)
+    atomic.remove_stale(path.parent)  # what killed runs left (under the lake's lock)
     table = split.replace_schema_metadata({names.SPLIT_METADATA_KEY: json.dumps(meta)})
     buf = io.BytesIO()
     pq.write_table(table, buf, compression="zstd")

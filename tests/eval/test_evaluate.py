@@ -279,3 +279,35 @@ def test_the_stationary_baseline_on_the_real_sample(oxiod_sample, tmp_path):
         assert 2.0 < m.ate_m < 4.5 and 0.5 < m.rte_m < 1.0 and m.drift < 0.03, m
     for m in r.metrics:
         assert same(m, expected(lake, m.seq_id, m.version))
+
+
+def test_a_killed_eval_leaves_no_report_that_disagrees_and_changes_no_log(lake_copy, tmp_path):
+    """``riotlog eval`` killed (SIGKILL) at its first or second write (metrics.parquet, then
+    report.md) into the folder of an earlier report: no report.md is left beside tables it
+    does not describe, the logs are untouched, and the next run writes a consistent folder."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    from riotlog import atomic
+
+    out = tmp_path / "report"
+    evaluate.evaluate(lake_copy, versions=["stationary"], out=out, plots=False)
+    digest = {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in (lake_copy / "logs").iterdir()}
+    for at in (1, 2):
+        r = subprocess.run([sys.executable, "-m", "riotlog", "eval", "--lake", str(lake_copy),
+                            "--out", str(out), "--no-plots"], capture_output=True, text=True,
+                           timeout=120, env={**os.environ, atomic.KILL_AT_ENV: str(at)})
+        assert r.returncode == -9, r.stderr
+        assert not (out / names.REPORT_MARKDOWN).exists()
+        versions = set(pq.read_table(out / names.REPORT_METRICS).column("version").to_pylist())
+        assert versions == ({"stationary"} if at == 1 else set(VERSIONS))  # old, or new
+        assert digest == {p: hashlib.sha256(p.read_bytes()).hexdigest()
+                          for p in (lake_copy / "logs").iterdir()}
+    r = evaluate.evaluate(lake_copy, out=out, plots=False)
+    assert set(pq.read_table(out / names.REPORT_METRICS).column("version").to_pylist()) == set(
+        r.versions) == set(VERSIONS)
+    text = (out / names.REPORT_MARKDOWN).read_text()
+    assert all(v in text for v in VERSIONS)
+    assert not list(out.glob(f"*{atomic.TMP_MARK}*"))

@@ -511,3 +511,34 @@ def test_real_sample(oxiod_sample: Path, tmp_path: Path) -> None:
     assert set(by_seq.counts) == {TRAIN, VAL, TEST} and not by_seq.leaks
     table, _ = splits.load_split(lake, "paper", verify=True)
     assert paper.leakage == brute_leakage(table, names.DEFAULT_WINDOW)
+
+
+def test_a_killed_split_leaves_the_old_one_and_the_next_run_replaces_it(lake: Path,
+                                                                        tmp_path: Path) -> None:
+    """``riotlog split`` killed (SIGKILL) at its write: the split of that name is the old one,
+    whole; run again, the new one is in place and nothing temporary is left."""
+    import os
+    import subprocess
+    import sys
+
+    from riotlog import atomic
+
+    mine = Path(shutil.copytree(lake, tmp_path / "lake"))
+    old = splits.make_split(mine, "k", builtin="by-sequence")
+    query = "select seq_id, 'train' as split from sequences"
+
+    def split(**env: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "riotlog", "split", "k", "--lake", str(mine),
+                               "--query", query], capture_output=True, text=True, timeout=120,
+                              env={**os.environ, **env})
+
+    r = split(**{atomic.KILL_AT_ENV: "1"})
+    assert r.returncode == -9, r.stderr
+    [info] = splits.list_splits(mine)
+    assert info.sql_sha256 == old.sql_sha256 and info.counts == old.counts
+    assert splits.load_split(mine, "k")[0].num_rows == sum(old.counts.values())
+    r = split()
+    assert r.returncode == 0, r.stderr
+    [info] = splits.list_splits(mine)
+    assert info.sql_sha256 != old.sql_sha256 and info.counts[names.SPLIT_TRAIN] == info.n_windows
+    assert not list(mine.rglob(f"*{atomic.TMP_MARK}*"))

@@ -276,3 +276,59 @@ def test_bad_frame_options_are_one_line_errors(key: str, value, message: str) ->
     cfg["train"][key] = value
     with pytest.raises(RiotlogError, match=message):
         RunConfig.from_dict(cfg)
+
+
+# -- killed runs ---------------------------------------------------------------------------------
+
+
+def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(lake: Path,
+                                                                           tmp_path: Path) -> None:
+    """``riotlog train`` killed (SIGKILL) at its first write, then at a write of its second
+    epoch: what the run folder shows loads, and ``--resume`` ends with a straight run's weights."""
+    import os
+    import subprocess
+    import sys
+
+    from riotlog import atomic
+
+    cfg = tiny("gru", epochs_cycle2=2)
+    train_run(lake, "seq", "gru", config=cfg, name="kill-straight", log=None)
+    config = tmp_path / "cfg.json"
+    config.write_text(json.dumps(cfg.to_dict()))
+    rdir = runs.run_dir(lake, "killed")
+
+    def train(*extra: str, kill_at: int | None = None) -> subprocess.CompletedProcess:
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        if kill_at is not None:
+            env[atomic.KILL_AT_ENV] = str(kill_at)
+        return subprocess.run([sys.executable, "-m", "riotlog", "train", "--lake", str(lake),
+                               "--split", "seq", "--model", "gru", "--config", str(config),
+                               "--name", "killed", *extra], capture_output=True, text=True,
+                              env=env, timeout=300)
+
+    def visible_files_load() -> None:
+        for p in rdir.iterdir():
+            if atomic.TMP_MARK in p.name:
+                continue
+            if p.suffix == ".pt":
+                runs.read_pt(p)
+            elif p.suffix == ".parquet":
+                pq.read_table(p)
+            else:
+                json.loads(p.read_text())
+
+    r = train(kill_at=1)  # before anything is in place: a folder with no checkpoint
+    assert r.returncode == -9, r.stderr
+    visible_files_load()
+    assert not (rdir / names.RUN_CHECKPOINT).exists()
+    r = train("--resume", kill_at=6)  # epoch 1 written (4 files), killed within epoch 2
+    assert r.returncode == -9, r.stderr
+    assert "stopped before its first checkpoint" in r.stdout
+    visible_files_load()
+    assert 1 <= runs.read_pt(rdir / names.RUN_CHECKPOINT)["epoch"] < 3
+    r = train("--resume")
+    assert r.returncode == 0, r.stderr
+    assert_same_weights(weights(lake, "kill-straight"), weights(lake, "killed"))
+    hist = pq.read_table(rdir / names.RUN_HISTORY)
+    assert hist.column("epoch").to_pylist() == [1, 2, 3]
+    assert not list(rdir.glob(f"*{atomic.TMP_MARK}*"))
