@@ -82,6 +82,10 @@ def diff(lake: Path, version_a: str, version_b: str, *, tolerance_pct: float = 5
     windows labelled ``part`` in ``split``); write ``diff.md``, ``diff.parquet`` and plots
     to ``out`` (default ``LAKE/reports/diff-A-vs-B/``). Both versions must be in every log.
     Holds the lake's lock (``wait=False``: fail at once if another writer has it)."""
+    if not (math.isfinite(tolerance_pct) and tolerance_pct >= 0):
+        raise RiotlogError(f"tolerance: expected a percentage >= 0, got {tolerance_pct}")
+    if version_a == version_b:
+        raise RiotlogError(f"diff: both versions are {version_a!r}; name two different ones")
     with lock.lake_locked(lake, f"riotlog diff {version_a} {version_b}", wait=wait):
         return _diff(Path(lake), version_a, version_b, tolerance_pct, split, part, out, plots,
                      progress)
@@ -90,25 +94,20 @@ def diff(lake: Path, version_a: str, version_b: str, *, tolerance_pct: float = 5
 def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, split: str | None,
           part: str, out: Path | None, plots: bool,
           progress: Callable[[int, int], None] | None) -> DiffResult:
-    if not (math.isfinite(tolerance_pct) and tolerance_pct >= 0):
-        raise RiotlogError(f"tolerance: expected a percentage >= 0, got {tolerance_pct}")
-    if version_a == version_b:
-        raise RiotlogError(f"diff: both versions are {version_a!r}; name two different ones")
     lake = Path(lake)
     now = datetime.now(UTC)
     seqs = ev.select_sequences(lake, split, part)
     pair, _ = ev.resolve_versions(seqs, [version_a, version_b], add_stationary=False)
     out = Path(out) if out is not None else default_out(lake, version_a, version_b)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / names.DIFF_MARKDOWN).unlink(missing_ok=True)  # written last: there, it is complete
-    atomic.remove_stale(out)
     pair = [version_a, version_b]  # A then B, whatever resolve_versions' order
     styles = report.version_styles(pair)
     result = DiffResult(lake, out, version_a, version_b, float(tolerance_pct), split, part,
                         seqs, [], [], {}, {}, [], [], False, "", created=now.isoformat(
                             timespec="seconds"))
+    evs = []  # every log is read (CRCs checked) before anything is written
     for i, seq in enumerate(seqs):
         e = ev.evaluate_log(seq, pair)
+        evs.append(e)
         result.metrics.extend(e.metrics)
         if e.notes:
             result.notes[seq.seq_id] = e.notes
@@ -122,11 +121,15 @@ def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, spli
             result.rows.append(DiffRow(seq.seq_id, f, va, vb, d, pct, worse))
         if bad:
             result.worse_sequences.append(seq.seq_id)
-        if plots:
-            result.plots.extend(report.sequence_plots(
-                out, e, styles, error_time=False, heading=f"{version_b} against {version_a} · "))
         if progress:
             progress(i + 1, len(seqs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / names.DIFF_MARKDOWN).unlink(missing_ok=True)  # written last: there, it is complete
+    atomic.remove_stale(out)
+    if plots:
+        for e in evs:
+            result.plots.extend(report.sequence_plots(
+                out, e, styles, error_time=False, heading=f"{version_b} against {version_a} · "))
     result.weighted = ev.weighted(result.metrics, pair)
     wa, wb = result.weighted[version_a], result.weighted[version_b]
     result.weighted_change = {f: change(wa[f], wb[f]) for f, _ in DIFF_METRICS}

@@ -255,10 +255,6 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     seqs = select_sequences(lake, split, part)
     chosen, _ = resolve_versions(seqs, versions)
     out = Path(out) if out is not None else default_out(lake, name, now)
-    out.mkdir(parents=True, exist_ok=True)
-    # a folder with a report.md is complete: an earlier run's goes before this one's files
-    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
-    atomic.remove_stale(out)
     styles = report.version_styles(chosen)
     all_metrics: list[metrics.SequenceMetrics] = []
     notes: dict[str, list[str]] = {}
@@ -267,8 +263,10 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     errors: dict[str, list[np.ndarray]] = {v: [] for v in chosen}
     plot_paths: list[Path] = []
     no_gt: list[str] = []
+    evs = []  # every log is read (CRCs checked) before anything is written
     for i, seq in enumerate(seqs):
         ev = evaluate_log(seq, chosen)
+        evs.append(ev)
         all_metrics.extend(ev.metrics)
         if ev.gt is None:
             no_gt.append(seq.seq_id)
@@ -283,10 +281,15 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
             est_info.setdefault(v, d)
         for v, e in ev.errors.items():
             errors[v].append(e)
-        if plots:
-            plot_paths.extend(report.sequence_plots(out, ev, styles))
         if progress:
             progress(i + 1, len(seqs))
+    out.mkdir(parents=True, exist_ok=True)
+    # a folder with a report.md is complete: an earlier run's goes before this one's files
+    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
+    atomic.remove_stale(out)
+    if plots:
+        for ev in evs:
+            plot_paths.extend(report.sequence_plots(out, ev, styles))
     result = EvalResult(lake, out, chosen, all_metrics, weighted(all_metrics, chosen), seqs,
                         notes, row_notes, est_info, split, part,
                         names.VERSION_STATIONARY in chosen, {}, plot_paths,
