@@ -25,8 +25,25 @@ from . import quality, tango
 from .oxiod import LAYOUT_ANDROID, SequenceSource
 
 
+#: the largest magnitude of any value in an OxIOD file: the real files' largest are times and
+#: frame counters near 1.5e11; beyond this a float32 sensor value, an int64 nanosecond time
+#: or a frame counter would overflow without a word
+MAX_VALUE = 1e15
+
+
+def check_range(path, values: np.ndarray) -> None:
+    """Refuse, naming the line and column, a value of magnitude ``MAX_VALUE`` or more."""
+    bad = np.abs(values) >= MAX_VALUE
+    if bad.any():
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        raise InputError(path, row + 1, f"column {col + 1}: {values[row, col]:g} is out of "
+                         f"range, expected a magnitude under {MAX_VALUE:g}")
+
+
 def to_recording(src: SequenceSource, imu: np.ndarray, gt: np.ndarray) -> Recording:
     """``imu`` (n, 16 or 10) and ``gt`` (viK.csv (n, 9) or tangoK.csv (m, 9)) as read."""
+    check_range(src.imu_path, imu)
+    check_range(src.vicon_path, gt)
     if src.gt_source == names.GT_TANGO:
         return _tango_recording(src, imu, gt)
     if src.layout == LAYOUT_ANDROID:

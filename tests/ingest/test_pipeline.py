@@ -134,6 +134,15 @@ def test_window_and_stride_are_parameters(tiny_tree, tmp_path):
     assert w.schema.field("pos").type.list_size == 50
 
 
+def _set_cell(path: Path, line: int, column: int, text: str) -> None:
+    """Replace one cell (0-based line and column) of a CSV file."""
+    lines = path.read_text().split("\n")
+    cells = lines[line].split(",")
+    cells[column] = text
+    lines[line] = ",".join(cells)
+    path.write_text("\n".join(lines))
+
+
 BAD_CASES = {
     "columns": (lambda p: p.write_text("1,2,3\n"), r"imu1.csv:1: 3 columns, expected 16"),
     "not_numeric": (lambda p: p.write_text(p.read_text().replace("0.0", "x", 1)), "is not a number"),
@@ -143,6 +152,7 @@ BAD_CASES = {
     "binary": (lambda p: p.write_bytes(b"\x00\x01" * 50), "binary data"),
     "non_utf8": (lambda p: p.write_bytes(b"\xe9t\xe9,1\n"), "not UTF-8"),
     "partner": (lambda p: p.with_name("vi1.csv").unlink(), "vi1.csv: missing file"),
+    "huge": (lambda p: _set_cell(p, 1, 0, "1e300"), "imu1.csv:2: column 1: 1e+300 is out of range"),
     "lengths": (lambda p: write_rows(p, imu_rows(290)), "vi1.csv:291: 300 rows but imu1.csv has 290"),
 }
 
