@@ -72,7 +72,7 @@ def _cmd_info(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.lake import logs
 
-    result = logs.info(Path(a.log))
+    result = logs.info(Path(a.log), verify=True)
     if a.json:
         import json
 

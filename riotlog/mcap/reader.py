@@ -119,9 +119,17 @@ class LogInfo:
         return [c.topic for c in self.channels]
 
 
-def info(path: Path) -> LogInfo:
-    """Channels, schemas, counts, time range, metadata and attachments of a log."""
+def info(path: Path, *, verify: bool = False) -> LogInfo:
+    """Channels, schemas, counts, time range, metadata and attachments of a log, from its
+    summary; ``verify``: also read every chunk, checking its CRC (the ``info`` command)."""
     path = Path(path)
+    if verify:
+        _check_file(path)
+        try:
+            with open(path, "rb") as f:
+                verify_chunks(path, f)
+        except OSError as e:
+            raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
     with reading(path) as (r, header, s):
         counts = s.statistics.channel_message_counts if s.statistics else {}
         chans = [ChannelInfo(c.id, c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
