@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except Exception:
+    except Exception:  # noqa: BLE001 - a bug: its traceback, then exit status 2
         import traceback
 
         traceback.print_exc()

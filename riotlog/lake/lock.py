@@ -36,17 +36,14 @@ def run_lock_path(lake: Path, version: str) -> Path:
     return Path(lake) / names.LAKE_LOCKS / f"run-{version}.lock"
 
 
-class _Held:
-    """The locks this process holds: a thread lock and a depth for each lock file."""
+_guard = threading.Lock()
+#: the locks this process holds: for each lock file, a thread lock and [depth, open fd]
+_held: dict[str, tuple[threading.RLock, list[int]]] = {}
 
-    guard = threading.Lock()
-    locks: dict[str, tuple[threading.RLock, list[int]]] = {}
 
-    @classmethod
-    def of(cls, path: Path) -> tuple[threading.RLock, list[int]]:
-        key = os.path.realpath(path)
-        with cls.guard:
-            return cls.locks.setdefault(key, (threading.RLock(), [0, -1]))  # depth, fd
+def _state(path: Path) -> tuple[threading.RLock, list[int]]:
+    with _guard:
+        return _held.setdefault(os.path.realpath(path), (threading.RLock(), [0, -1]))
 
 
 def _stderr(line: str) -> None:
@@ -71,7 +68,7 @@ def locked(path: Path, what: str, *, wait: bool = True,
     ``on_wait(line)`` is called once when this call has to wait (default: stderr).
     """
     path = Path(path)
-    thread_lock, state = _Held.of(path)
+    thread_lock, state = _state(path)
     if not thread_lock.acquire(blocking=wait):
         raise RiotlogError(f"{path}: held by another thread of this process; not waiting "
                            "(--no-wait)")

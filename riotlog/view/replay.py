@@ -29,6 +29,9 @@ Playback:
   (viewers reset their clock and clear their panels). Otherwise the state is Ended and
   the server keeps serving until it is stopped; a Play request after the end starts over.
 
+Each client has its own queue of at most :data:`CLIENT_BACKLOG` messages: one that stops
+reading loses its oldest messages and slows no other client; clients may come and go.
+
 :func:`serve` returns when ``stop_event`` is set or on Ctrl-C (KeyboardInterrupt), after
 stopping the server.
 """
@@ -56,6 +59,9 @@ MAX_SPEED = 1000.0
 MAX_SLEEP_S = 0.05
 #: most messages logged in one step, so control requests get the lock between steps
 MAX_BATCH = 512
+#: messages queued for one client at most: a client that does not read loses its oldest
+#: messages (foxglove-sdk drops them) instead of slowing the others or growing the server
+CLIENT_BACKLOG = 1024
 #: the server's clock is broadcast at most this often (wall-clock seconds)
 TIME_BROADCAST_S = 1 / 60
 
@@ -388,7 +394,7 @@ def _start_server(host: str, port: int, name: str, listener, context, time_range
         return foxglove.start_server(
             name=name, host=host, port=port, context=context, server_listener=listener,
             capabilities=[Capability.Time, Capability.PlaybackControl],
-            playback_time_range=time_range)
+            playback_time_range=time_range, message_backlog_size=CLIENT_BACKLOG)
     except RuntimeError as e:
         detail = re.sub(r"^(FoxgloveError: )?(Failed to bind port: )?|\s*\(os error \d+\)", "",
                         " ".join(str(e).split()))

@@ -65,7 +65,7 @@ def corruptions(draw):
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(corruption=corruptions())
 def test_corrupt_logs_get_one_line_errors_and_change_nothing(lake, tmp_path, corruption):
-    kind, corrupt = corruption
+    _, corrupt = corruption
     good, bad = (logs.log_path(lake, s) for s in seq_ids(lake))
     original = bad.read_bytes()
     bad.write_bytes(corrupt(original))

@@ -412,3 +412,55 @@ def test_bad_arguments(log_a):
     for speed in (0, -1.0, float("nan"), float("inf")):
         with pytest.raises(RiotlogError, match="speed"):
             replay.serve([log_a], speed=speed, port=0, on_ready=pytest.fail)
+
+
+# --- misuse: bounded loops on loopback ---------------------------------------------------------
+def _rss_bytes() -> int:
+    with open("/proc/self/status") as f:
+        kb = next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+    return kb * 1024
+
+
+def test_a_client_that_never_reads_neither_stalls_others_nor_grows_the_server(log_a):
+    """One client subscribes to every channel and then reads nothing (its receive queue
+    of one message full, it stops reading the socket); another, on /tf, keeps receiving at
+    the replay's pace, and the server's memory stays bounded while both are connected."""
+    n_topics = len(_topics(log_a))
+    tf_per_pass = N // (names.SYN_RATE_HZ // names.TF_RATE_HZ)
+    speed = 50.0  # a pass of the 6 s log in 120 ms; the stalled client is sent ~30k msgs/s
+    with Replay([log_a], speed=speed, loop=True) as r:
+        with connect(r.url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None, max_queue=1,
+                     open_timeout=TIMEOUT_S) as stalled_ws:
+            stalled = Client(stalled_ws, n_topics)
+            stalled.subscribe(list(stalled.channels))  # and never reads again
+            with client(r.url, n_topics) as c:
+                c.subscribe([names.TOPIC_TF])
+                c.read(lambda c: len(c.messages) >= tf_per_pass)  # playing: the baseline
+                rss0 = _rss_bytes()
+                start, t0 = len(c.messages), time.monotonic()
+                c.read(lambda c: len(c.messages) >= start + 10 * tf_per_pass)
+                seconds = time.monotonic() - t0
+                # ten passes of /tf while the stalled client is sent everything; at the
+                # replay's pace they take 1.2 s (a stall would time out the read)
+                assert seconds < TIMEOUT_S
+                grown = _rss_bytes() - rss0
+                assert grown < 64 * 2**20, f"the server grew by {grown / 2**20:.0f} MiB"
+
+
+def test_twenty_clients_connecting_and_dropping_leave_it_serving(log_a):
+    n_topics = len(_topics(log_a))
+    with Replay([log_a], speed=FAST, loop=True) as r:
+        for i in range(20):
+            ws = connect(r.url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None,
+                         open_timeout=TIMEOUT_S)
+            c = Client(ws, n_topics)
+            c.subscribe([names.TOPIC_GT_POSE, names.TOPIC_IMU])
+            if i % 2:
+                ws.socket.close()  # dropped without a close handshake
+            else:
+                ws.close()
+        with client(r.url, n_topics) as c:
+            c.subscribe([names.TOPIC_GT_POSE])
+            c.read(lambda c: len(c.messages) >= N)
+            t = [t for _, t, _ in c.messages[:N]]
+            assert t == sorted(t) or 0 in t  # in log-time order within a pass
