@@ -532,13 +532,16 @@ def test_a_killed_split_leaves_the_old_one_and_the_next_run_replaces_it(lake: Pa
                                "--query", query], capture_output=True, text=True, timeout=120,
                               env={**os.environ, **env})
 
+    def saved() -> splits.SplitInfo:
+        return next(i for i in splits.list_splits(mine) if i.name == "k")
+
     r = split(**{atomic.KILL_AT_ENV: "1"})
     assert r.returncode == -9, r.stderr
-    [info] = splits.list_splits(mine)
+    info = saved()
     assert info.sql_sha256 == old.sql_sha256 and info.counts == old.counts
     assert splits.load_split(mine, "k")[0].num_rows == sum(old.counts.values())
     r = split()
     assert r.returncode == 0, r.stderr
-    [info] = splits.list_splits(mine)
+    info = saved()
     assert info.sql_sha256 != old.sql_sha256 and info.counts[names.SPLIT_TRAIN] == info.n_windows
     assert not list(mine.rglob(f"*{atomic.TMP_MARK}*"))

@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from riotlog import atomic
+from riotlog.app import estimators
 from riotlog.lake import estimates, lock, logs, tables
 from riotlog.schemas import names
 from tests.eval.test_evaluate import make_lake
@@ -33,11 +34,15 @@ def lake(base_lake: Path, tmp_path: Path) -> Path:
     return Path(shutil.copytree(base_lake, tmp_path / "lake"))
 
 
+def logs_of(lake: Path) -> list[Path]:
+    return sorted((lake / names.LAKE_LOGS).glob("*.mcap"))
+
+
 def infer(lake: Path, version: str, *extra: str, env: dict | None = None,
           **kw) -> subprocess.Popen:
-    logs_ = sorted(str(p) for p in (lake / names.LAKE_LOGS).glob("*.mcap"))
+    """``riotlog infer VERSION`` of every log of ``lake``, as a process of its own."""
     return subprocess.Popen([sys.executable, "-m", "riotlog", "infer", version, "--lake",
-                             str(lake), "--log", *logs_, *extra], stdout=subprocess.PIPE,
+                             str(lake), "--log", *map(str, logs_of(lake)), *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})},
                             **kw)
 
@@ -100,8 +105,7 @@ def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake)
     then, in a run that starts by repairing that table (write 1), before the second log is
     (write 6): every log reads back, ``stationary`` untouched, ``pdr`` whole or absent, and
     each run that repairs says so; the last run leaves logs and tables consistent."""
-    p = infer(lake, "stationary")
-    assert p.wait(timeout=300) == 0
+    estimators.infer("stationary", lake, log_paths=logs_of(lake), log=None)
     before = {s: logs.read_all(logs.log_path(lake, s)).topic(names.topic_est_pose("stationary")).data
               for s in seq_ids(lake)}
 
@@ -123,10 +127,9 @@ def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake)
             assert "pdr" in logs.log_versions(logs.log_path(lake, first))
             assert not estimates.estimates_path(lake, "pdr", first).exists()
             assert len(list((lake / names.LAKE_JOURNAL).glob("*.json"))) == 1
-    p = infer(lake, "pdr")
-    out, err = p.communicate(timeout=300)
-    assert p.returncode == 0, err
-    assert "removed" in out and "temporary files" in out  # the killed runs' renames never made
+    said: list[str] = []
+    estimators.infer("pdr", lake, log_paths=logs_of(lake), log=said.append)
+    assert any("removed" in line and "temporary files" in line for line in said)  # kills' temps
     check()
     for s in seq_ids(lake):
         assert logs.log_versions(logs.log_path(lake, s)) == ["pdr", "stationary"]

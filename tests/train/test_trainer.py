@@ -326,8 +326,8 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(lake
     assert "stopped before its first checkpoint" in r.stdout
     visible_files_load()
     assert 1 <= runs.read_pt(rdir / names.RUN_CHECKPOINT)["epoch"] < 3
-    r = train("--resume")
-    assert r.returncode == 0, r.stderr
+    s = train_run(lake, "seq", "gru", name="killed", resume=True, log=None)  # its own config
+    assert s.resumed_from >= 1 and s.epochs == 3
     assert_same_weights(weights(lake, "kill-straight"), weights(lake, "killed"))
     hist = pq.read_table(rdir / names.RUN_HISTORY)
     assert hist.column("epoch").to_pylist() == [1, 2, 3]

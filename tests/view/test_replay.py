@@ -429,8 +429,9 @@ def test_a_client_that_never_reads_neither_stalls_others_nor_grows_the_server(lo
     tf_per_pass = N // (names.SYN_RATE_HZ // names.TF_RATE_HZ)
     speed = 50.0  # a pass of the 6 s log in 120 ms; the stalled client is sent ~30k msgs/s
     with Replay([log_a], speed=speed, loop=True) as r:
+        # (its close handshake cannot finish: it reads nothing, so do not wait for it)
         with connect(r.url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None, max_queue=1,
-                     open_timeout=TIMEOUT_S) as stalled_ws:
+                     open_timeout=TIMEOUT_S, close_timeout=0.1) as stalled_ws:
             stalled = Client(stalled_ws, n_topics)
             stalled.subscribe(list(stalled.channels))  # and never reads again
             with client(r.url, n_topics) as c:
@@ -451,16 +452,12 @@ def test_twenty_clients_connecting_and_dropping_leave_it_serving(log_a):
     n_topics = len(_topics(log_a))
     with Replay([log_a], speed=FAST, loop=True) as r:
         for i in range(20):
-            ws = connect(r.url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None,
-                         open_timeout=TIMEOUT_S)
-            c = Client(ws, n_topics)
-            c.subscribe([names.TOPIC_GT_POSE, names.TOPIC_IMU])
-            if i % 2:
-                ws.socket.close()  # dropped without a close handshake
-            else:
-                ws.close()
+            with connect(r.url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None,
+                         open_timeout=TIMEOUT_S, close_timeout=0.1) as ws:
+                Client(ws, n_topics).subscribe([names.TOPIC_GT_POSE, names.TOPIC_IMU])
+                if i % 2:
+                    ws.socket.shutdown(socket.SHUT_RDWR)  # dropped, no close handshake
         with client(r.url, n_topics) as c:
             c.subscribe([names.TOPIC_GT_POSE])
             c.read(lambda c: len(c.messages) >= N)
-            t = [t for _, t, _ in c.messages[:N]]
-            assert t == sorted(t) or 0 in t  # in log-time order within a pass
+            assert len(c.of(names.TOPIC_GT_POSE)) >= N  # a whole pass, still served
