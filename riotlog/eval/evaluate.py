@@ -235,6 +235,12 @@ def write_parquet(path: Path, table: pa.Table) -> None:
     atomic.write_bytes(path, buf.getvalue())
 
 
+#: riotlog.estimate keys that may differ between the sequences of one version (a heading
+#: source chosen for each, a learned field used where a sequence agrees with it): the report
+#: lists every value with its sequences
+PER_SEQUENCE_INFO = ("heading", "alignment")
+
+
 def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
              part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
              plots: bool = True, wait: bool = True,
@@ -260,6 +266,7 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     notes: dict[str, list[str]] = {}
     row_notes: dict[tuple[str, str], str] = {}
     est_info: dict[str, dict[str, str]] = {}
+    seen: dict[tuple[str, str], dict[str, list[str]]] = {}
     errors: dict[str, list[np.ndarray]] = {v: [] for v in chosen}
     plot_paths: list[Path] = []
     no_gt: list[str] = []
@@ -279,10 +286,18 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
         row_notes.update({(seq.seq_id, v): n for v, n in ev.row_notes.items()})
         for v, d in ev.estimate_info.items():
             est_info.setdefault(v, d)
+            for key in PER_SEQUENCE_INFO:
+                if key in d:
+                    seen.setdefault((v, key), {}).setdefault(d[key], []).append(seq.seq_id)
         for v, e in ev.errors.items():
             errors[v].append(e)
         if progress:
             progress(i + 1, len(seqs))
+    for (v, key), values in seen.items():
+        if len(values) > 1:  # the record of one sequence would not say it of the others
+            est_info[v] = {**est_info[v], key: "; ".join(
+                f"{val} ({', '.join(ids) if len(ids) <= 2 else f'{len(ids)} sequences'})"
+                for val, ids in values.items())}
     out.mkdir(parents=True, exist_ok=True)
     # a folder with a report.md is complete: an earlier run's goes before this one's files
     (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
