@@ -1,7 +1,14 @@
 """The ``riotlog`` command: parses arguments and calls one library function per command.
 
 Heavy modules are imported inside the commands so that ``riotlog --help`` is instant.
-A :class:`riotlog.errors.RiotlogError` becomes one line on stderr and exit status 1.
+
+Exit status (:mod:`riotlog.errors`), the same for every command: ``EXIT_OK`` (0) the work is done;
+``EXIT_GATE`` (1) a gate failed (``diff`` found a regression, ``ingest`` refused some
+sequences' bad input: the rest is ingested); ``EXIT_ERROR`` (2) the command could not do
+its work: bad arguments (argparse's own status), a missing version or split, an unreadable
+lake or log, a lock held with ``--no-wait``. A :class:`riotlog.errors.RiotlogError` or an
+``OSError`` becomes one line on stderr; anything else is a bug and keeps its traceback, also
+with status 2, so that 1 always means "worse", never "broken". Interrupted (Ctrl-C): 130.
 """
 
 from __future__ import annotations
@@ -11,7 +18,7 @@ import sys
 from pathlib import Path
 
 from riotlog import __version__
-from riotlog.errors import RiotlogError
+from riotlog.errors import EXIT_ERROR, EXIT_GATE, EXIT_INTERRUPTED, EXIT_OK, RiotlogError
 from riotlog.schemas import names
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
@@ -20,6 +27,12 @@ MODELS = ("riot", "ariot", "gru")  #: riotlog.train.config.MODEL_KINDS, without 
 
 def _lake(s: argparse.ArgumentParser) -> None:
     s.add_argument("--lake", required=True, help="the lake folder")
+
+
+def _no_wait(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--no-wait", action="store_true",
+                   help="fail at once (exit status 2) if another riotlog process is writing "
+                        "the lake, instead of waiting for it")
 
 
 def _selection(s: argparse.ArgumentParser, what: str) -> None:
@@ -47,17 +60,19 @@ def _cmd_ingest(a: argparse.Namespace) -> int:
 
     with console.progress("ingest", "sequences") as bar:
         report = pipeline.ingest(Path(a.root), Path(a.lake), jobs=a.jobs, window=a.window,
-                                 stride=a.stride, force=a.force,
+                                 stride=a.stride, force=a.force, wait=not a.no_wait,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
-    return 1 if report.failed or report.interrupted else 0
+    if report.interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_GATE if report.failed else EXIT_OK
 
 
 def _cmd_info(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.lake import logs
 
-    result = logs.info(Path(a.log))
+    result = logs.info(Path(a.log), verify=True)
     if a.json:
         import json
 
@@ -73,7 +88,7 @@ def _cmd_split(a: argparse.Namespace) -> int:
 
     info = splits.make_split(Path(a.lake), a.name, sql=a.query,
                              sql_file=Path(a.sql) if a.sql else None, builtin=a.builtin,
-                             params=splits.parse_params(a.param))
+                             params=splits.parse_params(a.param), wait=not a.no_wait)
     console.print_rows(splits.SPLIT_COLUMNS, splits.format_splits([info]),
                        title=f"split {info.name} -> {info.path}")
     leaked = sum(info.leakage.values())
@@ -103,7 +118,8 @@ def _cmd_train(a: argparse.Namespace) -> int:
 
     with console.progress(f"train {a.name or a.model + '-' + a.split}", "steps") as bar:
         s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
-                              resume=a.resume, progress=bar.update, log=console.out)
+                              resume=a.resume, wait=not a.no_wait, progress=bar.update,
+                              log=console.out)
     if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
         best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
         console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
@@ -139,7 +155,7 @@ def _cmd_infer(a: argparse.Namespace) -> int:
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
                          passes=a.passes, device=a.device, priors=a.priors,
-                         alignment=a.alignment, log=console.out)
+                         alignment=a.alignment, wait=not a.no_wait, log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
     return 0
@@ -152,7 +168,7 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     with console.progress("eval", "sequences") as bar:
         r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
                               part=a.part, out=Path(a.out) if a.out else None,
-                              plots=not a.no_plots, progress=bar.update)
+                              plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
     for line in evaluate.format_summary(r):
         console.out(line)
     return 0
@@ -165,10 +181,10 @@ def _cmd_diff(a: argparse.Namespace) -> int:
     with console.progress("diff", "sequences") as bar:
         r = diff.diff(Path(a.lake), a.version_a, a.version_b, tolerance_pct=a.tolerance,
                       split=a.split, part=a.part, out=Path(a.out) if a.out else None,
-                      plots=not a.no_plots, progress=bar.update)
+                      plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
     for line in diff.format_summary(r):
         console.out(line)
-    return 1 if r.failed else 0
+    return EXIT_GATE if r.failed else EXIT_OK
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
@@ -298,13 +314,15 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",
                        description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
                                    "and the tables under LAKE/tables/. Unchanged sequences are "
-                                   "skipped; exit status 1 if any sequence failed.")
+                                   "skipped; exit status 1 if any sequence's input was "
+                                   "refused (the others are ingested).")
     s.add_argument("root", metavar="ROOT", help="the dataset root (any name, any depth)")
     s.add_argument("--lake", required=True, help="the lake folder to write into")
     s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
     s.add_argument("--window", type=int, default=100, help="window length in samples (100)")
     s.add_argument("--stride", type=int, default=50, help="window stride in samples (50)")
     s.add_argument("--force", action="store_true", help="rebuild unchanged sequences too")
+    _no_wait(s)
     s.set_defaults(func=_cmd_ingest)
 
     s = sub.add_parser("info", help="show a log's channels, counts, metadata and attachments",
@@ -328,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--builtin", metavar="NAME", help="a built-in split under another name")
     s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a ${KEY} parameter of the SQL (repeatable)")
+    _no_wait(s)
     s.set_defaults(func=_cmd_split)
 
     s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
@@ -347,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "riot-paper, ...; default MODEL-small)")
     s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
     s.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    _no_wait(s)
     s.set_defaults(func=_cmd_train)
 
     s = sub.add_parser("runs", help="list the trained runs of a lake",
@@ -377,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "magnetometer with the field the run learned from its training "
                         "sequences, where a sequence agrees with it (else self); self: every "
                         "sequence's own first seconds, written as RUN-self-aligned")
+    _no_wait(s)
     s.set_defaults(func=_cmd_infer)
 
     s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",
@@ -391,13 +412,17 @@ def build_parser() -> argparse.ArgumentParser:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _no_wait(s)
     s.set_defaults(func=_cmd_eval)
 
-    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A",
+    s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A, 2 on "
+                                      "an error",
                        description="Per sequence and metric both versions and the change, the "
                                    "sequences that got worse, a summary and plots; exit status "
                                    "1 when any weighted metric of VB is worse than VA's by more "
-                                   "than --tolerance percent, so CI can gate on it.")
+                                   "than --tolerance percent, so CI can gate on it; exit "
+                                   "status 2 when the diff could not be made (a missing "
+                                   "version, no lake).")
     s.add_argument("version_a", metavar="VA", help="the reference version")
     s.add_argument("version_b", metavar="VB", help="the version under test")
     _lake(s)
@@ -406,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/diff-VA-vs-VB)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _no_wait(s)
     s.set_defaults(func=_cmd_diff)
 
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
@@ -537,15 +563,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # bad arguments: exit status 2 (argparse)
     try:
         return args.func(args)
     except RiotlogError as e:
         print(f"riotlog: error: {e}", file=sys.stderr)
-        return getattr(e, "exit_status", 1)
+        return getattr(e, "exit_status", EXIT_ERROR)
+    except OSError as e:  # a lake or output folder that cannot be written, a full disk
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"riotlog: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception:  # noqa: BLE001 - a bug: its traceback, then exit status 2
+        import traceback
+
+        traceback.print_exc()
+        print("riotlog: internal error (the traceback above is a bug in riotlog)",
+              file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ without ground truth has NaN metrics and is left out of the means.
 
 Output folder, default ``LAKE/reports/diff-<A>-vs-<B>/`` (replaced on a rerun, file by
 file): ``diff.parquet`` (:data:`DIFF_SCHEMA`), ``traj-<seq_id>.png`` (ground truth, A and
-B) and ``diff.md``, written last.
+B) and ``diff.md``, written last (an earlier run's is removed first).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import pyarrow as pa
 from riotlog import atomic
 from riotlog.eval import report
 from riotlog.eval import evaluate as ev
+from riotlog.lake import lock
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.schemas.tables import DIFF_SCHEMA
@@ -75,27 +76,38 @@ def _fmt(f: str, v: float) -> str:
 
 def diff(lake: Path, version_a: str, version_b: str, *, tolerance_pct: float = 5.0,
          split: str | None = None, part: str = names.SPLIT_TEST, out: Path | None = None,
-         plots: bool = True, progress: Callable[[int, int], None] | None = None) -> DiffResult:
+         plots: bool = True, wait: bool = True,
+         progress: Callable[[int, int], None] | None = None) -> DiffResult:
     """Compare ``version_b`` against ``version_a`` over the lake's sequences (or those with
     windows labelled ``part`` in ``split``); write ``diff.md``, ``diff.parquet`` and plots
-    to ``out`` (default ``LAKE/reports/diff-A-vs-B/``). Both versions must be in every log."""
+    to ``out`` (default ``LAKE/reports/diff-A-vs-B/``). Both versions must be in every log.
+    Holds the lake's lock (``wait=False``: fail at once if another writer has it)."""
     if not (math.isfinite(tolerance_pct) and tolerance_pct >= 0):
         raise RiotlogError(f"tolerance: expected a percentage >= 0, got {tolerance_pct}")
     if version_a == version_b:
         raise RiotlogError(f"diff: both versions are {version_a!r}; name two different ones")
+    with lock.lake_locked(lake, f"riotlog diff {version_a} {version_b}", wait=wait):
+        return _diff(Path(lake), version_a, version_b, tolerance_pct, split, part, out, plots,
+                     progress)
+
+
+def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, split: str | None,
+          part: str, out: Path | None, plots: bool,
+          progress: Callable[[int, int], None] | None) -> DiffResult:
     lake = Path(lake)
     now = datetime.now(UTC)
     seqs = ev.select_sequences(lake, split, part)
     pair, _ = ev.resolve_versions(seqs, [version_a, version_b], add_stationary=False)
     out = Path(out) if out is not None else default_out(lake, version_a, version_b)
-    out.mkdir(parents=True, exist_ok=True)
     pair = [version_a, version_b]  # A then B, whatever resolve_versions' order
     styles = report.version_styles(pair)
     result = DiffResult(lake, out, version_a, version_b, float(tolerance_pct), split, part,
                         seqs, [], [], {}, {}, [], [], False, "", created=now.isoformat(
                             timespec="seconds"))
+    evs = []  # every log is read (CRCs checked) before anything is written
     for i, seq in enumerate(seqs):
         e = ev.evaluate_log(seq, pair)
+        evs.append(e)
         result.metrics.extend(e.metrics)
         if e.notes:
             result.notes[seq.seq_id] = e.notes
@@ -109,11 +121,15 @@ def diff(lake: Path, version_a: str, version_b: str, *, tolerance_pct: float = 5
             result.rows.append(DiffRow(seq.seq_id, f, va, vb, d, pct, worse))
         if bad:
             result.worse_sequences.append(seq.seq_id)
-        if plots:
-            result.plots.extend(report.sequence_plots(
-                out, e, styles, error_time=False, heading=f"{version_b} against {version_a} · "))
         if progress:
             progress(i + 1, len(seqs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / names.DIFF_MARKDOWN).unlink(missing_ok=True)  # written last: there, it is complete
+    atomic.remove_stale(out)
+    if plots:
+        for e in evs:
+            result.plots.extend(report.sequence_plots(
+                out, e, styles, error_time=False, heading=f"{version_b} against {version_a} · "))
     result.weighted = ev.weighted(result.metrics, pair)
     wa, wb = result.weighted[version_a], result.weighted[version_b]
     result.weighted_change = {f: change(wa[f], wb[f]) for f, _ in DIFF_METRICS}

@@ -13,8 +13,10 @@ samples, as the RIOT paper's "sequence length weighted" means.
 The output folder (default ``LAKE/reports/eval-<name or UTC time>/``) gets
 ``metrics.parquet`` (one row a sequence and version: :data:`EVAL_SCHEMA`), plots
 (:mod:`riotlog.eval.report`) and ``report.md``, written last: a folder with a ``report.md`` is
-complete. Files are replaced atomically; files of an earlier run that this one does not
-write (the plots of sequences no longer evaluated) are left as they are.
+complete (an earlier run's ``report.md`` is removed first, so a run killed half way leaves
+no report that disagrees with its tables). Files are replaced atomically; files of an
+earlier run that this one does not write (the plots of sequences no longer evaluated) are
+left as they are.
 
 The stationary baseline (version ``names.VERSION_STATIONARY``) is shown whenever a log
 has it, asked for or not: in a 3 x 5.5 m room it is the floor every model must beat.
@@ -32,7 +34,7 @@ import pyarrow as pa
 from riotlog import atomic
 from riotlog.lake import logs
 from riotlog.eval import metrics, report
-from riotlog.lake import splits, tables
+from riotlog.lake import lock, splits, tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
@@ -241,18 +243,24 @@ PER_SEQUENCE_INFO = ("heading", "alignment")
 
 def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
              part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
-             plots: bool = True,
+             plots: bool = True, wait: bool = True,
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``versions`` (None: every version in the logs) over the lake's sequences, or
     those with windows labelled ``part`` in ``split``; write the report to ``out`` (default
     ``LAKE/reports/eval-<name or UTC time>/``). ``plots=False`` writes no PNGs. Calls
-    ``progress(done, total)`` after each sequence."""
-    lake = Path(lake)
+    ``progress(done, total)`` after each sequence. Holds the lake's lock, so that the logs
+    do not change under it (``wait=False``: fail at once if another writer has it)."""
+    with lock.lake_locked(lake, "riotlog eval", wait=wait):
+        return _evaluate(Path(lake), versions, split, part, out, name, plots, progress)
+
+
+def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: str,
+              out: Path | None, name: str | None, plots: bool,
+              progress: Callable[[int, int], None] | None) -> EvalResult:
     now = datetime.now(UTC)
     seqs = select_sequences(lake, split, part)
     chosen, _ = resolve_versions(seqs, versions)
     out = Path(out) if out is not None else default_out(lake, name, now)
-    out.mkdir(parents=True, exist_ok=True)
     styles = report.version_styles(chosen)
     all_metrics: list[metrics.SequenceMetrics] = []
     notes: dict[str, list[str]] = {}
@@ -262,8 +270,10 @@ def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None
     errors: dict[str, list[np.ndarray]] = {v: [] for v in chosen}
     plot_paths: list[Path] = []
     no_gt: list[str] = []
+    evs = []  # every log is read (CRCs checked) before anything is written
     for i, seq in enumerate(seqs):
         ev = evaluate_log(seq, chosen)
+        evs.append(ev)
         all_metrics.extend(ev.metrics)
         if ev.gt is None:
             no_gt.append(seq.seq_id)
@@ -281,8 +291,6 @@ def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None
                     seen.setdefault((v, key), {}).setdefault(d[key], []).append(seq.seq_id)
         for v, e in ev.errors.items():
             errors[v].append(e)
-        if plots:
-            plot_paths.extend(report.sequence_plots(out, ev, styles))
         if progress:
             progress(i + 1, len(seqs))
     for (v, key), values in seen.items():
@@ -290,6 +298,13 @@ def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None
             est_info[v] = {**est_info[v], key: "; ".join(
                 f"{val} ({', '.join(ids) if len(ids) <= 2 else f'{len(ids)} sequences'})"
                 for val, ids in values.items())}
+    out.mkdir(parents=True, exist_ok=True)
+    # a folder with a report.md is complete: an earlier run's goes before this one's files
+    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
+    atomic.remove_stale(out)
+    if plots:
+        for ev in evs:
+            plot_paths.extend(report.sequence_plots(out, ev, styles))
     result = EvalResult(lake, out, chosen, all_metrics, weighted(all_metrics, chosen), seqs,
                         notes, row_notes, est_info, split, part,
                         names.VERSION_STATIONARY in chosen, {}, plot_paths,

@@ -96,7 +96,7 @@ def test_gru_and_bad_times_are_refused_in_one_line(lake, tmp_path, capsys):
     log = _log(lake, tmp_path)
     out = tmp_path / "out"
     assert main(["attention", "gru", "--log", str(log), "--lake", str(lake),
-                 "--out", str(out)]) == 1
+                 "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "GRU" in err and "no attention" in err
     assert not out.exists()

@@ -130,11 +130,11 @@ def test_bad_input_is_one_line(tree, tmp_path, capsys):
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "x").write_text("mine")
-    assert main(["reproduce", str(tree), "--out", str(busy), "--dry-run"]) == 1
+    assert main(["reproduce", str(tree), "--out", str(busy), "--dry-run"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not a reproduction folder" in err
     assert main(["reproduce", str(tree), "--out", str(tmp_path / "o"), "--models", "riot,lstm",
-                 "--dry-run"]) == 1
+                 "--dry-run"]) == 2
     assert "--models" in capsys.readouterr().err
 
 

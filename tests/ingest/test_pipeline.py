@@ -3,10 +3,10 @@ their real readers (mcap with CRCs, DuckDB, polars, pyarrow)."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
+from riotlog import atomic
 from riotlog.lake import logs
 from riotlog.lake import tables
 from riotlog.ingest import oxiod, pipeline
@@ -25,6 +26,11 @@ from tests.conftest import imu_rows, write_pair, write_rows
 def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "riotlog.app.cli", *args], capture_output=True,
                           text=True, timeout=timeout)
+
+
+def _hidden(lake: Path) -> list[Path]:
+    """Hidden files and folders left in the lake, but for its lock files."""
+    return [p for p in lake.rglob(".*") if names.LAKE_LOCKS not in p.relative_to(lake).parts]
 
 
 def check_lake_against_sources(root: Path, lake: Path) -> None:
@@ -128,6 +134,15 @@ def test_window_and_stride_are_parameters(tiny_tree, tmp_path):
     assert w.schema.field("pos").type.list_size == 50
 
 
+def _set_cell(path: Path, line: int, column: int, text: str) -> None:
+    """Replace one cell (0-based line and column) of a CSV file."""
+    lines = path.read_text().split("\n")
+    cells = lines[line].split(",")
+    cells[column] = text
+    lines[line] = ",".join(cells)
+    path.write_text("\n".join(lines))
+
+
 BAD_CASES = {
     "columns": (lambda p: p.write_text("1,2,3\n"), r"imu1.csv:1: 3 columns, expected 16"),
     "not_numeric": (lambda p: p.write_text(p.read_text().replace("0.0", "x", 1)), "is not a number"),
@@ -137,6 +152,7 @@ BAD_CASES = {
     "binary": (lambda p: p.write_bytes(b"\x00\x01" * 50), "binary data"),
     "non_utf8": (lambda p: p.write_bytes(b"\xe9t\xe9,1\n"), "not UTF-8"),
     "partner": (lambda p: p.with_name("vi1.csv").unlink(), "vi1.csv: missing file"),
+    "huge": (lambda p: _set_cell(p, 1, 0, "1e300"), "imu1.csv:2: column 1: 1e+300 is out of range"),
     "lengths": (lambda p: write_rows(p, imu_rows(290)), "vi1.csv:291: 300 rows but imu1.csv has 290"),
 }
 
@@ -154,35 +170,36 @@ def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_pa
     assert "2 ingested, 0 unchanged, 1 failed" in r.stdout
     assert sorted(p.name for p in (lake / "logs").iterdir()) == [
         "handheld-data1-2.mcap", "slow_walking-data1-1.mcap"]
-    assert not list(lake.rglob(".*"))
+    assert not _hidden(lake)
 
 
 def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_path):
+    """Killed (SIGKILL, or SIGINT) at its k-th atomic write, for writes spread over the
+    run: what is visible is complete and readable, and the next run completes the lake."""
     root = tmp_path / "root"
-    for k in range(1, 7):
-        write_pair(root, "handheld/data1", k, n=20000, seed=k)
+    for k in range(1, 5):
+        write_pair(root, "handheld/data1", k, n=2000, seed=k)
     lake = tmp_path / "lake"
-    for sig in (signal.SIGKILL, signal.SIGINT):
-        proc = subprocess.Popen([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
-                                 "--lake", str(lake), "--force"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        deadline = time.time() + 60
-        while time.time() < deadline and not list((lake / "logs").glob("*.mcap")):
-            time.sleep(0.02)
-        time.sleep(0.3)
-        proc.send_signal(sig)
-        proc.wait(timeout=60)
-        visible = [p for p in lake.rglob("*") if p.is_file() and not p.name.startswith(".")]
+    for at, sig in ((1, ""), (4, ":INT"), (6, ""), (11, "")):
+        r = subprocess.run([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
+                            "--lake", str(lake), "--force"], capture_output=True, text=True,
+                           timeout=120, env={**os.environ, atomic.KILL_AT_ENV: f"{at}{sig}"})
+        if sig:  # interrupted: says so, exit status 130, nothing half-written
+            assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
+        else:
+            assert r.returncode == -signal.SIGKILL, r.stderr
+        visible = [p for p in lake.rglob("*") if p.is_file()
+                   and not any(part.startswith(".") for part in p.relative_to(lake).parts)]
         for p in visible:
             if p.suffix == ".mcap":
                 logs.info(p)  # complete and valid, or not there at all
             else:
                 pq.read_table(p)
         done = {r["seq_id"] for r in tables.read_sequences(lake).to_pylist()}
-        assert len(done) < 6
+        assert len(done) < 4
     r = _riotlog("ingest", str(root), "--lake", str(lake))
     assert r.returncode == 0, r.stderr
-    assert not [p for p in lake.rglob(".*")]
+    assert not _hidden(lake)
     check_lake_against_sources(root, lake)
 
 

@@ -107,7 +107,7 @@ def test_a_query_on_sequences_opens_no_samples_file(lake, tmp_path, capsys):
     r = subprocess.run([sys.executable, "-c", code], cwd=moved, capture_output=True, text=True)
     assert r.stdout.strip() == str(len(SPECS)), r.stderr
     # and samples really are unreadable now: one line, naming the files
-    assert main(["sql", "--lake", str(moved), "select count(*) from samples"]) == 1
+    assert main(["sql", "--lake", str(moved), "select count(*) from samples"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "samples" in err and err.startswith("riotlog: error:")
 
@@ -119,12 +119,12 @@ def test_bad_sql_is_one_line_and_exit_2(lake, capsys, sql):
     assert err.startswith("riotlog: error: ") and err.count("\n") == 1
 
 
-def test_bad_input_is_one_line_and_exit_1(lake, tmp_path, capsys):
-    assert main(["sql", "--lake", str(tmp_path), "select 1"]) == 1
+def test_bad_input_is_one_line_and_exit_2(lake, tmp_path, capsys):
+    assert main(["sql", "--lake", str(tmp_path), "select 1"]) == 2
     assert "not a lake" in capsys.readouterr().err
-    assert main(["sql", "--lake", str(lake), "-f", str(tmp_path / "none.sql")]) == 1
+    assert main(["sql", "--lake", str(lake), "-f", str(tmp_path / "none.sql")]) == 2
     assert "none.sql: cannot read" in capsys.readouterr().err
-    assert main(["sql", "--lake", str(lake), "select 1", "--out", str(tmp_path / "x.csv")]) == 1
+    assert main(["sql", "--lake", str(lake), "select 1", "--out", str(tmp_path / "x.csv")]) == 2
     assert not (tmp_path / "x.csv").exists()
 
 
