@@ -15,6 +15,7 @@ from pathlib import Path
 
 from riotlog import atomic
 from riotlog.errors import RiotlogError
+from riotlog.lake import lock
 from riotlog.schemas import names
 
 
@@ -72,15 +73,22 @@ def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | 
     if into_log:
         frames = [pictures.frame_png([w.maps[n] for n in networks]) for w in found]
         topic = names.topic_est_attention(version)
-        logs.write_images(logs.read_all(log), topic, [w.t_ns for w in found], frames,
-                          names.frame_est(version),
-                          meta=(names.METADATA_ATTENTION, {
-                              "version": version, "model": model, "networks": ",".join(networks),
-                              "layout": "columns: heads of each network in this order; rows: "
-                                        "encoder layers; each map query (down) by key (across), "
-                                        "its colour scale ending at the 99.5th percentile "
-                                        "of its nonzero weights",
-                              "at": "every window" if at is None else
-                                    ",".join(f"{a:g}" for a in at)}))
+        with lock.lake_locked(lake, f"riotlog attention {version} --into-log"):
+            _write_frames(log, topic, found, frames, version, model, networks, at)
         report.topic = topic
     return report
+
+
+def _write_frames(log, topic, found, frames, version, model, networks, at) -> None:
+    """The image channel, read again under the lake's lock: another writer's version kept."""
+    from riotlog.lake import logs
+
+    logs.write_images(logs.read_all(log), topic, [w.t_ns for w in found], frames,
+                      names.frame_est(version),
+                      meta=(names.METADATA_ATTENTION, {
+                          "version": version, "model": model, "networks": ",".join(networks),
+                          "layout": "columns: heads of each network in this order; rows: "
+                                    "encoder layers; each map query (down) by key (across), "
+                                    "its colour scale ending at the 99.5th percentile "
+                                    "of its nonzero weights",
+                          "at": "every window" if at is None else ",".join(f"{a:g}" for a in at)}))
