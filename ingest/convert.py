@@ -9,6 +9,10 @@ Vicon (the same, but the 10-column Android ``imuK.csv``: its accelerometer alrea
 specific force, +g up at rest, and there is no attitude, gravity or user acceleration), and
 iPhone + Tango (large scale: IMU time from its precise unix time column, rows sorted, the
 Tango ground truth aligned and interpolated onto it; :mod:`riotlog.ingest.tango`).
+
+Time is the recording's unix time in ns: in ``syn/`` the file's column-0 constant (the
+recording's date, to +-14 h or coarser: ``format.SYN_TIME_UNIT_NS``) plus k * 10 ms for
+sample k; in large scale the IMU's own unix time (to 10 ms).
 """
 
 from __future__ import annotations
@@ -25,13 +29,28 @@ from . import quality, tango
 from .oxiod import LAYOUT_ANDROID, SequenceSource
 
 
-def to_recording(src: SequenceSource, imu: np.ndarray, gt: np.ndarray) -> Recording:
-    """``imu`` (n, 16 or 10) and ``gt`` (viK.csv (n, 9) or tangoK.csv (m, 9)) as read."""
+def to_recording(src: SequenceSource, imu: np.ndarray, gt: np.ndarray,
+                 time_cell: str | None = None) -> Recording:
+    """``imu`` (n, 16 or 10) and ``gt`` (viK.csv (n, 9) or tangoK.csv (m, 9)) as read;
+    ``time_cell``: the text of the IMU file's first non-zero column-0 cell
+    (:func:`~riotlog.ingest.format.first_time_cell`), which dates a ``syn/`` recording."""
     if src.gt_source == names.GT_TANGO:
         return _tango_recording(src, imu, gt)
     if src.layout == LAYOUT_ANDROID:
-        return _android_recording(src, imu, gt)
-    return _iphone_recording(src, imu, gt)
+        rec = _android_recording(src, imu, gt)
+    else:
+        rec = _iphone_recording(src, imu, gt)
+    return _dated(rec, time_cell)
+
+
+def _dated(rec: Recording, time_cell: str | None) -> Recording:
+    """``rec`` (time from 0) moved onto the recording's unix time that ``time_cell`` gives:
+    sample k at start + k * 10 ms; left from 0 where the cell dates nothing."""
+    start = fmt.syn_start_time(time_cell) if time_cell is not None else None
+    if start is not None:
+        rec.t_ns = rec.t_ns + start[0]
+        rec.time_source, rec.time_precision_ns = names.TIME_SOURCE_SYN, start[1]
+    return rec
 
 
 def _check_lengths(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) -> None:
@@ -121,7 +140,8 @@ def _tango_recording(src: SequenceSource, imu: np.ndarray, tango_rows: np.ndarra
     rpy = imu[:, fmt.IMU_ATTITUDE]
     return Recording(
         seq_id=src.seq_id, metadata=src.metadata(),
-        t_ns=t_unix - t_unix[0],
+        t_ns=t_unix, time_source=names.TIME_SOURCE_IMU,
+        time_precision_ns=fmt.SYN_TIME_UNIT_NS // 2,  # printed to the 10 ms
         attitude_rpy=rpy.astype(f32),
         attitude=geometry.canonical(geometry.coremotion_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2]))[0]
         .astype(f32),

@@ -7,6 +7,7 @@ project has the facts behind it.
 from __future__ import annotations
 
 import re
+from decimal import Decimal, InvalidOperation
 
 from riotlog.schemas import names
 
@@ -42,7 +43,7 @@ ANDROID_DEVICE = "nexus 5"
 
 # --- columns (header-less CSV, one row a 10 ms sample) ---------------------------------------
 IMU_COLUMNS = 16  #: iPhone ``imuK.csv``
-IMU_TIME = 0  #: one constant a file in syn/
+IMU_TIME = 0  #: one constant a file in syn/: the recording's unix time in SYN_TIME_UNIT_NS
 IMU_ATTITUDE = slice(1, 4)  #: CoreMotion roll, pitch, yaw, rad
 IMU_ROTATION_RATE = slice(4, 7)  #: rad/s
 IMU_GRAVITY = slice(7, 10)  #: G, iOS sign: about (0, 0, -1) with the screen up
@@ -52,6 +53,44 @@ IMU_MAGNETIC = slice(13, 16)  #: uT
 #: constant; a few rows are stored out of order. A row more than this far behind the
 #: largest time before it is refused (the real files reach 20 ms).
 IMU_TIME_TOLERANCE_NS = 50_000_000
+
+#: the unit of column 0 of ``syn/`` files (iPhone, nexus 5 and Vicon alike): 10 ms. The
+#: constant is the recording's unix time in this unit, printed with 3 to 5 significant
+#: digits (``1.4955e+11``, ``1.50E+11``), so it dates the recording to within half a unit
+#: of its last printed digit: +-14 h for 5 digits, +-58 days for 3 (checked against the
+#: precise unix time of the large-scale IMU files, which agree).
+SYN_TIME_UNIT_NS = 10_000_000
+
+
+def syn_start_time(cell: str) -> tuple[int, int] | None:
+    """(unix time ns, precision ns) of a ``syn/`` file's column-0 text ``cell``: the
+    value times SYN_TIME_UNIT_NS, exact (decimal arithmetic), and half a unit of its last
+    printed digit. None for a cell that dates nothing (empty, zero, negative, not a number)."""
+    try:
+        d = Decimal(cell.strip())
+    except InvalidOperation:
+        return None
+    if not d.is_finite() or d <= 0:
+        return None
+    exponent = d.as_tuple().exponent  # of the last printed digit
+    start = int(d * SYN_TIME_UNIT_NS)
+    precision = int(Decimal(10) ** exponent * SYN_TIME_UNIT_NS / 2)
+    return start, max(precision, 1)
+
+
+def first_time_cell(raw: bytes, limit: int = 1000) -> str | None:
+    """The first non-zero column-0 cell of a header-less CSV file's text ``raw`` (the nexus
+    5 pads its first rows with zeros), looking at its first ``limit`` lines."""
+    for line in raw.split(b"\n", limit)[:limit]:
+        cell = line.split(b",", 1)[0].strip()
+        try:
+            text = cell.decode("ascii")
+        except UnicodeDecodeError:
+            return None
+        if text and syn_start_time(text) is not None:
+            return text
+    return None
+
 
 #: nexus 5 (Android) ``imuK.csv``: no CoreMotion attitude, gravity or user acceleration
 ANDROID_IMU_COLUMNS = 10

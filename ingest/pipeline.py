@@ -27,6 +27,7 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 
 from . import convert, oxiod
+from . import format as fmt
 
 STATUS_INGESTED = "ingested"
 STATUS_UNCHANGED = "unchanged"
@@ -81,7 +82,7 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
             return SequenceResult(src.seq_id, STATUS_UNCHANGED, old)
         imu = oxiod.read_csv(src.imu_path, src.imu_columns, imu_raw)
         vicon = oxiod.read_csv(src.vicon_path, src.gt_columns, vi_raw)
-        rec = convert.to_recording(src, imu, vicon)
+        rec = convert.to_recording(src, imu, vicon, fmt.first_time_cell(imu_raw))
         # tables and log in two threads: parquet, numpy and zstd work without the GIL
         with ThreadPoolExecutor(max_workers=1) as pool:
             n_windows_f = pool.submit(tables.write_sequence_tables, lake, rec, window, stride)

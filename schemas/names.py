@@ -10,6 +10,14 @@ NS_PER_S = 1_000_000_000
 #: OxIOD ``syn/`` files are resampled onto one 100 Hz clock: sample k is at k * 10 ms.
 SYN_RATE_HZ = 100
 SYN_PERIOD_NS = NS_PER_S // SYN_RATE_HZ
+#: Log time, and every ``t_ns`` of the tables, is the recording's unix time in ns. Where it
+#: comes from (the METADATA_SEQUENCE record's TIME_SOURCE_KEY): ``syn/`` column 0, which
+#: dates the recording to TIME_PRECISION_KEY seconds (samples then k * 10 ms apart, exact
+#: relative to each other); the large-scale IMU's own unix time (10 ms); or nothing, where a
+#: file dates nothing (time then counts from 0, i.e. 1970-01-01).
+TIME_SOURCE_SYN = "syn-column0"
+TIME_SOURCE_IMU = "imu-unix-time"
+TIME_SOURCE_NONE = "none"
 
 #: Standard gravity (m/s^2 per G), used to turn CoreMotion's G into SI once, at ingest.
 G = 9.80665
@@ -219,5 +227,10 @@ WS_SUBPROTOCOL = "foxglove.sdk.v1"
 #: key of the METADATA_SEQUENCE record that names the sequence: several logs replayed at once
 #: prefix their topics with it
 SEQUENCE_ID_KEY = "seq_id"
+#: keys of the METADATA_SEQUENCE record about the log's clock (see TIME_SOURCE_*)
+START_TIME_KEY = "start_time"  #: the first sample's time, RFC 3339 UTC
+START_NS_KEY = "start_ns"  #: the first sample's unix time, ns
+TIME_SOURCE_KEY = "time_source"
+TIME_PRECISION_KEY = "time_precision_s"  #: +- seconds of the absolute time (relative: exact)
 LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/view/layouts/<name>.json, the layouts the package ships
 LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version

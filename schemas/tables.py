@@ -43,7 +43,7 @@ F64 = pa.float64()
 SAMPLES = pa.schema([
     _f("seq_id", pa.string(), doc="sequence id"),
     _f("sample", pa.int32(), doc="row index in the source files"),
-    _f("t_ns", pa.int64(), "ns", "time from the first sample"),
+    _f("t_ns", pa.int64(), "ns", "the recording's unix time (the log time)"),
     *_xyz("gyro", F32, "rad/s", "rotation rate"),
     *_xyz("acc", F32, "m/s^2", "specific force, points up at rest"),
     *_xyz("grav", F32, "m/s^2", "gravity in the body frame (CoreMotion)" + _ABSENT, True),
@@ -150,7 +150,7 @@ HISTORY_SCHEMA = pa.schema([
 ESTIMATES_SCHEMA = pa.schema([
     _f("seq_id", pa.string()),
     _f("sample", pa.int32(), doc="sample index in the sequence"),
-    _f("t_ns", pa.int64(), "ns", "time from the first sample"),
+    _f("t_ns", pa.int64(), "ns", "the recording's unix time (the log time)"),
     *_xyz("pos", F64, "m", "estimated position, world frame"),
     *_wxyz("quat", F64, "estimated attitude of the phone in the world (w, x, y, z)"),
 ])

@@ -10,6 +10,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from riotlog.schemas import names
+
 # tables keep their columns when stdout is a file or a pipe
 # no file given: rich writes to whatever sys.stdout / sys.stderr are at the time
 _out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
@@ -93,8 +95,12 @@ def print_ingest_report(report) -> None:
 def print_log_info(info) -> None:
     out(f"{info.path}  ({info.size_bytes / 1e6:.2f} MB, {info.chunks} chunks, "
         f"written by {info.library})")
-    out(f"time  {info.start_ns / 1e9:.3f} s .. {info.end_ns / 1e9:.3f} s "
-        f"({(info.end_ns - info.start_ns) / 1e9:.2f} s), {info.messages:,} messages")
+    seq = info.metadata.get(names.METADATA_SEQUENCE, {})
+    when = ""
+    if seq.get(names.START_TIME_KEY) and seq.get(names.TIME_SOURCE_KEY) != names.TIME_SOURCE_NONE:
+        prec = seq.get(names.TIME_PRECISION_KEY)
+        when = f"from {seq[names.START_TIME_KEY]}" + (f" (+-{prec} s)" if prec else "") + ", "
+    out(f"time  {when}{(info.end_ns - info.start_ns) / 1e9:.2f} s, {info.messages:,} messages")
     t = Table(title="channels", title_justify="left")
     for col in ("id", "topic", "schema", "encoding", "messages"):
         t.add_column(col, justify="right" if col in ("id", "messages") else "left")

@@ -2,7 +2,7 @@
 
 TUM format (the TUM RGB-D benchmark's, read by evo and most SLAM tools): one line a pose,
 ``timestamp tx ty tz qx qy qz qw``, separated by single spaces; the timestamp in seconds
-(the log's time, from the sequence's first sample) with 9 decimals, exact to the
+(the log's time: the recording's unix time) with 9 decimals, exact to the
 nanosecond; positions in metres in the world frame; the quaternion x, y, z, w. Numbers are
 written so that they read back to the same doubles.
 """

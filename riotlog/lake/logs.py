@@ -68,6 +68,7 @@ def write_log(path: Path, rec: Recording, sources: list[tuple[str, bytes]],
         "n_samples": str(rec.n), "rate_hz": str(names.SYN_RATE_HZ),
         "duration_s": f"{rec.duration_s():.2f}", "distance_m": f"{rec.distance_m():.3f}",
         "quality": json.dumps(rec.quality.__dict__), "written_by": LIBRARY,
+        **rec.clock_metadata(),
     })
     if rec.imu_fields != names.IMU_FIELDS_ALL or rec.gt_source != names.GT_VICON:
         # what this device and ground truth lack; logs of iPhone + Vicon sequences say nothing new

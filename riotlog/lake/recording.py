@@ -10,6 +10,7 @@ sample without ground truth (flags in ``names.FLAGS_NO_GT``) has NaN position an
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +36,8 @@ class Quality:
 class Recording:
     seq_id: str
     metadata: dict[str, str]
-    t_ns: np.ndarray  #: (n,) int64, nanoseconds from the first sample, non-decreasing
+    #: (n,) int64 ns, the recording's unix time (names.TIME_SOURCE_*), non-decreasing
+    t_ns: np.ndarray
     attitude_rpy: np.ndarray | None  #: (n, 3) float32 CoreMotion roll, pitch, yaw, rad
     attitude: np.ndarray | None  #: (n, 4) float32 CoreMotion attitude quaternion (w, x, y, z)
     gyro: np.ndarray  #: (n, 3) float32 rotation rate, rad/s
@@ -52,6 +54,19 @@ class Recording:
     gt_source: str = names.GT_VICON
     #: per-sequence figures for the sequences table (the Tango alignment's), column -> value
     figures: dict = field(default_factory=dict)
+    time_source: str = names.TIME_SOURCE_NONE  #: where t_ns's absolute time comes from
+    #: +- ns of t_ns's absolute time (the spacing of samples is exact); None: no date
+    time_precision_ns: int | None = None
+
+    def clock_metadata(self) -> dict[str, str]:
+        """The METADATA_SEQUENCE entries that say what the log's clock means."""
+        start = int(self.t_ns[0]) if self.n else 0
+        secs, ns = divmod(start, names.NS_PER_S)
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(secs)) + f".{ns:09d}Z"
+        prec = ("" if self.time_precision_ns is None
+                else f"{self.time_precision_ns / names.NS_PER_S:.9f}".rstrip("0").rstrip("."))
+        return {names.START_TIME_KEY: stamp, names.START_NS_KEY: str(start),
+                names.TIME_SOURCE_KEY: self.time_source, names.TIME_PRECISION_KEY: prec}
 
     @property
     def imu_fields(self) -> tuple[str, ...]:

@@ -7,8 +7,11 @@ WebSocket server and streams the messages in log-time order, paced by their log 
 log at a time, and each goes out with its own log time; the server's clock (the Time
 capability) follows the playhead, so a viewer shows the log's time.
 
-Several logs make one timeline, merged by log time. riotlog logs all start at 0, so the
-sequences play side by side. Their topics would collide, so with more than one log every
+Several logs make one timeline, merged by log time. A riotlog log's time is its recording's
+unix time, so logs of different recordings lie days apart: with more than one log, each is
+shifted to start where the earliest starts (its log times and the ``timestamp`` of each of
+its messages, by the same offset), and the sequences play side by side from their starts.
+A single log keeps its own time. Their topics would collide, so with more than one log every
 topic is prefixed with the log's sequence id (``/handheld-data1-1/gt/pose``; the id comes
 from the log's ``riotlog.sequence`` metadata record, or else the file name), and so is
 the child frame of every ``foxglove.FrameTransform`` (``handheld-data1-1/phone_gt``), so that
@@ -103,8 +106,11 @@ class _Log:
 
     log: reader.OpenLog
     name: str
-    start_ns: int
+    start_ns: int  #: on the server's timeline (the log's own time + offset_ns)
     end_ns: int
+    #: added to the log's times and its messages' timestamps on the server (several logs
+    #: start together); 0 for a single log
+    offset_ns: int = 0
     #: mcap channel id -> (foxglove.Channel, rewrite of the message bytes or None)
     channels: dict[int, tuple[object, Callable[[bytes], bytes] | None]] = field(
         default_factory=dict)
@@ -139,14 +145,36 @@ def _unique_names(logs: list[_Log]) -> None:
             log.name = f"{log.name}-{k}"
 
 
-def _prefix_child_frame(schema, prefix: str) -> Callable[[bytes], bytes]:
+def _align_starts(logs: list[_Log]) -> None:
+    """Shift every log to start where the earliest does (several logs: one timeline)."""
+    if len(logs) < 2:
+        return
+    start = min(log.start_ns for log in logs)
+    for log in logs:
+        log.offset_ns = start - log.start_ns
+        log.start_ns += log.offset_ns
+        log.end_ns += log.offset_ns
+
+
+def _rewriter(schema, prefix: str | None, offset_ns: int) -> Callable[[bytes], bytes] | None:
+    """The rewrite of a protobuf channel's messages on the server: its ``timestamp`` moved
+    by ``offset_ns``, and for a FrameTransform the child frame prefixed with ``prefix``;
+    None where nothing changes."""
     from riotlog.schemas.channels import decoder
 
     decode = decoder(schema.name, schema.data)
+    fields = decode(b"").DESCRIPTOR.fields_by_name
+    shift = offset_ns != 0 and "timestamp" in fields
+    prefix = prefix if schema.name == names.SCHEMA_TF else None
+    if not shift and prefix is None:
+        return None
 
     def rewrite(data: bytes) -> bytes:
         m = decode(data)
-        m.child_frame_id = f"{prefix}/{m.child_frame_id}"
+        if shift and m.HasField("timestamp"):
+            m.timestamp.FromNanoseconds(m.timestamp.ToNanoseconds() + offset_ns)
+        if prefix is not None:
+            m.child_frame_id = f"{prefix}/{m.child_frame_id}"
         return m.SerializeToString()
 
     return rewrite
@@ -166,9 +194,9 @@ def _advertise(logs: list[_Log], context) -> list[str]:
             rewrite = None
             if several:
                 topic = f"/{log.name}{c.topic if c.topic.startswith('/') else '/' + c.topic}"
-                if (schema is not None and schema.name == names.SCHEMA_TF
-                        and c.message_encoding == names.ENCODING_PROTOBUF):
-                    rewrite = _prefix_child_frame(schema, log.name)
+                if (schema is not None and c.message_encoding == names.ENCODING_PROTOBUF
+                        and schema.encoding == names.ENCODING_PROTOBUF):
+                    rewrite = _rewriter(schema, log.name, log.offset_ns)
             fg_schema = (foxglove.Schema(name=schema.name, encoding=schema.encoding,
                                          data=bytes(schema.data))
                          if schema is not None else None)
@@ -216,8 +244,8 @@ class _Clock:
 def _messages(log: _Log, index: int, start_ns: int) -> Iterator[tuple[int, int, int, bytes]]:
     """(log time, log index, channel id, bytes) of ``log`` from ``start_ns`` on, in log-time
     order."""
-    for t, cid, data in log.log.messages(start_ns):
-        yield t, index, cid, data
+    for t, cid, data in log.log.messages(start_ns - log.offset_ns):
+        yield t + log.offset_ns, index, cid, data
 
 
 class _Player:
@@ -428,6 +456,7 @@ def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
     with ExitStack() as stack:
         opened = [_open_log(p, stack) for p in paths]
         _unique_names(opened)
+        _align_starts(opened)
         context = foxglove.Context()
         topics = _advertise(opened, context)
         stack.callback(_close_channels, opened)

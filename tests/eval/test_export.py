@@ -53,7 +53,10 @@ def test_tum_round_trip(log, tmp_path, version, topic):
     np.testing.assert_array_equal(t, want_t)
     np.testing.assert_array_equal(pos, want_pos)
     np.testing.assert_array_equal(quat, want_quat)
-    assert out.read_text().splitlines()[1].startswith("0.010000000 ")
+    # seconds of the log's clock (the recording's unix time), 10 ms apart
+    second = out.read_text().splitlines()[1].split(" ", 1)[0]
+    assert second == f"{want_t[1] // names.NS_PER_S}.{want_t[1] % names.NS_PER_S:09d}"
+    assert want_t[1] - want_t[0] == names.SYN_PERIOD_NS and want_t[0] > 0
     assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
 
 

@@ -16,6 +16,7 @@ from mcap.reader import make_reader
 
 from riotlog.lake import logs
 from riotlog.lake import tables
+from riotlog.ingest import format as fmt
 from riotlog.ingest import oxiod, pipeline
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
@@ -47,6 +48,9 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
         assert counts[src.seq_id] == n == seqs[src.seq_id]["n_samples"]
         s = pl.read_parquet(tables.samples_path(lake, src.seq_id))
         assert s["sample"].to_list() == list(range(n))
+        # the samples table is on the log's clock: its t_ns joins the log's messages
+        assert s["t_ns"].to_list() == [int(imu[0, 0]) * fmt.SYN_TIME_UNIT_NS
+                                       + k * names.SYN_PERIOD_NS for k in range(n)]
         f32 = np.float32
         assert np.array_equal(s.select("gyro_x", "gyro_y", "gyro_z").to_numpy(), imu[:, 4:7].astype(f32))
         acc = (-(imu[:, 7:10] + imu[:, 10:13]) * names.G).astype(f32)
@@ -62,8 +66,11 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
             gyro, poses = [], []
             for schema, channel, m in r.iter_messages(topics=[names.TOPIC_IMU, names.TOPIC_GT_POSE]):
                 msg = ch.decoder(schema.name, schema.data)(m.data)
+                # log time: the recording's unix time from column 0 (10 ms units), + 10 ms a row
+                start = int(imu[0, 0]) * fmt.SYN_TIME_UNIT_NS
+                assert msg.timestamp.seconds * names.NS_PER_S + msg.timestamp.nanos == m.log_time
                 if channel.topic == names.TOPIC_IMU:
-                    assert m.log_time == msg.sample * names.SYN_PERIOD_NS
+                    assert m.log_time == start + msg.sample * names.SYN_PERIOD_NS
                     v = msg.angular_velocity
                     gyro.append((v.x, v.y, v.z))
                 else:

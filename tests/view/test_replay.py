@@ -27,6 +27,9 @@ from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from tests.conftest import write_pair
 
+T0 = 1_495_500_000 * 10**9  # unix time of the handheld log's first sample (1.4955e+11 x 10 ms)
+T0_B = 1_501_100_000 * 10**9  # the pocket log's (1.5011e+11 x 10 ms)
+
 N = 600  # samples a sequence: 6 s of log time
 FAST = 100.0  # replay speed of the tests that read a whole log: 60 ms a pass
 TIMEOUT_S = 20
@@ -45,6 +48,10 @@ def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
     base = tmp_path_factory.mktemp("replay")
     write_pair(base / "root", "handheld/data1", 1, n=N, seed=1)
     write_pair(base / "root", "pocket/data1", 1, n=N - 100, seed=2)
+    # recorded on another day (column 0: unix time in 10 ms units): its log starts later
+    for name in ("imu1.csv", "vi1.csv"):
+        f = base / "root" / "pocket" / "data1" / "syn" / name
+        f.write_text(f.read_text().replace("1.4955e+11", "1.5011e+11"))
     pipeline.ingest(base / "root", base / "lake")
     path = base / "lake" / "logs" / "handheld-data1-1.mcap"
     t, gt, q = logs.decode_poses(logs.read_all(path).topic(names.TOPIC_GT_POSE))
@@ -221,7 +228,9 @@ def test_a_client_gets_every_pose_in_log_time_order_with_the_advertised_schema(l
         assert ready.url.startswith("ws://127.0.0.1:") and str(ready) == ready.url
         assert ready.app_url and "ds=foxglove-websocket" in ready.app_url
         assert any("Lichtblick" in line for line in ready.lines())
-        assert (ready.start_ns, ready.end_ns) == (0, (N - 1) * names.SYN_PERIOD_NS)
+        # a single log keeps its own time: its recording's
+        assert want_t[0] == T0
+        assert (ready.start_ns, ready.end_ns) == (T0, T0 + (N - 1) * names.SYN_PERIOD_NS)
         with client(r.url, len(_topics(log_a))) as c:
             assert {"time", "playbackControl"} <= set(c.info["capabilities"])
             assert sorted(c.channels) == sorted(_topics(log_a))
@@ -242,7 +251,7 @@ def test_a_client_gets_every_pose_in_log_time_order_with_the_advertised_schema(l
             assert [m.timestamp.ToNanoseconds() for m in msgs] == want_t.tolist()
             # the server's clock follows the log's: it never goes back and stays in its range
             assert c.times and c.times == sorted(c.times)
-            assert 0 <= c.times[0] and c.times[-1] == ready.end_ns
+            assert T0 <= c.times[0] and c.times[-1] == ready.end_ns
             # a client that never asked for playback control gets no playback state unasked
             # (opcode 5, which Lichtblick does not know)
             c.read_for(0.2)
@@ -265,7 +274,7 @@ def test_pause_seek_speed_and_play_after_the_end(log_a):
         assert len(c.messages) == n, "messages arrived while paused"
         assert c.messages[-1][1] <= at + 0.1 * names.NS_PER_S
 
-        seek = 2 * names.NS_PER_S
+        seek = T0 + 2 * names.NS_PER_S
         c.control(PLAY, 20.0, seek, "seek-1")
         c.read(lambda c: any(s[4] == "seek-1" for s in c.states))
         assert c.states[-1][:4] == (PLAYING, seek, 20.0, True)
@@ -279,8 +288,8 @@ def test_pause_seek_speed_and_play_after_the_end(log_a):
         n = len(c.messages)
         c.control(PLAY, FAST, None, "again")
         c.read(lambda c: any(s[4] == "again" for s in c.states) and len(c.messages) > n)
-        assert next(s for s in c.states if s[4] == "again")[:4] == (PLAYING, 0, FAST, True)
-        assert c.messages[n][1] == 0
+        assert next(s for s in c.states if s[4] == "again")[:4] == (PLAYING, T0, FAST, True)
+        assert c.messages[n][1] == T0
 
 
 def test_loop_starts_again_from_the_beginning(log_a):
@@ -293,7 +302,7 @@ def test_loop_starts_again_from_the_beginning(log_a):
         c.control(PLAY, FAST, None, "play")
         c.read(lambda c: len(c.messages) >= 2 * N + 10)
         t = [t for _, t, _ in c.messages]
-        assert t[N:2 * N] == t[:N] and t[0] == 0
+        assert t[N:2 * N] == t[:N] and t[0] == T0
         assert any(s[0] == PLAYING and s[3] for s in c.states)  # the wrap-around is a seek
         # and a new session, so that viewers without playback control reset too
         assert len(c.sessions) >= 2 and c.sessions[1] != c.sessions[0]
@@ -306,7 +315,9 @@ def test_two_logs_merge_into_one_timeline_with_prefixed_topics_and_frames(log_a,
     want = {f"/{seq[p]}{t}": n for p in (log_a, log_b) for t, n in _counts(p).items()}
     with Replay([log_a, log_b], speed=FAST) as r:
         assert sorted(r.ready[0].topics) == sorted(want)
-        assert r.ready[0].end_ns == (N - 1) * names.SYN_PERIOD_NS  # the longer of the two
+        # both start where the earlier starts; the timeline ends with the longer of the two
+        assert r.ready[0].start_ns == T0
+        assert r.ready[0].end_ns == T0 + (N - 1) * names.SYN_PERIOD_NS
         with client(r.url, len(want)) as c:
             assert sorted(c.channels) == sorted(want)
             c.subscribe(sorted(want))
@@ -319,7 +330,17 @@ def test_two_logs_merge_into_one_timeline_with_prefixed_topics_and_frames(log_a,
             times = [t for _, t, _ in c.messages]
             assert times == sorted(times)  # one timeline: both sequences interleaved
             first_b = next(i for i, m in enumerate(c.messages) if m[0].startswith("/pocket"))
-            assert first_b < 20  # b starts at 0 too, not after a
+            assert first_b < 20  # b starts with a, not 5.6 million seconds after it
+            # b's times and its messages' timestamps moved by the same offset
+            for topic in (f"/{seq[log_b]}{names.TOPIC_GT_POSE}", f"/{seq[log_b]}{names.TOPIC_TF}",
+                          f"/{seq[log_b]}{names.TOPIC_IMU}"):
+                decode = c.decoder(topic)
+                got = [(t, decode(d).timestamp.ToNanoseconds()) for _, t, d in c.of(topic)]
+                assert got and all(t == stamp for t, stamp in got)
+            want_b, _, _ = logs.decode_poses(logs.read_all(log_b).topic(names.TOPIC_GT_POSE))
+            assert want_b[0] == T0_B
+            np.testing.assert_array_equal(
+                [t for _, t, _ in c.of(f"/{seq[log_b]}{names.TOPIC_GT_POSE}")], want_b - T0_B + T0)
             # each sequence's pose is its own, each transform names its sequence's frame
             for p in (log_a, log_b):
                 topic = f"/{seq[p]}{names.TOPIC_GT_POSE}"
