@@ -174,7 +174,8 @@ def _cmd_export(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.eval import export
 
-    n = export.export_tum(Path(a.log), a.version, Path(a.out))
+    n = export.export_tum(Path(a.log), a.version, Path(a.out), repaired=a.repaired,
+                          positions_only=a.positions_only)
     console.out(f"wrote {n:,} poses of {a.version} to {a.out} (TUM: t tx ty tz qx qy qz qw)")
     return 0
 
@@ -346,10 +347,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
                        description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
-    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("log", metavar="LOG.mcap", help="the log to export from")
     s.add_argument("--version", required=True, help="an estimate version, or gt")
-    s.add_argument("--format", choices=["tum"], default="tum")
-    s.add_argument("out", metavar="OUT")
+    s.add_argument("--format", choices=["tum"], default="tum", help="the file format (TUM)")
+    s.add_argument("--repaired", action="store_true",
+                   help="gt only: the ground truth as the metrics use it (Vicon outliers "
+                        "repaired), so that evo compares against what riotlog eval does")
+    s.add_argument("--positions-only", action="store_true",
+                   help="write the identity orientation on every line: evo's RPE then equals "
+                        "riotlog's RTE (displacements compared in the world frame)")
+    s.add_argument("out", metavar="OUT", help="the TUM file to write")
     s.set_defaults(func=_cmd_export)
 
     s = sub.add_parser("replay", help="serve logs live to Foxglove or Lichtblick (WebSocket)",

@@ -105,7 +105,7 @@ def resolve_versions(seqs: list[SequenceInfo], versions: list[str] | None, *,
 
 
 # --- one log -----------------------------------------------------------------------------------
-def _imu_flags(contents: logs.LogContents, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
+def imu_flags(contents: logs.LogContents, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
     """(n,) FLAG_* bits of the ground-truth samples from /imu; zeros and a note without it."""
     imu = contents.topic(names.TOPIC_IMU)
     flags = np.zeros(t_gt.shape[0], dtype=np.int64)
@@ -173,7 +173,7 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     t_gt, gt_raw, gt_quat = logs.decode_poses(gt_msgs)
     order = np.argsort(t_gt, kind="stable")
     t_gt, gt_raw, gt_quat = t_gt[order], gt_raw[order], gt_quat[order]
-    flags, note = _imu_flags(contents, t_gt)
+    flags, note = imu_flags(contents, t_gt)
     if note:
         result.notes.append(note)
     track = metrics.repair_jumps(gt_raw, flags)

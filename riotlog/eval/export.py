@@ -5,6 +5,13 @@ TUM format (the TUM RGB-D benchmark's, read by evo and most SLAM tools): one lin
 (the log's time: the recording's unix time) with 9 decimals, exact to the
 nanosecond; positions in metres in the world frame; the quaternion x, y, z, w. Numbers are
 written so that they read back to the same doubles.
+
+Two options make evo's figures those of ``riotlog eval`` (docs/evaluation-with-evo in the
+README): ``repaired`` writes the ground truth as the metrics see it (Vicon outliers repaired,
+:func:`riotlog.eval.metrics.repair_jumps`), and ``positions_only`` writes the identity
+orientation on every line. evo's RPE takes each displacement in the frame of the pose it
+starts from, so the orientations enter it; riotlog's RTE compares displacements in the world
+frame, which is evo's RPE of trajectories whose orientations are all the same.
 """
 
 from __future__ import annotations
@@ -34,10 +41,16 @@ def tum_lines(t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray) -> list[
     return lines
 
 
-def export_tum(log: Path, version: str, out: Path) -> int:
+def export_tum(log: Path, version: str, out: Path, *, repaired: bool = False,
+               positions_only: bool = False) -> int:
     """Write ``version``'s poses in ``log`` (``names.EXPORT_GT``: the ground truth) to
-    ``out`` as TUM text, atomically; returns the number of poses."""
+    ``out`` as TUM text, atomically; returns the number of poses. ``repaired``: the ground
+    truth with its Vicon outliers repaired, as the metrics use it; ``positions_only``: the
+    identity orientation on every line."""
     log = Path(log)
+    if repaired and version != names.EXPORT_GT:
+        raise RiotlogError(f"--repaired applies to the ground truth ({names.EXPORT_GT!r}) only, "
+                           f"not to version {version!r}")
     contents = logs.read_all(log)
     if version == names.EXPORT_GT:
         topic = names.TOPIC_GT_POSE
@@ -55,6 +68,14 @@ def export_tum(log: Path, version: str, out: Path) -> int:
                                f"has versions: {have}{gt}")
     t, pos, quat = logs.decode_poses(msgs)
     order = np.argsort(t, kind="stable")
-    lines = tum_lines(t[order], pos[order], quat[order])
+    t, pos, quat = t[order], pos[order], quat[order]
+    if repaired:
+        from riotlog.eval import evaluate, metrics
+
+        flags, _ = evaluate.imu_flags(contents, t)
+        pos = metrics.repair_jumps(pos, flags).pos
+    if positions_only:
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (t.shape[0], 1))
+    lines = tum_lines(t, pos, quat)
     atomic.write_bytes(Path(out), ("".join(line + "\n" for line in lines)).encode())
     return len(lines)
