@@ -197,7 +197,9 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.view import layout
 
-    out = layout.write_layout(Path(a.out), a.version or [])
+    out = layout.write_layout(Path(a.out), a.version,
+                              lake=Path(a.lake) if a.lake else None,
+                              log=Path(a.log) if a.log else None, live=a.live)
     console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
     return 0
 
@@ -376,10 +378,21 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
                        description="A layout: a 3D panel with the ground-truth and estimate "
                                    "trails and poses, IMU plots, a plot of each version's "
-                                   "position error over time, and raw messages.")
+                                   "position error over time, and raw messages. The camera "
+                                   "frames the ground truth of --log, or of --lake's Vicon "
+                                   "sequences, or else OxIOD's Vicon room.")
     s.add_argument("--version", action="append", metavar="V",
-                   help="an estimate version to show (repeatable)")
-    s.add_argument("out", metavar="OUT.json")
+                   help="an estimate version to show (repeatable; default: --log's versions)")
+    where = s.add_mutually_exclusive_group()
+    where.add_argument("--lake", metavar="LAKE",
+                       help="frame the ground truth of this lake's sequences (tables/samples)")
+    where.add_argument("--log", metavar="LOG.mcap",
+                       help="frame this log's ground truth; its versions and length size the "
+                            "layout")
+    s.add_argument("--live", action="store_true",
+                   help="IMU plots that follow the last 10 s (for riotlog replay; from a file "
+                        "Lichtblick's plots do not follow, so they show the whole log)")
+    s.add_argument("out", metavar="OUT.json", help="the layout file to write")
     s.set_defaults(func=_cmd_layout)
 
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",

@@ -36,14 +36,16 @@ def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.
                       extra: list[tuple[int, object]] | None = None) -> None:
     """Pose, trail and transform channels of one trajectory (ground truth or an estimate).
 
-    ``extra`` channels, one message a sample, go into the same rows as the poses.
+    ``extra`` channels, one message a sample, go into the same rows as the poses. The
+    transform of a row comes first (the first sample always has one): at every time a
+    viewer meets a frame's transform before any message placed in ``world``.
     """
     pose_id = w.add_channel(pose_topic, ch.foxglove_schema(names.SCHEMA_POSE))
     tf_id = w.add_channel(tf_topic, ch.foxglove_schema(names.SCHEMA_TF))
     trail_id = w.add_channel(trail_topic, ch.foxglove_schema(names.SCHEMA_POSES))
     tf_at = np.arange(len(t_ns)) % (names.SYN_RATE_HZ // names.TF_RATE_HZ) == 0
-    w.add_rows(t_ns, [(pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)), *(extra or []),
-                      (tf_id, enc.encode_frame_transform(t_ns, frame, pos, quat), tf_at)])
+    w.add_rows(t_ns, [(tf_id, enc.encode_frame_transform(t_ns, frame, pos, quat), tf_at),
+                      (pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)), *(extra or [])])
     at, idx, present = enc.trail_indices(len(t_ns))
     w.add_messages(trail_id, t_ns[at], enc.encode_trail(t_ns[at], pos, quat, idx, present))
 
@@ -100,7 +102,9 @@ def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
         w.add_channel(c.channel.topic, schema, c.channel.message_encoding,
                       dict(c.channel.metadata), channel_id=c.channel.id,
                       schema_id=s.id if s is not None else None)
-    for c in kept:
+    # transforms first: at equal log times the merge keeps this order, so a viewer meets a
+    # frame's transform before the messages placed in it
+    for c in sorted(kept, key=lambda c: c.schema is None or c.schema.name != names.SCHEMA_TF):
         if c.data:
             order = np.argsort(np.asarray(c.log_time, dtype=np.int64), kind="stable")
             w.add_raw_messages(c.channel.id, np.asarray(c.log_time, dtype=np.int64)[order],

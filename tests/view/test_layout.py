@@ -4,8 +4,10 @@ topics of the versions asked for; the shipped one loads."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from riotlog.view import layout
@@ -41,13 +43,17 @@ def panels(data: dict, kind: str) -> list[dict]:
     return [c for pid, c in data["configById"].items() if pid.split("!")[0] == kind]
 
 
+def _by_title(data: dict) -> dict[str, dict]:
+    return {c["foxglovePanelTitle"]: c for c in panels(data, "Plot")}
+
+
 def test_the_layout_has_a_3d_panel_plots_and_raw_messages_for_the_versions(tmp_path):
     out = tmp_path / "layout.json"
     assert layout.write_layout(out, VERSIONS) == out
     assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
     data = validate(json.loads(out.read_text(encoding="utf-8")))
     assert sorted(pid.split("!")[0] for pid in data["configById"]) == [
-        "3D", "Plot", "Plot", "RawMessages"]
+        "3D", "Plot", "Plot", "Plot", "RawMessages"]
 
     (three_d,) = panels(data, "3D")
     assert three_d["followTf"] == names.FRAME_WORLD
@@ -63,19 +69,57 @@ def test_the_layout_has_a_3d_panel_plots_and_raw_messages_for_the_versions(tmp_p
     assert len(set(colors)) == len(colors)  # the ground truth and each version: its own
     assert [topics[t]["gradient"][1] for t in trails] == [f"{c}ff" for c in colors]
     assert f"frame:{names.frame_est(VERSIONS[0])}" in three_d["transforms"]
+    tf = three_d["scene"]["transforms"]
+    assert tf["enablePreloading"] and tf["maxPreloadMessages"] >= layout.PRELOAD_MIN
 
-    imu, error = sorted(panels(data, "Plot"), key=lambda c: c["foxglovePanelTitle"])[::-1]
-    assert [p["value"] for p in imu["paths"]] == [
-        f"{names.TOPIC_IMU}.{field}.{axis}"
-        for field in ("angular_velocity", "linear_acceleration") for axis in "xyz"]
+    # one unit an axis: rotation rate and specific force in plots of their own
+    plots = _by_title(data)
+    gyro, accel = (plots[title] for _, title in layout.IMU_PLOT_FIELDS)
+    error = plots["2D position error (m)"]
+    assert [p["value"] for p in gyro["paths"]] == [
+        f"{names.TOPIC_IMU}.angular_velocity.{axis}" for axis in "xyz"]
+    assert [p["value"] for p in accel["paths"]] == [
+        f"{names.TOPIC_IMU}.linear_acceleration.{axis}" for axis in "xyz"]
     assert [p["value"] for p in error["paths"]] == [
         f"{names.topic_est_error(v)}.error_m" for v in VERSIONS]
-    for p in imu["paths"] + error["paths"]:
-        assert p["enabled"] and p["timestampMethod"] == "receiveTime"
+    for plot in (gyro, accel, error):
+        assert plot["legendDisplay"] == "top"  # not floating over the traces
+        # from a file Lichtblick's follow window stays on its first range: the whole log
+        # with the moving cursor instead
+        assert "followingViewWidth" not in plot
+        for p in plot["paths"]:
+            assert p["enabled"] and p["timestampMethod"] == "receiveTime"
     assert [p["color"] for p in error["paths"]] == colors[1:]  # as in the 3D panel
 
     (raw,) = panels(data, "RawMessages")
     assert raw["topicPath"] == names.TOPIC_GT_POSE
+
+
+def test_live_plots_follow_the_last_seconds():
+    plots = _by_title(layout.build_layout(VERSIONS, live=True))
+    assert [plots[t].get("followingViewWidth") for _, t in layout.IMU_PLOT_FIELDS] == [
+        layout.IMU_WINDOW_S] * 2
+
+
+def _visible_half_width(cam: dict) -> float:
+    """Half the width of ground the camera sees at its target (looking down)."""
+    return cam["distance"] * math.tan(math.radians(cam["fovy"] / 2))
+
+
+@pytest.mark.parametrize("extent", [layout.OXIOD_ROOM, layout.Extent(10, 40, -46, 0, 160.0)],
+                         ids=["vicon-room", "large-scale"])
+def test_the_camera_frames_the_extent(extent):
+    (three_d,) = panels(layout.build_layout(["a"], extent=extent), "3D")
+    cam = three_d["cameraState"]
+    cx, cy = extent.center
+    assert cam["targetOffset"][:2] == pytest.approx([cx, cy], abs=0.01)
+    half = _visible_half_width(cam)
+    assert extent.size / 2 <= half <= extent.size  # all of it, and it fills most of the view
+    grid = three_d["layers"]["riotlog-grid"]
+    assert grid["size"] >= extent.size and grid["position"][:2] == pytest.approx([cx, cy], abs=0.01)
+    # sizes follow the extent: a label a fortieth of it, readable from the camera's distance
+    assert three_d["scene"]["transforms"]["labelSize"] == pytest.approx(
+        min(max(extent.size / 40, 0.08), 1.0), abs=1e-3)
 
 
 def test_follow_the_phone(tmp_path):
@@ -121,8 +165,87 @@ def test_the_shipped_layout_loads_and_is_the_layout_without_versions():
     data = validate(json.loads(shipped.read_text(encoding="utf-8")))
     assert layout.default_layout() == data
     assert data == layout.build_layout([]), (
-        "riotlog/layouts/default.json is stale: regenerate it with "
-        "layout.write_layout(Path('riotlog/layouts/default.json'), [])")
+        "riotlog/view/layouts/default.json is stale: regenerate it with "
+        "layout.write_layout(Path('riotlog/view/layouts/default.json'), [])")
+    # useful on a freshly ingested log: no plot without series, the Vicon room framed
+    assert all(p["paths"] for p in panels(data, "Plot"))
+    assert layout.PANEL_ERROR not in data["configById"]
+    (three_d,) = panels(data, "3D")
+    assert _visible_half_width(three_d["cameraState"]) >= layout.OXIOD_ROOM.size / 2
     (three_d,) = panels(data, "3D")
     assert sorted(three_d["topics"]) == sorted([names.TOPIC_GT_TRAIL, names.TOPIC_GT_POSE,
                                                 names.TOPIC_TF])
+
+
+# --- on logs -------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from riotlog.ingest import pipeline
+    from riotlog.lake import logs
+    from tests.conftest import write_pair
+
+    base = tmp_path_factory.mktemp("layout")
+    write_pair(base / "root", "handheld/data1", 1, n=2000, seed=1)
+    pipeline.ingest(base / "root", base / "lake")
+    path = base / "lake" / "logs" / "handheld-data1-1.mcap"
+    for v in ("model-1", "model-2"):
+        t, gt, q = logs.decode_poses(logs.read_all(path).topic(names.TOPIC_GT_POSE))
+        logs.write_estimates(logs.read_all(path), v, t, gt + 0.5, q, {"run": "test"}, gt=gt)
+    return base / "lake"
+
+
+def test_a_layout_for_a_log_frames_its_ground_truth_and_preloads_all_its_transforms(lake, tmp_path):
+    from riotlog.lake import logs
+
+    log = lake / "logs" / "handheld-data1-1.mcap"
+    out = layout.write_layout(tmp_path / "l.json", None, log=log)
+    data = validate(json.loads(out.read_text(encoding="utf-8")))
+    (three_d,) = panels(data, "3D")
+    # the log's versions, when none is asked for
+    assert sorted(_by_title(data)["2D position error (m)"]["paths"][i]["label"]
+                  for i in range(2)) == ["model-1", "model-2"]
+    _, pos, _ = logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))
+    cam = three_d["cameraState"]
+    assert cam["targetOffset"][:2] == pytest.approx(
+        [(pos[:, 0].min() + pos[:, 0].max()) / 2, (pos[:, 1].min() + pos[:, 1].max()) / 2], abs=0.2)
+    assert _visible_half_width(cam) >= (np.ptp(pos[:, :2], axis=0).max() / 2) * 0.95
+    # every transform message of the log fits the preload budget: labels stay on their arrows
+    tf_topics = [names.TOPIC_TF] + [names.topic_est_tf(v) for v in ("model-1", "model-2")]
+    counts = {c.topic: c.messages for c in logs.info(log).channels}
+    assert sum(counts[t] for t in tf_topics) <= three_d["scene"]["transforms"]["maxPreloadMessages"]
+    # and the lake's extent is the same room
+    lake_out = layout.write_layout(tmp_path / "k.json", ["model-1"], lake=lake)
+    (three_d_lake,) = panels(json.loads(lake_out.read_text()), "3D")
+    assert three_d_lake["cameraState"]["targetOffset"] == pytest.approx(cam["targetOffset"], abs=0.01)
+
+
+def test_framing_a_lake_or_a_log_that_is_not_there_is_one_line(tmp_path):
+    with pytest.raises(RiotlogError, match="not a lake"):
+        layout.write_layout(tmp_path / "l.json", [], lake=tmp_path)
+    with pytest.raises(RiotlogError, match="not both"):
+        layout.write_layout(tmp_path / "l.json", [], lake=tmp_path, log=tmp_path / "x.mcap")
+    assert not (tmp_path / "l.json").exists()
+
+
+def test_every_frame_has_its_transform_first_at_the_log_start(lake):
+    """No message placed in ``world`` comes before the transforms at the log's first time:
+    a viewer opening the log finds every frame at once."""
+    from mcap.reader import make_reader
+
+    log = lake / "logs" / "handheld-data1-1.mcap"
+    with open(log, "rb") as f:
+        r = make_reader(f)
+        t0 = r.get_summary().statistics.message_start_time
+        first: dict[str, str] = {}  # per trajectory prefix: the first schema at t0
+        seen_tf = set()
+        for schema, channel, m in r.iter_messages(log_time_order=False):
+            if m.log_time != t0:
+                continue
+            if schema.name == names.SCHEMA_TF:
+                seen_tf.add(channel.topic)
+            elif schema.name in (names.SCHEMA_POSE, names.SCHEMA_POSES):
+                owner = names.TOPIC_TF if channel.topic.startswith("/gt") else \
+                    channel.topic.rsplit("/", 1)[0] + "/tf"
+                assert owner in seen_tf, f"{channel.topic} at t0 before {owner}"
+                first.setdefault(owner, channel.topic)
+    assert seen_tf == {names.TOPIC_TF, names.topic_est_tf("model-1"), names.topic_est_tf("model-2")}
