@@ -88,7 +88,7 @@ def run(out: Path, seed: int = 0) -> int:
         console.out("  " + line)
     from riotlog.view import layout
 
-    layout_path = layout.write_layout(lake / "layout.json", [v for v, _ in versions])
+    layout_path = layout.write_layout(lake / "layout.json", [v for v, _ in versions], lake=lake)
     first = test_logs[0]
     rows = sum(s.n_rows for s in made)
     console.out("")
