@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import shutil
 import subprocess
 import sys
@@ -120,13 +122,19 @@ def test_tango_is_aligned_interpolated_and_flagged(lake):
     assert flags[-1] & names.FLAG_GT_OUTSIDE  # the last IMU sample is past the Tango rows
     assert r["gt_samples"] == int((~none).sum()) and r["gt_stale"] > 0
     t = s.column("t_ns").to_numpy()
-    assert (np.diff(t) >= 0).all() and t[0] == 0
     sample = s.column("sample").to_numpy()
     assert sorted(sample) == list(range(s.num_rows))  # every row, sorted by time
     contents = logs.read_all(lake / r["log_path"])
+    # time: the IMU's own unix time (its column 0, to 10 ms), in the tables and the log alike
+    imu_csv = next(a.data for a in contents.attachments if a.name.startswith("imu"))
+    unix = np.loadtxt(io.BytesIO(imu_csv), delimiter=",", usecols=0)
+    assert (np.diff(t) >= 0).all() and t[0] == round(unix.min() * 100) * 10**7
+    assert np.array_equal(np.sort(contents.topic(names.TOPIC_IMU).log_time), t)
     assert len(contents.topic(names.TOPIC_GT_POSE).data) == r["gt_samples"]
     meta = next(m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE)
     assert meta["gt_source"] == names.GT_TANGO and meta["tango_lag"] == "0"
+    assert (meta[names.TIME_SOURCE_KEY], meta[names.START_NS_KEY]) == (names.TIME_SOURCE_IMU,
+                                                                      str(t[0]))
     seq, gt = infer.read_sequence(lake / r["log_path"])
     assert seq.n == s.num_rows and np.isnan(gt).any() and np.isfinite(seq.pos0).all()
 
