@@ -184,7 +184,7 @@ def preload_budget(n_frames: int, duration_s: float | None) -> int:
     them with a quarter to spare, in tens of thousands, at least PRELOAD_MIN."""
     seconds = duration_s if duration_s is not None else PRELOAD_DURATION_UNKNOWN_S
     need = n_frames * names.TF_RATE_HZ * seconds * 1.25
-    return max(PRELOAD_MIN, int(math.ceil(need / 10_000)) * 10_000)
+    return max(PRELOAD_MIN, math.ceil(need / 10_000) * 10_000)
 
 
 def _trajectory_topics(pose: str, trail: str, tf: str, color: str, size: float) -> dict:
@@ -210,7 +210,7 @@ def _panel_3d(versions: list[str], follow: str, extent: Extent, preload: int) ->
                                          names.topic_est_tf(v), version_color(i), size))
         frames[f"frame:{names.frame_est(v)}"] = {"visible": True}
     grid = "riotlog-grid"
-    grid_size = 2 * int(math.ceil(size))  # the extent with half of it to spare around, 1 m cells
+    grid_size = 2 * math.ceil(size)  # the extent with half of it to spare around, 1 m cells
     world = follow == names.FRAME_WORLD
     return _titled("trajectories", {
         # the extent fills most of the view from above (45° field of view, a slight tilt);

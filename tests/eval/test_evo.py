@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from riotlog.ingest import pipeline
+from riotlog.schemas import names
 
 from riotlog.app import estimators
 from riotlog.eval import evaluate, export
-from riotlog.ingest import pipeline
-from riotlog.schemas import names
 
 pytest.importorskip("evo", reason="evo is not installed (the test extra has it)")
 
@@ -37,7 +37,7 @@ def _evo(tool: str, *args: str, tmp: Path) -> float:
     res = tmp / f"{tool}-{len(list(tmp.glob('*.zip')))}.zip"
     env = {**os.environ, "HOME": str(tmp), "MPLBACKEND": "Agg"}  # evo keeps settings in ~/.evo
     p = subprocess.run([str(exe), "tum", *args, "--save_results", str(res), "--no_warnings"],
-                       capture_output=True, text=True, env=env, timeout=120)
+                       capture_output=True, text=True, env=env, timeout=120, check=False)
     assert p.returncode == 0, p.stdout + p.stderr
     return float(file_interface.load_res_file(res).stats["rmse"])
 
@@ -76,7 +76,8 @@ def test_evo_ape_and_rpe_equal_our_ate_and_rte(lake: Path, tmp_path: Path) -> No
     gt_q, est_q = tmp_path / "gt-q.tum", tmp_path / "est-q.tum"
     export.export_tum(log, names.EXPORT_GT, gt_q, repaired=True)
     export.export_tum(log, VERSION, est_q)
-    from evo.core import metrics as evo_metrics, sync
+    from evo.core import metrics as evo_metrics
+    from evo.core import sync
     from evo.core.trajectory import Plane
     from evo.main_rpe import rpe
     from evo.tools import file_interface

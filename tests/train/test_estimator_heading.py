@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from riotlog.ingest import pipeline
+from riotlog.schemas import names
+from riotlog.train import trainer
 
 from riotlog.app import estimators
 from riotlog.eval import metrics
-from riotlog.ingest import pipeline
 from riotlog.lake import logs, splits
-from riotlog.schemas import names
-from riotlog.train import trainer
 
 SEQ = "trolley-data2-1"
 #: a tiny run of the default (level-frame) kind: its heading comes from the heading
