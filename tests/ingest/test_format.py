@@ -1,0 +1,34 @@
+"""riotlog.ingest.format: the date a syn/ file's column 0 gives, exactly and with its precision."""
+
+from __future__ import annotations
+
+import pytest
+
+from riotlog.ingest import format as fmt
+from riotlog.schemas import names
+
+S = names.NS_PER_S
+
+
+@pytest.mark.parametrize("cell, start_s, precision_s", [
+    ("1.4955e+11", 1_495_500_000, 50_000),  # 5 digits: +-14 h
+    ("1.5011e+11", 1_501_100_000, 50_000),
+    ("1.50E+11", 1_500_000_000, 5_000_000),  # 3 digits (the spreadsheet style): +-58 days
+    ("1.501e+11", 1_501_000_000, 500_000),
+    ("149550000000", 1_495_500_000, 0.005),  # every digit printed: to the 10 ms unit
+], ids=lambda v: str(v))
+def test_column_zero_is_the_unix_time_in_10_ms_units(cell, start_s, precision_s):
+    start, precision = fmt.syn_start_time(cell)
+    assert start == start_s * S  # exact: decimal arithmetic, no float rounding
+    assert precision == round(precision_s * S)
+
+
+@pytest.mark.parametrize("cell", ["0", "0.0", "", "-1.4955e+11", "nan", "inf", "x"])
+def test_a_cell_that_dates_nothing(cell):
+    assert fmt.syn_start_time(cell) is None
+
+
+def test_the_first_dated_cell_skips_zero_padding():
+    raw = b"0,0,0\n0,1,2\n1.5145e+11,3,4\n1.5145e+11,5,6\n"
+    assert fmt.first_time_cell(raw) == "1.5145e+11"
+    assert fmt.first_time_cell(b"0,1\n0,2\n") is None
