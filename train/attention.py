@@ -39,8 +39,9 @@ class WindowAttention:
     seq_id: str
     window: int  #: the window's index in the inference's sliding windows
     start: int  #: its first sample
-    t_ns: int  #: the time of its first sample, ns
+    t_ns: int  #: the time of its first sample, ns (the log's clock)
     maps: dict[str, np.ndarray]  #: network -> (L, H, T, T) float32
+    t_s: float = 0.0  #: the time of its first sample from the sequence's first, s
 
 
 def encoder_attention(net, enc_in) -> np.ndarray:
@@ -133,6 +134,7 @@ def attention(lake: Path, version: str, log: Path, at_s: list[float] | None = No
         est.estimate([seq])
     finally:
         est.model = model
-    out = [WindowAttention(seq.seq_id, w, starts[w], int(seq.t_ns[starts[w]]), rec.maps[w])
+    out = [WindowAttention(seq.seq_id, w, starts[w], int(seq.t_ns[starts[w]]), rec.maps[w],
+                           float(seq.t_ns[starts[w]] - seq.t_ns[0]) / names.NS_PER_S)
            for w in sorted(rec.maps)]
     return out, dict(est.run_info)

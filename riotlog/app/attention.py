@@ -34,8 +34,9 @@ def default_lake(log: Path) -> Path:
     return Path(log).resolve().parent.parent
 
 
-def png_name(seq_id: str, t_ns: int, network: str) -> str:
-    return f"attention-{seq_id}-t{t_ns / names.NS_PER_S:08.2f}s-{network}.png"
+def png_name(seq_id: str, t_s: float, network: str) -> str:
+    """The PNG of a window at ``t_s`` seconds from the sequence's first sample."""
+    return f"attention-{seq_id}-t{t_s:08.2f}s-{network}.png"
 
 
 def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | None = None,
@@ -63,9 +64,9 @@ def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | 
     for i, w in enumerate(figures):
         for net in networks:
             title = (f"{version} ({model}, {net} network): self-attention on {w.seq_id}, "
-                     f"window at {w.t_ns / names.NS_PER_S:.2f} s (samples {w.start}-"
+                     f"window at {w.t_s:.2f} s (samples {w.start}-"
                      f"{w.start + w.maps[net].shape[-1] - 1}), honest inference")
-            path = out / png_name(w.seq_id, w.t_ns, net)
+            path = out / png_name(w.seq_id, w.t_s, net)
             atomic.write_bytes(path, pictures.figure_png(w.maps[net], title))
             report.pngs.append(path)
         if progress:

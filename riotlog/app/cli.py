@@ -191,7 +191,8 @@ def _cmd_export(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.eval import export
 
-    n = export.export_tum(Path(a.log), a.version, Path(a.out))
+    n = export.export_tum(Path(a.log), a.version, Path(a.out), repaired=a.repaired,
+                          positions_only=a.positions_only)
     console.out(f"wrote {n:,} poses of {a.version} to {a.out} (TUM: t tx ty tz qx qy qz qw)")
     return 0
 
@@ -213,7 +214,10 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.view import layout
 
-    out = layout.write_layout(Path(a.out), a.version or [], attention=a.attention or [])
+    out = layout.write_layout(Path(a.out), a.version,
+                              lake=Path(a.lake) if a.lake else None,
+                              log=Path(a.log) if a.log else None, live=a.live,
+                              attention=a.attention or [])
     console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
     return 0
 
@@ -436,10 +440,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
                        description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
-    s.add_argument("log", metavar="LOG.mcap")
+    s.add_argument("log", metavar="LOG.mcap", help="the log to export from")
     s.add_argument("--version", required=True, help="an estimate version, or gt")
-    s.add_argument("--format", choices=["tum"], default="tum")
-    s.add_argument("out", metavar="OUT")
+    s.add_argument("--format", choices=["tum"], default="tum", help="the file format (TUM)")
+    s.add_argument("--repaired", action="store_true",
+                   help="gt only: the ground truth as the metrics use it (Vicon outliers "
+                        "repaired), so that evo compares against what riotlog eval does")
+    s.add_argument("--positions-only", action="store_true",
+                   help="write the identity orientation on every line: evo's RPE then equals "
+                        "riotlog's RTE (displacements compared in the world frame)")
+    s.add_argument("out", metavar="OUT", help="the TUM file to write")
     s.set_defaults(func=_cmd_export)
 
     s = sub.add_parser("replay", help="serve logs live to Foxglove or Lichtblick (WebSocket)",
@@ -459,13 +469,24 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
                        description="A layout: a 3D panel with the ground-truth and estimate "
                                    "trails and poses, IMU plots, a plot of each version's "
-                                   "position error over time, and raw messages.")
+                                   "position error over time, and raw messages. The camera "
+                                   "frames the ground truth of --log, or of --lake's Vicon "
+                                   "sequences, or else OxIOD's Vicon room.")
     s.add_argument("--version", action="append", metavar="V",
-                   help="an estimate version to show (repeatable)")
+                   help="an estimate version to show (repeatable; default: --log's versions)")
+    where = s.add_mutually_exclusive_group()
+    where.add_argument("--lake", metavar="LAKE",
+                       help="frame the ground truth of this lake's sequences (tables/samples)")
+    where.add_argument("--log", metavar="LOG.mcap",
+                       help="frame this log's ground truth; its versions and length size the "
+                            "layout")
     s.add_argument("--attention", action="append", metavar="V",
                    help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
                         "repeatable)")
-    s.add_argument("out", metavar="OUT.json")
+    s.add_argument("--live", action="store_true",
+                   help="IMU plots that follow the last 10 s (for riotlog replay; from a file "
+                        "Lichtblick's plots do not follow, so they show the whole log)")
+    s.add_argument("out", metavar="OUT.json", help="the layout file to write")
     s.set_defaults(func=_cmd_layout)
 
     s = sub.add_parser("reproduce", help="from the OxIOD archive to the paper's Table 1, one command",
