@@ -388,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                                               "strapdown, pdr")
     _lake(s)
     _selection(s, "estimate the sequences of this split's --part")
-    s.add_argument("--log", nargs="+", metavar="LOG.mcap", help="or estimate these logs")
+    s.add_argument("--log", nargs="+", action="extend", metavar="LOG.mcap",
+                   help="or estimate these logs (repeatable: every --log counts)")
     s.add_argument("--passes", type=int, default=3,
                    help="refinement passes a window (default 3)")
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")

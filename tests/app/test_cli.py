@@ -96,3 +96,9 @@ def test_the_cli_knows_the_models_the_trainer_knows():
     from riotlog.train.config import MODEL_KINDS
 
     assert tuple(MODEL_KINDS) == MODELS
+
+
+def test_every_log_option_of_infer_counts() -> None:
+    a = build_parser().parse_args(["infer", "pdr", "--lake", "L", "--log", "a.mcap",
+                                   "--log", "b.mcap", "c.mcap"])
+    assert a.log == ["a.mcap", "b.mcap", "c.mcap"]
