@@ -72,7 +72,8 @@ def test_riot_maps_of_the_windows_asked_for(lake, tmp_path):
     found, info = attention.attention(lake, "riot", log, [0.0, 0.55, 1.0])
     # windows of 20 every 10 samples (10 ms): 0.55 s is in the window starting at sample 50
     assert [w.start for w in found] == [0, 50, 100]
-    assert [w.t_ns for w in found] == [0, 500_000_000, 1_000_000_000]
+    assert [w.t_ns - found[0].t_ns for w in found] == [0, 500_000_000, 1_000_000_000]
+    assert [w.t_s for w in found] == [0.0, 0.5, 1.0]  # from the first sample, not the log's clock
     cfg = info["config"]["model"]
     for w in found:
         m = w.maps[attention.NETWORK_POSITION]
@@ -124,7 +125,8 @@ def test_pngs_and_the_image_channel_in_the_log(lake, tmp_path, capsys):
     starts = list(range(0, seq_n - WINDOW + 1, STRIDE))
     if starts[-1] + WINDOW < seq_n:
         starts.append(seq_n - WINDOW)
-    assert list(msgs.log_time) == [s * names.SYN_PERIOD_NS for s in starts]
+    t0 = min(contents.topic(names.TOPIC_IMU).log_time)  # the recording's own clock
+    assert list(msgs.log_time) == [t0 + s * names.SYN_PERIOD_NS for s in starts]
     decode = ch.decoder(msgs.schema.name, msgs.schema.data)
     first = decode(msgs.data[0])
     assert first.format == names.IMAGE_FORMAT_PNG and first.frame_id == names.frame_est("ariot")
