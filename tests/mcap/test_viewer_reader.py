@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from riotlog.ingest import pipeline
+from riotlog.lake import logs
 from riotlog.schemas import names
 from tests.conftest import write_pair
 
@@ -47,7 +48,11 @@ def test_ingested_log_reads_to_the_footer_and_decodes(node_reader, tmp_path):
     assert out["counts"][names.TOPIC_IMU] == out["counts"][names.TOPIC_GT_POSE] == 3000
     pose = out["decoded"][names.TOPIC_GT_POSE]
     assert pose["frame_id"] == names.FRAME_WORLD
-    assert pose["timestamp"] == {"seconds": 0, "nanos": names.SYN_PERIOD_NS}
+    # the second pose, on the recording's own clock: write_pair's column 0 is 1.4955e11 x 10 ms
+    t0 = int(logs.read_all(log).topic(names.TOPIC_GT_POSE).log_time[0])
+    assert t0 == 1_495_500_000 * names.NS_PER_S
+    assert pose["timestamp"] == dict(zip(("seconds", "nanos"),
+                                         divmod(t0 + names.SYN_PERIOD_NS, names.NS_PER_S)))
     assert np.isclose(pose["pose"]["position"]["x"], 0.01, atol=1e-4)  # vicon_rows walks along x
     imu = out["decoded"][names.TOPIC_IMU]
     assert imu["sample"] == 1 and np.isclose(imu["linear_acceleration"]["z"], names.G, atol=0.5)
