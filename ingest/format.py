@@ -80,7 +80,10 @@ def syn_start_time(cell: str) -> tuple[int, int] | None:
 
 def first_time_cell(raw: bytes, limit: int = 1000) -> str | None:
     """The first non-zero column-0 cell of a header-less CSV file's text ``raw`` (the nexus
-    5 pads its first rows with zeros), looking at its first ``limit`` lines."""
+    5 pads its first rows with zeros), looking at its first ``limit`` lines; a UTF-8 byte
+    order mark before the first is skipped, as the CSV reader skips it."""
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
     for line in raw.split(b"\n", limit)[:limit]:
         cell = line.split(b",", 1)[0].strip()
         try:

@@ -32,3 +32,6 @@ def test_the_first_dated_cell_skips_zero_padding():
     raw = b"0,0,0\n0,1,2\n1.5145e+11,3,4\n1.5145e+11,5,6\n"
     assert fmt.first_time_cell(raw) == "1.5145e+11"
     assert fmt.first_time_cell(b"0,1\n0,2\n") is None
+    # a UTF-8 byte order mark before the first line (the CSV reader skips it too)
+    assert fmt.first_time_cell(b"\xef\xbb\xbf" + raw) == "1.5145e+11"
+    assert fmt.first_time_cell(b"\xef\xbb\xbf1.4955e+11,1\n") == "1.4955e+11"
