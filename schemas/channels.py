@@ -124,3 +124,8 @@ def decoder(schema_name: str, schema_data: bytes):
     """A function from message bytes to a protobuf message of the given schema."""
     cls = _message_class(schema_name, bytes(schema_data))
     return cls.FromString
+
+
+def message_descriptor(schema_name: str, schema_data: bytes):
+    """The protobuf Descriptor of ``schema_name`` in a FileDescriptorSet (for bulk decoding)."""
+    return _message_class(schema_name, bytes(schema_data)).DESCRIPTOR
