@@ -34,7 +34,7 @@ from riotlog.lake import logs
 from riotlog.eval import metrics, report
 from riotlog.lake import splits, tables
 from riotlog.errors import RiotlogError
-from riotlog.schemas import channels as ch
+from riotlog.mcap.bulkread import Layout
 from riotlog.schemas import names
 from riotlog.schemas.tables import EVAL_SCHEMA
 from riotlog.eval.results import (WEIGHTED_FIELDS, truth_prior_versions, EvalResult, SequenceEval,
@@ -105,16 +105,16 @@ def resolve_versions(seqs: list[SequenceInfo], versions: list[str] | None, *,
 
 
 # --- one log -----------------------------------------------------------------------------------
-def _imu_flags(contents: logs.LogContents, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
+def _imu_flags(log: logs.BulkLog, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
     """(n,) FLAG_* bits of the ground-truth samples from /imu; zeros and a note without it."""
-    imu = contents.topic(names.TOPIC_IMU)
+    got = log.topic(names.TOPIC_IMU)
     flags = np.zeros(t_gt.shape[0], dtype=np.int64)
-    if imu is None or not imu.data:
+    if got is None or not len(got[0]):
         return flags, (f"no {names.TOPIC_IMU} channel: the ground truth was repaired "
                        "from its positions alone (no quality flags)")
-    decode = ch.decoder(imu.schema.name, imu.schema.data)
-    f = np.fromiter((decode(raw).flags for raw in imu.data), dtype=np.int64, count=len(imu.data))
-    t = np.asarray(imu.log_time, dtype=np.int64)
+    msgs, schema = got
+    f = Layout.of_schema(schema, ["flags"]).decode(msgs, path=log.path)["flags"]
+    t = msgs.log_time
     if t.shape == t_gt.shape and np.array_equal(t, t_gt):
         return f, None
     order = np.argsort(t, kind="stable")
@@ -147,7 +147,7 @@ def _match(log: Path, version: str, t_est: np.ndarray, t_gt: np.ndarray) -> np.n
 def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     """Metrics of each of ``versions`` in ``seq``'s log; a version the log lacks, or a log
     without ground truth, gives a row of NaNs and a note."""
-    contents = logs.read_all(seq.log)
+    contents = logs.open_bulk(seq.log)
     info: dict[str, dict[str, str]] = {}
     for m in contents.metadata:
         if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") in versions:
@@ -155,22 +155,22 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     est: dict[str, Trajectory] = {}
     est_quat: dict[str, np.ndarray] = {}
     for v in versions:
-        c = contents.topic(names.topic_est_pose(v))
+        c = logs.read_poses(contents, names.topic_est_pose(v))
         if c is not None:
-            t, pos, quat = logs.decode_poses(c)
+            t, pos, quat = c
             order = np.argsort(t, kind="stable")
             est[v] = Trajectory(t[order], pos[order])
             est_quat[v] = quat[order]
     result = SequenceEval(seq, None, est, {}, [], estimate_info=info)
-    gt_msgs = contents.topic(names.TOPIC_GT_POSE)
-    if gt_msgs is None or not gt_msgs.data:
+    gt_poses = logs.read_poses(contents, names.TOPIC_GT_POSE)
+    if gt_poses is None or not gt_poses[0].shape[0]:
         result.notes.append(f"no ground truth ({names.TOPIC_GT_POSE}) in the log: no metrics")
         for v in versions:
             t = est[v].t_ns if v in est else np.zeros(0, dtype=np.int64)
             result.metrics.append(_no_metrics(seq.seq_id, v, t))
             result.row_notes[v] = "no ground truth"
         return result
-    t_gt, gt_raw, gt_quat = logs.decode_poses(gt_msgs)
+    t_gt, gt_raw, gt_quat = gt_poses
     order = np.argsort(t_gt, kind="stable")
     t_gt, gt_raw, gt_quat = t_gt[order], gt_raw[order], gt_quat[order]
     flags, note = _imu_flags(contents, t_gt)

@@ -38,22 +38,22 @@ def export_tum(log: Path, version: str, out: Path) -> int:
     """Write ``version``'s poses in ``log`` (``names.EXPORT_GT``: the ground truth) to
     ``out`` as TUM text, atomically; returns the number of poses."""
     log = Path(log)
-    contents = logs.read_all(log)
+    contents = logs.open_bulk(log)
     if version == names.EXPORT_GT:
         topic = names.TOPIC_GT_POSE
-        msgs = contents.topic(topic)
-        if msgs is None:
+        poses = logs.read_poses(contents, topic)
+        if poses is None:
             raise RiotlogError(f"{log}: no ground truth ({topic}) to export")
     else:
         topic = names.topic_est_pose(version)
-        msgs = contents.topic(topic)
-        if msgs is None:
+        poses = logs.read_poses(contents, topic)
+        if poses is None:
             have = ", ".join(logs.versions(contents.topics)) or "none"
             gt = f" (and {names.EXPORT_GT!r}, the ground truth)" \
-                if contents.topic(names.TOPIC_GT_POSE) is not None else ""
+                if contents.channel_id(names.TOPIC_GT_POSE) is not None else ""
             raise RiotlogError(f"{log}: no estimate version {version!r} ({topic}); the log "
                                f"has versions: {have}{gt}")
-    t, pos, quat = logs.decode_poses(msgs)
+    t, pos, quat = poses
     order = np.argsort(t, kind="stable")
     lines = tum_lines(t[order], pos[order], quat[order])
     atomic.write_bytes(Path(out), ("".join(line + "\n" for line in lines)).encode())

@@ -115,3 +115,40 @@ def encode_trail(
     poses = [pb.optional(present[:, j], _pose(3, pos[idx[:, j]], quat_wxyz[idx[:, j]]))
              for j in range(idx.shape[1])]
     return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), *poses)
+
+
+# --- bulk decoders: messages of a channel back to columns ------------------------------------------
+_XYZ = "xyz"
+_QUAT_FIELDS = ("w", "x", "y", "z")  # the order the arrays take, not the fields'
+_IMU_VECTORS = ("angular_velocity", "linear_acceleration", "magnetic_field")
+
+
+def decode_imu(msgs, schema, path="") -> dict[str, np.ndarray]:
+    """riotlog.Imu messages (:class:`riotlog.mcap.bulkread.Messages`) as columns: ``gyro``,
+    ``accel``, ``mag`` (n, 3) float32, ``attitude`` (n, 4) float32 w, x, y, z, ``sample``
+    and ``flags`` (n,) int64, and ``has_orientation`` (n,) bool."""
+    from riotlog.mcap.bulkread import Layout
+
+    fields = [f"{v}.{c}" for v in _IMU_VECTORS for c in _XYZ]
+    fields += [f"orientation.{c}" for c in _QUAT_FIELDS] + ["sample", "flags"]
+    cols = Layout.of_schema(schema, fields, ["orientation"]).decode(msgs, path=path)
+
+    def stack(names_: list[str]) -> np.ndarray:
+        return np.column_stack([cols[k] for k in names_]).astype(np.float32)
+
+    return {"gyro": stack([f"angular_velocity.{c}" for c in _XYZ]),
+            "accel": stack([f"linear_acceleration.{c}" for c in _XYZ]),
+            "mag": stack([f"magnetic_field.{c}" for c in _XYZ]),
+            "attitude": stack([f"orientation.{c}" for c in _QUAT_FIELDS]),
+            "sample": cols["sample"], "flags": cols["flags"],
+            "has_orientation": cols["orientation"]}
+
+
+def decode_pose_in_frame(msgs, schema, path="") -> tuple[np.ndarray, np.ndarray]:
+    """foxglove.PoseInFrame messages as ``pos`` (n, 3) and ``quat`` (n, 4) w, x, y, z."""
+    from riotlog.mcap.bulkread import Layout
+
+    fields = [f"pose.position.{c}" for c in _XYZ] + [f"pose.orientation.{c}" for c in _QUAT_FIELDS]
+    cols = Layout.of_schema(schema, fields).decode(msgs, path=path)
+    return (np.column_stack([cols[f] for f in fields[:3]]),
+            np.column_stack([cols[f] for f in fields[3:]]))

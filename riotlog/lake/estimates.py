@@ -39,7 +39,7 @@ def write(lake: Path, log: Path, seq_id: str, version: str, t_ns: np.ndarray, po
 
     ``gt`` (n, 3): the ground truth, for the ``/est/V/error`` channel only.
     """
-    logs.write_estimates(logs.read_all(log), version, t_ns, pos, quat, info, gt=gt)
+    logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt)
     buf = io.BytesIO()
     pq.write_table(estimates_table(seq_id, t_ns, pos, quat), buf)
     atomic.write_bytes(estimates_path(lake, version, seq_id), buf.getvalue())

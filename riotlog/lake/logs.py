@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 
 import riotlog
-from riotlog.mcap import reader
+from riotlog.mcap import bulkread
+# commands read logs through the bulk reader: columns, no Python loop over messages
+from riotlog.mcap.bulkread import BulkLog, open_bulk  # noqa: F401
 # a log is read through the one reader, riotlog.mcap.reader; re-exported for the lake's users
 from riotlog.mcap.reader import ChannelMessages, LogContents, info, read_all  # noqa: F401
 from riotlog.mcap.writer import LogWriter
@@ -118,6 +120,63 @@ def rewrite(contents: LogContents, *, keep_channel=lambda topic: True,
     return contents.path.stat().st_size
 
 
+def rewrite_log(path: Path, *, keep_channel=lambda topic: True,
+                keep_metadata_record=lambda record: True, add=None) -> int:
+    """Rewrite the log at ``path`` atomically, copying what it keeps.
+
+    Chunks that hold only kept channels (``keep_channel(topic)``) are copied byte for byte,
+    compressed, with their message indexes; the kept messages of chunks that also hold
+    dropped channels are written again (ids, sequence numbers, times and bytes unchanged).
+    Metadata records that ``keep_metadata_record(record)`` accepts and every attachment are
+    kept; ``add(writer)`` adds new channels, whose messages go into chunks of their own.
+    Returns the new size in bytes.
+    """
+    path = Path(path)
+    log = bulkread.open_bulk(path)
+    kept = {cid for cid, c in log.channels.items() if keep_channel(c.topic)}
+    chunks = log.chunks()
+    attachments = log.attachments()
+    w = LogWriter(path, library=LIBRARY, profile=log.profile, overwrite=True)
+    for cid in sorted(kept):
+        c, s = log.channels[cid], log.schema(cid)
+        schema = ChannelSchema(s.name, s.encoding, s.data) if s is not None else None
+        w.add_channel(c.topic, schema, c.message_encoding, dict(c.metadata), channel_id=cid,
+                      schema_id=s.id if s is not None else None)
+    mixed = []
+    for chunk in chunks:
+        if chunk.channels <= kept:
+            w.copy_chunk(chunk)
+        elif chunk.channels & kept:
+            mixed.append(chunk.index)
+    if mixed:
+        msgs = log.messages(sorted(kept), chunk_indexes=mixed)
+        for cid in np.unique(msgs.channel).tolist():
+            m = msgs.of(cid).in_time_order()
+            blob, offsets = m.packed()
+            w.add_packed_messages(cid, m.log_time, m.publish_time, m.sequence, blob, offsets)
+    for m in log.metadata:
+        if keep_metadata_record(m):
+            w.add_metadata(m.name, dict(m.metadata))
+    for a in attachments:
+        w.add_attachment(a.name, a.media_type, a.data, log_time=a.log_time,
+                         create_time=a.create_time)
+    if add is not None:
+        add(w)
+    w.close()
+    return path.stat().st_size
+
+
+def read_poses(log: BulkLog, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel, in
+    file order; None: the log has no such channel."""
+    got = log.topic(topic)
+    if got is None:
+        return None
+    msgs, schema = got
+    pos, quat = enc.decode_pose_in_frame(msgs, schema, log.path)
+    return msgs.log_time, pos, quat
+
+
 def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel."""
     decode = ch.decoder(msgs.schema.name, msgs.schema.data)
@@ -131,14 +190,16 @@ def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.asarray(msgs.log_time, dtype=np.int64), pos, quat
 
 
-def write_estimates(contents: LogContents, version: str, t_ns: np.ndarray, pos: np.ndarray,
+def write_estimates(log: Path | LogContents, version: str, t_ns: np.ndarray, pos: np.ndarray,
                     quat: np.ndarray, meta: dict[str, str], gt: np.ndarray | None = None) -> int:
     """Replace version ``version``'s channels in the log with these estimates.
 
     Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V) and, where
     the ground truth ``gt`` (n, 3) is given, ``/est/V/error``; a ``riotlog.estimate``
-    metadata record says what made them. Every other record is kept unchanged.
+    metadata record says what made them. Every other record is kept unchanged, the chunks
+    of other channels copied as they are (:func:`rewrite_log`).
     """
+    path = log.path if isinstance(log, LogContents) else Path(log)
     prefix = names.est_prefix(version)
 
     def add(w: LogWriter) -> None:
@@ -155,8 +216,8 @@ def write_estimates(contents: LogContents, version: str, t_ns: np.ndarray, pos: 
     def keep_meta(m) -> bool:
         return not (m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version)
 
-    return rewrite(contents, keep_channel=lambda topic: not topic.startswith(prefix),
-                   keep_metadata_record=keep_meta, add=add)
+    return rewrite_log(path, keep_channel=lambda topic: not topic.startswith(prefix),
+                       keep_metadata_record=keep_meta, add=add)
 
 
 def versions(topics) -> list[str]:
@@ -174,4 +235,4 @@ def versions(topics) -> list[str]:
 
 def log_versions(log: Path) -> list[str]:
     """The estimate versions in a log, from its summary alone (no messages read)."""
-    return versions(reader.info(log).topics)
+    return versions(bulkread.open_bulk(log).topics)

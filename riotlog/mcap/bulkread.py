@@ -282,10 +282,13 @@ class BulkLog:
         except OSError as e:
             raise RiotlogError(f"{self.path}: cannot read it ({e.strerror or e})") from e
 
-    def messages(self, channel_ids=None) -> Messages:
+    def messages(self, channel_ids=None, chunk_indexes=None) -> Messages:
         """The messages of ``channel_ids`` (every channel if None), in file order; every chunk
-        read is decompressed whole and CRC-checked."""
+        read is decompressed whole and CRC-checked. ``chunk_indexes``: only these chunks."""
         cis = self._indexes(channel_ids)
+        if chunk_indexes is not None:
+            starts = {ci.chunk_start_offset for ci in chunk_indexes}
+            cis = [ci for ci in cis if ci.chunk_start_offset in starts]
         with self._open() as f:
             raws = [self._read_records(f, ci)[1] for ci in cis]
         with ThreadPoolExecutor(DECOMPRESS_THREADS) as pool:  # zstd and crc32 drop the GIL

@@ -128,8 +128,8 @@ def info(path: Path) -> LogInfo:
                              c.message_encoding, counts.get(c.id, 0))
                  for c in sorted(s.channels.values(), key=lambda c: c.topic)]
         meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
-        atts = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
-                for a in r.iter_attachments()]
+        atts = [{"name": a.name, "media_type": a.media_type, "bytes": a.data_size}
+                for a in sorted(s.attachment_indexes, key=lambda a: a.offset)]
         st = s.statistics
         return LogInfo(str(path), path.stat().st_size, header.library, header.profile,
                        st.message_start_time if st else 0, st.message_end_time if st else 0,

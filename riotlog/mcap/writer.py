@@ -102,6 +102,7 @@ class LogWriter:
         self._sequence: dict[int, int] = {}
         self._metadata: list[Metadata] = []
         self._attachments: list[Attachment] = []
+        self._copied: list = []  # bulkread.Chunk, written as they are
         self._closed = False
 
     # --- declaring -----------------------------------------------------------------------
@@ -197,6 +198,26 @@ class LogWriter:
             self.add_rows(log_time, [(channel_id, pb.from_payloads(payloads))], publish_time,
                           sequence=np.asarray(sequence))
 
+    def add_packed_messages(self, channel_id: int, log_time: np.ndarray, publish_time: np.ndarray,
+                            sequence: np.ndarray, blob: np.ndarray, offsets: np.ndarray) -> None:
+        """Encoded payloads back to back in ``blob`` (uint8), message i at
+        ``blob[offsets[i]:offsets[i + 1]]``, keeping their times and sequence numbers (a copy)."""
+        n = int(np.asarray(log_time).shape[0])
+        if n:
+            offsets = np.asarray(offsets, dtype=np.int64)
+            payloads = pb.Encoded(n, [(pb.OP_BYTES, 0, 1)],
+                                  icols=[offsets[:-1], np.diff(offsets)], blob=np.asarray(blob))
+            self.add_rows(log_time, [(channel_id, payloads)], publish_time,
+                          sequence=np.asarray(sequence))
+
+    def copy_chunk(self, chunk) -> None:
+        """Write a chunk of another log (a :class:`riotlog.mcap.bulkread.Chunk`) byte for byte,
+        its message indexes with it; every channel in it must be declared here with its id."""
+        missing = set(chunk.counts) - set(self._channels)
+        if missing:
+            raise ValueError(f"a copied chunk holds channels {sorted(missing)} not declared here")
+        self._copied.append(chunk)
+
     # --- writing -------------------------------------------------------------------------
     def __enter__(self) -> LogWriter:
         return self
@@ -240,6 +261,8 @@ class _FileAssembler:
             self.put(_record(s))
         for c in w._channels.values():
             self.put(_record(c))
+        for chunk in w._copied:
+            self._copy_chunk(chunk)
         self._write_chunks()
         for a in w._attachments:
             rec = _record(a)
@@ -318,6 +341,29 @@ class _FileAssembler:
             for (a, b), (size, crc, _, compressed) in zip(spans, pool.map(pack, spans)):
                 self._write_chunk(size, crc, compressed, m.time[a:b], m.channel[a:b],
                                   out_start[a:b] - out_start[a])
+
+    def _copy_chunk(self, chunk) -> None:
+        ci = chunk.index
+        chunk_start = self.put(chunk.record)
+        index_start = self.pos
+        mi = chunk.message_indexes
+        index_offsets: dict[int, int] = {}
+        pos = 0
+        while pos < len(mi):  # re-point each Message Index record to where it lands now
+            index_offsets[int.from_bytes(mi[pos + 9:pos + 11], "little")] = index_start + pos
+            pos += 9 + int.from_bytes(mi[pos + 1:pos + 9], "little")
+        self.put(mi)
+        for cid, k in chunk.counts.items():
+            self.stats.count[cid] = self.stats.count.get(cid, 0) + k
+        t0, t1 = ci.message_start_time, ci.message_end_time
+        if chunk.counts:
+            self.stats.start = t0 if self.stats.start is None else min(self.stats.start, t0)
+            self.stats.end = t1 if self.stats.end is None else max(self.stats.end, t1)
+        self.chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=chunk_start,
+            chunk_length=len(chunk.record), message_index_offsets=index_offsets,
+            message_index_length=len(mi), compression=ci.compression,
+            compressed_size=ci.compressed_size, uncompressed_size=ci.uncompressed_size))
 
     def _write_chunk(self, size: int, crc: int, compressed: bytes, time: np.ndarray,
                      channel: np.ndarray, offset: np.ndarray) -> None:

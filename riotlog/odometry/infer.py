@@ -24,44 +24,38 @@ import numpy as np
 
 from riotlog import geometry
 from riotlog.errors import RiotlogError
+from riotlog.lake import channels as enc
 from riotlog.lake import estimates, logs, splits, tables
 from riotlog.odometry.estimator import Estimator, SequenceInput, TruthPriorsEstimator
-from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 
 
 def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
     """A log's IMU stream and first ground-truth pose, and apart from them its whole ground
     truth (n, 3) for the error channel (None if the log has none); CRCs checked."""
-    contents = logs.read_all(log)
-    imu = contents.topic(names.TOPIC_IMU)
-    if imu is None or not imu.data:
+    bulk = logs.open_bulk(log)
+    got = bulk.topic(names.TOPIC_IMU)
+    if got is None or not len(got[0]):
         raise RiotlogError(f"{log}: no {names.TOPIC_IMU} channel: not a riotlog log?")
-    decode = ch.decoder(imu.schema.name, imu.schema.data)
-    n = len(imu.data)
-    arr = np.empty((n, 13), dtype=np.float32)
-    has_orientation = True
-    for i, raw in enumerate(imu.data):
-        m = decode(raw)
-        g, a, b, o = m.angular_velocity, m.linear_acceleration, m.magnetic_field, m.orientation
-        arr[i] = (g.x, g.y, g.z, a.x, a.y, a.z, b.x, b.y, b.z, o.w, o.x, o.y, o.z)
-        if i == 0:
-            has_orientation = m.HasField("orientation")
-    t = np.asarray(imu.log_time, dtype=np.int64)
+    imu_msgs, imu_schema = got
+    imu = enc.decode_imu(imu_msgs, imu_schema, log)
+    n = len(imu_msgs)
+    has_orientation = bool(imu["has_orientation"][0])
+    t = imu_msgs.log_time
     order = np.argsort(t, kind="stable")
-    t, arr = t[order], arr[order]
-    attitude = arr[:, 9:13].astype(np.float64)
+    t = t[order]
+    gyro, accel, mag = imu["gyro"][order], imu["accel"][order], imu["mag"][order]
+    attitude = imu["attitude"][order].astype(np.float64)
     source = names.ATTITUDE_COREMOTION
     if not has_orientation:
-        attitude = geometry.derived_attitude(t, arr[:, 0:3], arr[:, 3:6]).astype(np.float32
-                                                                               ).astype(np.float64)
+        attitude = geometry.derived_attitude(t, gyro, accel).astype(np.float32).astype(np.float64)
         source = names.ATTITUDE_DERIVED
-    meta = next((m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE), {})
-    gt_msgs = contents.topic(names.TOPIC_GT_POSE)
+    meta = bulk.metadata_dict(names.METADATA_SEQUENCE)
+    poses = logs.read_poses(bulk, names.TOPIC_GT_POSE)
     gt = None
     pos0, quat0 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
-    if gt_msgs is not None and gt_msgs.data:
-        gt_t, gt_pos, gt_quat = logs.decode_poses(gt_msgs)
+    if poses is not None and poses[0].shape[0]:
+        gt_t, gt_pos, gt_quat = poses
         o = np.argsort(gt_t, kind="stable")
         gt_t, gt_pos, gt_quat = gt_t[o], gt_pos[o], gt_quat[o]
         at = _subset(gt_t, t) if 0 < gt_t.shape[0] < n else None
@@ -74,8 +68,8 @@ def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
             gt[at] = gt_pos
             pos0, quat0 = gt_pos[0].copy(), gt_quat[0].copy()
     window = int(meta["window"]) if "window" in meta else None
-    return SequenceInput(meta.get("seq_id", log.stem), Path(log), t, arr[:, 0:3], arr[:, 3:6],
-                         arr[:, 6:9], attitude, pos0, quat0, window,
+    return SequenceInput(meta.get("seq_id", log.stem), Path(log), t, gyro, accel, mag,
+                         attitude, pos0, quat0, window,
                          attitude_source=source), gt
 
 

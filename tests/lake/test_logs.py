@@ -87,3 +87,59 @@ def test_estimate_versions_coexist_and_a_rerun_replaces_its_own(log):
             del snap["channels"][cid]
     snap["metadata"] = [m for m in snap["metadata"] if m[0] != names.METADATA_ESTIMATE]
     assert snap == original
+
+
+def _chunk_records(log):
+    return [c.record for c in logs.open_bulk(log).chunks()]
+
+
+def _topics_of_chunks(log):
+    b = logs.open_bulk(log)
+    return [{b.channels[cid].topic for cid in c.channels} for c in b.chunks()]
+
+
+def test_writing_a_version_copies_the_other_chunks_byte_for_byte(log):
+    from mcap.reader import make_reader
+
+    n = 1500
+    t = np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS
+    q = np.tile([1.0, 0, 0, 0], (n, 1))
+    original = _chunk_records(log)
+    before = _snapshot(logs.read_all(log))
+    logs.write_estimates(log, "a", t, np.ones((n, 3)), q, {"run": "x"}, gt=np.zeros((n, 3)))
+    with_a = _chunk_records(log)
+    assert with_a[:len(original)] == original  # the ingested chunks, as they were
+    new = _topics_of_chunks(log)[len(original):]
+    assert new and all(all(tp.startswith("/est/a/") for tp in ts) for ts in new)
+    logs.write_estimates(log, "b", t, np.full((n, 3), 2.0), q, {"run": "y"})
+    logs.write_estimates(log, "a", t, np.full((n, 3), 3.0), q, {"run": "z"})  # replaces a
+    again = _chunk_records(log)
+    assert again[:len(original)] == original
+    assert not set(with_a[len(original):]) & set(again)  # a's old chunks are gone
+    after = _snapshot(logs.read_all(log))
+    for cid, c in before["channels"].items():
+        assert after["channels"][cid] == c
+    with open(log, "rb") as f:  # the summary's statistics count what the chunks hold
+        r = make_reader(f, validate_crcs=True)
+        counts = r.get_summary().statistics.channel_message_counts
+        assert sum(counts.values()) == sum(1 for _ in r.iter_messages())
+
+
+def test_replacing_a_version_in_mixed_chunks_keeps_every_other_message(log):
+    """A log whose chunks mix a version with the ingested channels (as a message-level rewrite
+    writes it): replacing the version re-writes the kept messages of those chunks."""
+    n = 1500
+    t = np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS
+    q = np.tile([1.0, 0, 0, 0], (n, 1))
+    logs.write_estimates(log, "a", t, np.ones((n, 3)), q, {"run": "x"})
+    logs.rewrite(logs.read_all(log))  # every channel merged into shared chunks again
+    assert any(len(ts) > 3 and any(tp.startswith("/est/a/") for tp in ts)
+               for ts in _topics_of_chunks(log))
+    before = _snapshot(logs.read_all(log))
+    logs.write_estimates(log, "a", t, np.full((n, 3), 5.0), q, {"run": "y"})
+    after = _snapshot(logs.read_all(log))
+    for cid, (topic, *rest) in before["channels"].items():
+        if not topic.startswith("/est/a/"):
+            assert after["channels"][cid] == (topic, *rest)
+    _, pos, _ = logs.read_poses(logs.open_bulk(log), names.topic_est_pose("a"))
+    assert (pos == 5.0).all()
