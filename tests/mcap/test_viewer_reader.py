@@ -64,6 +64,7 @@ def test_log_rewritten_by_infer_reads_and_decodes(node_reader, tmp_path):
     log = lake / "logs" / "pocket-data1-1.mcap"
     estimators.infer("stationary", lake, log_paths=[log], log=None)
     estimators.infer("pdr", lake, log_paths=[log], log=None)
+    estimators.infer("stationary", lake, log_paths=[log], log=None)  # replaced: chunks copied
     v = "pdr"
     topics = (names.TOPIC_GT_POSE, names.topic_est_pose(v), names.topic_est_trail(v),
               names.topic_est_tf(v), names.topic_est_error(v), names.topic_est_pose("stationary"))
