@@ -135,8 +135,24 @@ def bench_infer(model: str, seed: int = 0) -> dict:
 
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
-        device: str = "auto", as_json: bool = False) -> int:
+        device: str = "auto", as_json: bool = False, root: Path | None = None,
+        sequences: int = 8, repeats: int = 3) -> int:
+    from riotlog.app import benchlogs
+    from riotlog.errors import RiotlogError
     from riotlog.train.bench import format_infer, format_result
+
+    if repeats < 1 or sequences < 1:
+        raise RiotlogError(f"--repeats and --sequences must be at least 1 "
+                           f"(got {repeats}, {sequences})")
+    if what in ("logs", "replay"):
+        if what == "logs":
+            result = benchlogs.bench_logs(root, sequences, repeats)
+            lines = benchlogs.format_logs(result)
+        else:
+            result = benchlogs.bench_replay(root, repeats)
+            lines = benchlogs.format_replay(result)
+        console.out(json.dumps(result) if as_json else "\n".join(lines))
+        return 0
 
     if what == "infer":
         result = bench_infer(model)

@@ -211,7 +211,8 @@ def _cmd_bench(a: argparse.Namespace) -> int:
     from riotlog.app import bench
 
     return bench.run(a.what, rows=a.rows, model=a.model, steps=a.steps, device=a.device,
-                     as_json=a.json)
+                     as_json=a.json, root=Path(a.root) if a.root else None,
+                     sequences=a.sequences, repeats=a.repeats)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -385,7 +386,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
-    s.add_argument("what", choices=["ingest", "train", "infer"], help="which stage")
+    s.add_argument("what", choices=["ingest", "train", "infer", "logs", "replay"],
+                   help="which stage (logs: the bulk reader and version writes; replay: "
+                        "WebSocket replay, unpaced)")
     s.add_argument("--rows", type=int, default=1_000_000,
                    help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
     s.add_argument("--model", default="riot", choices=MODELS,
@@ -393,6 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "small one (default riot)")
     s.add_argument("--steps", type=int, default=10, help="train: timed steps (default 10)")
     s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
+    s.add_argument("--root", metavar="OXIOD",
+                   help="logs, replay: take the sequences from this OxIOD tree (default: "
+                        "synthetic sequences of real size)")
+    s.add_argument("--sequences", type=int, default=8,
+                   help="logs: how many sequences (default 8)")
+    s.add_argument("--repeats", type=int, default=3,
+                   help="ingest, logs, replay: interleaved repeats of each side (default 3)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
     return p

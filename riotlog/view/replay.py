@@ -3,9 +3,11 @@
 :func:`serve` opens the logs (every chunk CRC-checked first, so a bad file fails before
 anything listens), advertises each of their channels with its schema on a foxglove-sdk
 WebSocket server and streams the messages in log-time order, paced by their log time
-(nanoseconds) at ``speed`` times real time. Messages are read lazily, one chunk of each
-log at a time, and each goes out with its own log time; the server's clock (the Time
-capability) follows the playhead, so a viewer shows the log's time.
+(nanoseconds) at ``speed`` times real time. Each log is read whole when it is opened, through
+the bulk reader (every chunk decompressed and CRC-checked), and its messages are merged into
+one timeline of ready-to-send bytes, so that playing is a loop of ``log`` calls; each message
+goes out with its own log time, and the server's clock (the Time capability) follows the
+playhead, so a viewer shows the log's time.
 
 Several logs make one timeline, merged by log time. riotlog logs all start at 0, so the
 sequences play side by side. Their topics would collide, so with more than one log every
@@ -35,18 +37,19 @@ stopping the server.
 
 from __future__ import annotations
 
-import heapq
 import math
 import re
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from riotlog.errors import RiotlogError
-from riotlog.mcap import reader
+from riotlog.mcap import bulkread
 from riotlog.schemas import names
 
 #: playback speeds a viewer may ask for are clamped to this range (factor of real time)
@@ -58,6 +61,9 @@ MAX_SLEEP_S = 0.05
 MAX_BATCH = 512
 #: the server's clock is broadcast at most this often (wall-clock seconds)
 TIME_BROADCAST_S = 1 / 60
+#: messages the server queues for a viewer before it drops the oldest: a whole log's worth
+#: of a burst (a seek, a high speed) rather than the SDK's default of 1024
+MESSAGE_BACKLOG = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -101,7 +107,8 @@ class Ready:
 class _Log:
     """One open log, its name on the server, its channels there, its time range."""
 
-    log: reader.OpenLog
+    log: bulkread.BulkLog
+    messages: bulkread.Messages  #: every message, in log-time order
     name: str
     start_ns: int
     end_ns: int
@@ -117,16 +124,25 @@ class _Log:
     def summary(self):  # mcap.records.Summary
         return self.log.summary
 
+    def payloads(self) -> list[bytes]:
+        """Each message's bytes as it goes out (rewritten where its channel says so)."""
+        out = self.messages.payloads()
+        for cid, (_, rewrite) in self.channels.items():
+            if rewrite is not None:
+                for k in np.flatnonzero(self.messages.channel == cid).tolist():
+                    out[k] = rewrite(out[k])
+        return out
 
-def _open_log(path: Path, stack: ExitStack) -> _Log:
-    """Open ``path`` for the whole replay, after checking every chunk's CRC."""
-    log = reader.open_log(Path(path))
-    stack.callback(log.close)
+
+def _open_log(path: Path) -> _Log:
+    """Read ``path`` whole for the replay, every chunk's CRC checked."""
+    log = bulkread.open_bulk(Path(path))
+    messages = log.messages().in_time_order()
     span = log.time_range()
-    if span is None:
+    if span is None or not len(messages):
         raise RiotlogError(f"{log.path}: no messages to replay")
-    name = log.metadata.get(names.METADATA_SEQUENCE, {}).get(names.SEQUENCE_ID_KEY) or log.path.stem
-    return _Log(log, name, span[0], span[1])
+    name = log.metadata_dict(names.METADATA_SEQUENCE).get(names.SEQUENCE_ID_KEY) or log.path.stem
+    return _Log(log, messages, name, span[0], span[1])
 
 
 def _unique_names(logs: list[_Log]) -> None:
@@ -213,11 +229,33 @@ class _Clock:
         self.speed = speed
 
 
-def _messages(log: _Log, index: int, start_ns: int) -> Iterator[tuple[int, int, int, bytes]]:
-    """(log time, log index, channel id, bytes) of ``log`` from ``start_ns`` on, in log-time
-    order."""
-    for t, cid, data in log.log.messages(start_ns):
-        yield t, index, cid, data
+class _Timeline:
+    """Every message of the logs merged by log time (ties: the first log's first, then file
+    order), as parallel lists: log time (ns), server channel, bytes to send."""
+
+    def __init__(self, logs: list[_Log]) -> None:
+        times = np.concatenate([log.messages.log_time for log in logs])
+        order = np.argsort(times, kind="stable")
+        self.times = times[order]
+        self.time_list: list[int] = self.times.tolist()
+        channels: list = []
+        payloads: list[bytes] = []
+        for log in logs:
+            channels += [log.channels[cid][0] for cid in log.messages.channel.tolist()]
+            payloads += log.payloads()
+        self.channels = [channels[k] for k in order.tolist()]
+        self.payloads = [payloads[k] for k in order.tolist()]
+
+    def __len__(self) -> int:
+        return len(self.time_list)
+
+    def index_at(self, log_ns: int) -> int:
+        """The first message at or after ``log_ns``."""
+        return int(np.searchsorted(self.times, log_ns, "left"))
+
+    def due(self, log_ns: float) -> int:
+        """The end of the messages at or before ``log_ns``."""
+        return int(np.searchsorted(self.times, log_ns, "right"))
 
 
 class _Player:
@@ -227,7 +265,7 @@ class _Player:
     threads control it.
     """
 
-    def __init__(self, logs: list[_Log], speed: float, loop: bool) -> None:
+    def __init__(self, logs: list[_Log], speed: float, loop: bool, unpaced: bool = False) -> None:
         from foxglove.websocket import PlaybackStatus
 
         self._Status = PlaybackStatus
@@ -243,19 +281,15 @@ class _Player:
         #: then none is sent unasked (Lichtblick reports each as an unknown opcode)
         self.controlled = False
         self.clock = _Clock(self.start_ns, speed)
-        self._iters: list[Iterator] = []
-        self._merged: Iterator | None = None
-        self._next: tuple[int, int, int, bytes] | None = None
+        self.unpaced = unpaced  #: every message is due at once (benchmarks)
+        self.timeline = _Timeline(logs)
+        self._at = 0  #: the next message to send
         self._last_time_wall = -math.inf
         self._rewind(self.start_ns)
 
     # --- state ---
     def _rewind(self, log_ns: int) -> None:
-        for it in self._iters:
-            it.close()
-        self._iters = [_messages(log, i, log_ns) for i, log in enumerate(self.logs)]
-        self._merged = heapq.merge(*self._iters)
-        self._next = None
+        self._at = self.timeline.index_at(log_ns)
         self.clock.set(log_ns)
         self._last_time_wall = -math.inf  # broadcast the clock at the next message
 
@@ -320,26 +354,23 @@ class _Player:
         """Log the messages that are due; returns how long to wait (s) before the next step."""
         if self.status != self._Status.Playing:
             return MAX_SLEEP_S
+        tl = self.timeline
         now = self.clock.now()
-        batch = []
-        while len(batch) < MAX_BATCH:
-            if self._next is None:
-                self._next = next(self._merged, None)
-            if self._next is None or self._next[0] > now:
-                break
-            batch.append(self._next)
-            self._next = None
-        if batch:
+        lo = self._at
+        hi = min(len(tl) if self.unpaced else tl.due(now), lo + MAX_BATCH)
+        if hi > lo:
+            times = tl.time_list
             wall = time.monotonic()
             if wall - self._last_time_wall >= TIME_BROADCAST_S:
-                self.server.broadcast_time(batch[-1][0])
+                self.server.broadcast_time(times[hi - 1])
                 self._last_time_wall = wall
-            for t, i, cid, data in batch:
-                channel, rewrite = self.logs[i].channels[cid]
-                channel.log(rewrite(data) if rewrite else data, log_time=t)
+            channels, payloads = tl.channels, tl.payloads
+            for k in range(lo, hi):
+                channels[k].log(payloads[k], log_time=times[k])
+            self._at = hi
             return 0.0
-        if self._next is not None:
-            return min((self._next[0] - now) / self.clock.speed / names.NS_PER_S, MAX_SLEEP_S)
+        if lo < len(tl):
+            return min((tl.time_list[lo] - now) / self.clock.speed / names.NS_PER_S, MAX_SLEEP_S)
         # the end of every log
         self.server.broadcast_time(self.end_ns)
         if self.loop:
@@ -360,9 +391,6 @@ class _Player:
         if self.controlled:
             self.server.broadcast_playback_state(self.state(did_seek))
 
-    def close(self) -> None:
-        for it in self._iters:
-            it.close()
 
 
 def _listener(player: _Player, subscribed: threading.Event):
@@ -388,7 +416,7 @@ def _start_server(host: str, port: int, name: str, listener, context, time_range
         return foxglove.start_server(
             name=name, host=host, port=port, context=context, server_listener=listener,
             capabilities=[Capability.Time, Capability.PlaybackControl],
-            playback_time_range=time_range)
+            playback_time_range=time_range, message_backlog_size=MESSAGE_BACKLOG)
     except RuntimeError as e:
         detail = re.sub(r"^(FoxgloveError: )?(Failed to bind port: )?|\s*\(os error \d+\)", "",
                         " ".join(str(e).split()))
@@ -408,14 +436,15 @@ def _url(host: str, port: int) -> str:
 def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
           host: str = names.REPLAY_HOST, port: int = names.REPLAY_PORT,
           on_ready: Callable[[Ready], None] | None = None,
-          stop_event: threading.Event | None = None) -> None:
+          stop_event: threading.Event | None = None, unpaced: bool = False) -> None:
     """Replay ``logs`` on a WebSocket server at ``host:port`` until stopped.
 
     ``speed`` is a factor of real time; ``port`` 0 picks a free port. ``on_ready`` gets a
     :class:`Ready` (its ``str`` is the ws:// URL) once the server listens. Returns when
     ``stop_event`` is set or on KeyboardInterrupt, the server stopped. A missing or corrupt
     log, a bad speed or a port in use is a :class:`RiotlogError`, raised before anything
-    listens.
+    listens. ``unpaced`` (benchmarks): once playing, every message is sent as fast as the
+    server takes them, whatever the speed.
     """
     import foxglove
 
@@ -426,15 +455,14 @@ def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
         raise RiotlogError(f"speed must be a positive number of times real time, not {speed!r}")
     stop = stop_event if stop_event is not None else threading.Event()
     with ExitStack() as stack:
-        opened = [_open_log(p, stack) for p in paths]
+        opened = [_open_log(p) for p in paths]
         _unique_names(opened)
         context = foxglove.Context()
         topics = _advertise(opened, context)
         stack.callback(_close_channels, opened)
         start = min(log.start_ns for log in opened)
         end = max(log.end_ns for log in opened)
-        player = _Player(opened, float(speed), loop)
-        stack.callback(player.close)
+        player = _Player(opened, float(speed), loop, unpaced)
         subscribed = threading.Event()
         server = _start_server(
             host, port, "riotlog replay: " + ", ".join(lg.name for lg in opened),

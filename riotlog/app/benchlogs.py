@@ -1,0 +1,360 @@
+"""``riotlog bench logs`` and ``riotlog bench replay``: log I/O against a floor measured in the
+same run, repeats interleaved, medians and their spread reported.
+
+``logs``: real-sized logs (sequences of an OxIOD tree given with ``root``, or synthetic ones
+of :data:`SYNTH_MINUTES` each), ingested with ``--jobs 1``, with :data:`HELD_VERSIONS` estimate
+versions written into each. Two comparisons, each repeat running both sides back to back in
+alternating order:
+
+* reading: the channels ``infer`` reads (``/imu`` and ``/gt/pose``) through the bulk reader,
+  decoded to arrays, against the ``mcap`` package's reader iterating the same channels' messages
+  (not decoding them); ``read_speedup`` = mcap / bulk, target >= :data:`TARGET_READ_SPEEDUP`.
+* writing: one more version written into every log (each already holding the others) against
+  ingesting the same sequences with ``--jobs 1``; ``write_ratio`` = write / ingest, target
+  <= :data:`TARGET_WRITE_RATIO`.
+
+``replay``: one such log with four versions served by :func:`riotlog.view.replay.serve`
+unpaced to a WebSocket client subscribed to every channel; ``realtime_factor`` = the log's
+duration / the wall time from the first message received to the last, ``messages_per_s`` the
+messages received a second (every message must arrive). The floor is the same client reading
+the same number of frames of the same sizes from a plain socket, so the figure says what the
+replay costs beyond moving the bytes.
+
+Spread: (max - min) / median of the repeats, for each median reported.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+TARGET_READ_SPEEDUP = 10.0
+TARGET_WRITE_RATIO = 1.0
+TARGET_REALTIME_FACTOR = 50.0
+HELD_VERSIONS = 3
+SYNTH_MINUTES = 4.0  #: OxIOD's sequences run 2 to 6 minutes
+BENCH_VERSION = "bench-write"
+
+
+def spread(xs: list[float]) -> float:
+    """(max - min) / median."""
+    m = statistics.median(xs)
+    return (max(xs) - min(xs)) / m if m else 0.0
+
+
+def interleaved(sides: dict[str, Callable[[], float | None]], repeats: int
+                ) -> dict[str, list[float]]:
+    """Run each side ``repeats`` times, one of each a round, the order alternating from round
+    to round; a side returns its own time (s) or None to be timed whole."""
+    names_ = list(sides)
+    out: dict[str, list[float]] = {k: [] for k in names_}
+    for r in range(repeats):
+        for k in (names_ if r % 2 == 0 else names_[::-1]):
+            t0 = time.perf_counter()
+            got = sides[k]()
+            out[k].append(got if got is not None else time.perf_counter() - t0)
+    return out
+
+
+def summarise(times: dict[str, list[float]], measured: str, floor: str) -> dict:
+    """Medians and spreads of both sides and their ratio, measured / floor, with the ratio of
+    each round's pair (its median and spread)."""
+    pairs = [a / b for a, b in zip(times[measured], times[floor])]
+    return {f"{measured}_s": round(statistics.median(times[measured]), 4),
+            f"{measured}_spread": round(spread(times[measured]), 3),
+            f"{floor}_s": round(statistics.median(times[floor]), 4),
+            f"{floor}_spread": round(spread(times[floor]), 3),
+            "pair_ratio_median": round(statistics.median(pairs), 3),
+            "pair_ratio_spread": round(spread(pairs), 3)}
+
+
+# --- the logs ------------------------------------------------------------------------------------
+def _sources(root: Path | None, sequences: int, tmp: Path) -> Path:
+    """An OxIOD tree of ``sequences`` sequences: the first ones under ``root`` (linked), or
+    synthetic ones."""
+    from riotlog.errors import RiotlogError
+    from riotlog.ingest import oxiod, synth
+
+    out = tmp / "oxiod"
+    if root is None:
+        synth.synthesize(out, seed=1, sequences=sequences, minutes=SYNTH_MINUTES)
+        return out
+    found = oxiod.discover(Path(root)).sequences[:sequences]
+    if len(found) < sequences:
+        raise RiotlogError(f"{root}: {len(found)} sequences, the benchmark wants {sequences}")
+    for src in found:
+        for f in (src.imu_path, src.vicon_path):
+            link = out / f.relative_to(root)
+            link.parent.mkdir(parents=True, exist_ok=True)
+            link.symlink_to(f.resolve())
+    return out
+
+
+def _write_version(lake: Path, log: Path, version: str) -> None:
+    """An estimate version of ``log``: its ground truth moved by a metre, as infer writes it."""
+    from riotlog.lake import logs
+    from riotlog.schemas import names
+
+    b = logs.open_bulk(log)
+    t, pos, quat = logs.read_poses(b, names.TOPIC_GT_POSE)
+    logs.write_estimates(log, version, t, pos + 1.0, quat, {"made_by": "riotlog bench logs"},
+                         gt=pos)
+
+
+def _read_bulk(log: Path) -> int:
+    from riotlog.lake import channels as enc
+    from riotlog.lake import logs
+    from riotlog.schemas import names
+
+    b = logs.open_bulk(log)
+    imu, schema = b.topic(names.TOPIC_IMU)
+    cols = enc.decode_imu(imu, schema, log)
+    _, pos, _ = logs.read_poses(b, names.TOPIC_GT_POSE)
+    return cols["gyro"].shape[0] + pos.shape[0]
+
+
+def _read_mcap(log: Path) -> int:
+    from mcap.reader import make_reader
+
+    from riotlog.schemas import names
+
+    t, data = [], []
+    with open(log, "rb") as f:
+        for _, _, m in make_reader(f, validate_crcs=True).iter_messages(
+                topics=[names.TOPIC_IMU, names.TOPIC_GT_POSE], log_time_order=False):
+            t.append(m.log_time)
+            data.append(m.data)
+    return len(data)
+
+
+def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = 3) -> dict:
+    from riotlog.ingest import pipeline
+
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-logs-") as tmp:
+        tmp = Path(tmp)
+        src = _sources(root, sequences, tmp)
+        lake, lake_b = tmp / "lake", tmp / "lake-ingest"
+        pipeline.ingest(src, lake, jobs=1)
+        paths = sorted((lake / "logs").glob("*.mcap"))
+        for k in range(HELD_VERSIONS):
+            for p in paths:
+                _write_version(lake, p, f"held-{k}")
+        samples = samples_of(paths)
+        counts = [_read_bulk(p) for p in paths]
+        assert counts == [_read_mcap(p) for p in paths], "the two readers disagree on counts"
+        read = interleaved({"bulk": lambda: [_read_bulk(p) for p in paths] and None,
+                            "mcap": lambda: [_read_mcap(p) for p in paths] and None}, repeats)
+        write = interleaved({
+            "write": lambda: [_write_version(lake, p, BENCH_VERSION) for p in paths] and None,
+            "ingest": lambda: pipeline.ingest(src, lake_b, jobs=1, force=True) and None},
+            repeats)
+        size = sum(p.stat().st_size for p in paths)
+    r = summarise(read, "mcap", "bulk")
+    w = summarise(write, "write", "ingest")
+    return {
+        "sequences": len(paths), "samples": samples, "repeats": repeats,
+        "log_mb_with_versions": round(size / 2**20, 1), "held_versions": HELD_VERSIONS,
+        "read_messages": int(sum(counts)),
+        "read": r, "read_speedup": round(r["mcap_s"] / r["bulk_s"], 2),
+        "target_read_speedup": TARGET_READ_SPEEDUP,
+        "write": w, "write_ratio": round(w["write_s"] / w["ingest_s"], 3),
+        "target_write_ratio": TARGET_WRITE_RATIO,
+    }
+
+
+def format_logs(r: dict) -> list[str]:
+    rd, wr = r["read"], r["write"]
+    ok = lambda good: "meets" if good else "MISSES"  # noqa: E731
+    return [
+        f"logs: {r['sequences']} sequences, {r['samples']:,} samples, {r['held_versions']} "
+        f"versions held ({r['log_mb_with_versions']} MB), {r['repeats']} interleaved repeats, "
+        "medians (spread = (max - min) / median)",
+        f"  read /imu + /gt/pose, {r['read_messages']:,} messages:",
+        f"    bulk reader, decoded   {rd['bulk_s']:8.3f} s  (spread {rd['bulk_spread']:.2f})",
+        f"    mcap reader, bytes     {rd['mcap_s']:8.3f} s  (spread {rd['mcap_spread']:.2f})",
+        f"    speedup {r['read_speedup']:.1f}x  ({ok(r['read_speedup'] >= TARGET_READ_SPEEDUP)} "
+        f"the target >= {TARGET_READ_SPEEDUP:g}x)",
+        "  write one more version into every log / ingest them (--jobs 1):",
+        f"    write version          {wr['write_s']:8.3f} s  (spread {wr['write_spread']:.2f})",
+        f"    ingest                 {wr['ingest_s']:8.3f} s  (spread {wr['ingest_spread']:.2f})",
+        f"    ratio {r['write_ratio']:.3f}  (per round: median {wr['pair_ratio_median']:.3f}, "
+        f"spread {wr['pair_ratio_spread']:.2f}; {ok(r['write_ratio'] <= TARGET_WRITE_RATIO)} "
+        f"the target <= {TARGET_WRITE_RATIO:g})",
+    ]
+
+
+def samples_of(paths: list[Path]) -> int:
+    """IMU samples in the logs, from their summaries."""
+    from riotlog.lake import logs
+    from riotlog.schemas import names
+
+    total = 0
+    for p in paths:
+        b = logs.open_bulk(p)
+        cid = b.channel_id(names.TOPIC_IMU)
+        total += b.summary.statistics.channel_message_counts.get(cid, 0) if cid else 0
+    return total
+
+
+# --- replay --------------------------------------------------------------------------------------
+REPLAY_VERSIONS = 4
+CLIENT_TIMEOUT_S = 120.0
+
+
+class _Client:
+    """A foxglove.sdk.v1 client subscribed to every channel, counting the messages it gets."""
+
+    def __init__(self, url: str, n_channels: int) -> None:
+        import json
+
+        from websockets.sync.client import connect
+
+        from riotlog.schemas import names
+
+        self.ws = connect(url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None,
+                          max_queue=None, open_timeout=CLIENT_TIMEOUT_S)
+        channels: dict[int, str] = {}
+        while len(channels) < n_channels:
+            m = self.ws.recv(timeout=CLIENT_TIMEOUT_S)
+            if isinstance(m, str):
+                m = json.loads(m)
+                if m["op"] == "advertise":
+                    channels.update({c["id"]: c["topic"] for c in m["channels"]})
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": i, "channelId": cid} for i, cid in enumerate(sorted(channels), start=1)]}))
+
+    def receive(self, count: int) -> float:
+        """Wall seconds from the first message to the ``count``-th."""
+        first = None
+        got = 0
+        deadline = time.monotonic() + CLIENT_TIMEOUT_S
+        while got < count:
+            frame = self.ws.recv(timeout=max(0.0, deadline - time.monotonic()))
+            if isinstance(frame, bytes) and frame[0] == 1:  # MessageData
+                if first is None:
+                    first = time.perf_counter()
+                got += 1
+        return time.perf_counter() - first
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+def _replay_once(log: Path, count: int, n_channels: int) -> float:
+    import threading
+
+    from riotlog.view import replay
+
+    ready: list = []
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            replay.serve([log], port=0, on_ready=ready.append, stop_event=stop, unpaced=True)
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+            ready.append(None)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    while not ready:
+        time.sleep(0.01)
+    if errors:
+        raise errors[0]
+    client = _Client(str(ready[0]), n_channels)
+    try:
+        return client.receive(count)
+    finally:
+        client.close()
+        stop.set()
+        th.join()
+
+
+def _sdk_floor_once(log: Path, count: int, n_channels: int) -> float:
+    """The same messages logged by a bare loop on the same SDK server and channels."""
+    import threading
+
+    import foxglove
+    from foxglove.websocket import ServerListener
+
+    from riotlog.view import replay
+
+    opened = replay._open_log(log)
+    context = foxglove.Context()
+    replay._advertise([opened], context)
+    timeline = replay._Timeline([opened])
+    subscribed = threading.Event()
+
+    class Listener(ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.set()
+
+    server = foxglove.start_server(name="floor", port=0, context=context,
+                                   server_listener=Listener(),
+                                   message_backlog_size=replay.MESSAGE_BACKLOG)
+    done = threading.Event()
+
+    def send() -> None:
+        subscribed.wait()
+        for ch, data, t in zip(timeline.channels, timeline.payloads, timeline.time_list):
+            ch.log(data, log_time=t)
+        done.set()
+
+    th = threading.Thread(target=send, daemon=True)
+    th.start()
+    client = _Client(f"ws://127.0.0.1:{server.port}", n_channels)
+    try:
+        return client.receive(count)
+    finally:
+        client.close()
+        th.join()
+        server.stop()
+
+
+def bench_replay(root: Path | None = None, repeats: int = 3) -> dict:
+    from riotlog.ingest import pipeline
+    from riotlog.lake import logs
+
+    with tempfile.TemporaryDirectory(prefix="riotlog-bench-replay-") as tmp:
+        tmp = Path(tmp)
+        src = _sources(root, 1, tmp)
+        lake = tmp / "lake"
+        pipeline.ingest(src, lake, jobs=1)
+        log = next((lake / "logs").glob("*.mcap"))
+        for k in range(REPLAY_VERSIONS):
+            _write_version(lake, log, f"v{k}")
+        info = logs.info(log)
+        count, n_channels = info.messages, len(info.channels)
+        duration = (info.end_ns - info.start_ns) / 1e9
+        times = interleaved({"replay": lambda: _replay_once(log, count, n_channels),
+                             "sdk_floor": lambda: _sdk_floor_once(log, count, n_channels)},
+                            repeats)
+    s = summarise(times, "replay", "sdk_floor")
+    return {"log_seconds": round(duration, 2), "messages": count, "channels": n_channels,
+            "versions": REPLAY_VERSIONS, "repeats": repeats,
+            "realtime_factor": round(duration / s["replay_s"], 1),
+            "messages_per_s": round(count / s["replay_s"]),
+            "floor_realtime_factor": round(duration / s["sdk_floor_s"], 1),
+            "floor_messages_per_s": round(count / s["sdk_floor_s"]),
+            "ratio": round(s["replay_s"] / s["sdk_floor_s"], 3),
+            "target_realtime_factor": TARGET_REALTIME_FACTOR, **s}
+
+
+def format_replay(r: dict) -> list[str]:
+    ok = "meets" if r["realtime_factor"] >= TARGET_REALTIME_FACTOR else "MISSES"
+    return [
+        f"replay of a {r['log_seconds']:.0f} s log with {r['versions']} versions "
+        f"({r['messages']:,} messages, {r['channels']} channels), unpaced, one client "
+        f"subscribed to every channel; {r['repeats']} interleaved repeats, medians",
+        f"  replay     {r['replay_s']:7.3f} s  (spread {r['replay_spread']:.2f})  "
+        f"{r['messages_per_s']:>9,} messages/s  {r['realtime_factor']:6.1f}x real time",
+        f"  SDK floor  {r['sdk_floor_s']:7.3f} s  (spread {r['sdk_floor_spread']:.2f})  "
+        f"{r['floor_messages_per_s']:>9,} messages/s  {r['floor_realtime_factor']:6.1f}x "
+        "(a bare loop of log calls, same server, channels and client)",
+        f"  ratio replay/floor {r['ratio']:.2f}; {ok} the target >= "
+        f"{TARGET_REALTIME_FACTOR:g}x real time",
+    ]
