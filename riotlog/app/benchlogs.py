@@ -205,42 +205,107 @@ CLIENT_TIMEOUT_S = 120.0
 
 
 class _Client:
-    """A foxglove.sdk.v1 client subscribed to every channel, counting the messages it gets."""
+    """A foxglove.sdk.v1 WebSocket client on a plain socket, subscribed to every channel,
+    counting the messages it gets: frames are parsed from large reads, so that the client
+    keeps up with the server (a per-frame client library would measure itself)."""
 
     def __init__(self, url: str, n_channels: int) -> None:
+        import base64
         import json
-
-        from websockets.sync.client import connect
+        import os
+        import socket
 
         from riotlog.schemas import names
 
-        self.ws = connect(url, subprotocols=[names.WS_SUBPROTOCOL], max_size=None,
-                          max_queue=None, open_timeout=CLIENT_TIMEOUT_S)
+        host, port = url.removeprefix("ws://").rsplit(":", 1)
+        self.sock = socket.create_connection((host.strip("[]"), int(port)),
+                                             timeout=CLIENT_TIMEOUT_S)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall((f"GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                           f"Sec-WebSocket-Version: 13\r\n"
+                           f"Sec-WebSocket-Protocol: {names.WS_SUBPROTOCOL}\r\n\r\n").encode())
+        self.buf = b""
+        while b"\r\n\r\n" not in self.buf:
+            self.buf += self._read()
+        head, self.buf = self.buf.split(b"\r\n\r\n", 1)
+        if b" 101 " not in head.split(b"\r\n", 1)[0]:
+            raise RuntimeError(f"{url}: the server refused the WebSocket upgrade")
         channels: dict[int, str] = {}
         while len(channels) < n_channels:
-            m = self.ws.recv(timeout=CLIENT_TIMEOUT_S)
-            if isinstance(m, str):
-                m = json.loads(m)
-                if m["op"] == "advertise":
-                    channels.update({c["id"]: c["topic"] for c in m["channels"]})
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": i, "channelId": cid} for i, cid in enumerate(sorted(channels), start=1)]}))
+            for op, payload in self._frames():
+                if op == 1:
+                    m = json.loads(payload)
+                    if m["op"] == "advertise":
+                        channels.update({c["id"]: c["topic"] for c in m["channels"]})
+        sub = json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": i, "channelId": cid} for i, cid in enumerate(sorted(channels), start=1)]})
+        self._send_text(sub.encode())
 
-    def receive(self, count: int) -> float:
+    def _read(self) -> bytes:
+        data = self.sock.recv(1 << 20)
+        if not data:
+            raise RuntimeError("the server closed the connection")
+        return data
+
+    def _send_text(self, payload: bytes) -> None:
+        n = len(payload)
+        head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else
+                                bytes([0x80 | 126]) + n.to_bytes(2, "big") if n < 1 << 16 else
+                                bytes([0x80 | 127]) + n.to_bytes(8, "big"))
+        self.sock.sendall(head + b"\0\0\0\0" + payload)  # a zero mask leaves the bytes as they are
+
+    def _frames(self):
+        """The complete frames in the buffer, reading more until there is one: (opcode, payload)."""
+        while True:
+            buf = self.buf
+            pos, end = 0, len(buf)
+            out = []
+            while end - pos >= 2:
+                n = buf[pos + 1] & 0x7F
+                head = 2
+                if n == 126:
+                    if end - pos < 4:
+                        break
+                    n, head = int.from_bytes(buf[pos + 2:pos + 4], "big"), 4
+                elif n == 127:
+                    if end - pos < 10:
+                        break
+                    n, head = int.from_bytes(buf[pos + 2:pos + 10], "big"), 10
+                if end - pos < head + n:
+                    break
+                out.append((buf[pos] & 0x0F, buf[pos + head:pos + head + n]))
+                pos += head + n
+            self.buf = buf[pos:]
+            if out:
+                return out
+            self.buf += self._read()
+
+    def receive(self, count: int, what: str) -> float:
         """Wall seconds from the first message to the ``count``-th."""
+        from riotlog.errors import RiotlogError
+
         first = None
         got = 0
-        deadline = time.monotonic() + CLIENT_TIMEOUT_S
-        while got < count:
-            frame = self.ws.recv(timeout=max(0.0, deadline - time.monotonic()))
-            if isinstance(frame, bytes) and frame[0] == 1:  # MessageData
-                if first is None:
-                    first = time.perf_counter()
-                got += 1
+        try:
+            while got < count:
+                for op, payload in self._frames():
+                    if op == 2 and payload[:1] == b"\x01":  # MessageData
+                        if first is None:
+                            first = time.perf_counter()
+                        got += 1
+        except (TimeoutError, OSError, RuntimeError) as e:
+            raise RiotlogError(f"replay benchmark, {what}: the client got {got:,} of {count:,} messages "
+                               f"({e or type(e).__name__})") from e
         return time.perf_counter() - first
 
     def close(self) -> None:
-        self.ws.close()
+        try:
+            self.sock.sendall(b"\x88\x80\0\0\0\0")  # a close frame, masked, no body
+        except OSError:
+            pass
+        self.sock.close()
 
 
 def _replay_once(log: Path, count: int, n_channels: int) -> float:
@@ -267,7 +332,7 @@ def _replay_once(log: Path, count: int, n_channels: int) -> float:
         raise errors[0]
     client = _Client(str(ready[0]), n_channels)
     try:
-        return client.receive(count)
+        return client.receive(count, "replay")
     finally:
         client.close()
         stop.set()
@@ -288,14 +353,18 @@ def _sdk_floor_once(log: Path, count: int, n_channels: int) -> float:
     replay._advertise([opened], context)
     timeline = replay._Timeline([opened])
     subscribed = threading.Event()
+    subscriptions: list = []
 
     class Listener(ServerListener):
         def on_subscribe(self, client, channel) -> None:
-            subscribed.set()
+            subscriptions.append(channel)
+            if len(subscriptions) == n_channels:  # the client subscribes to them all at once
+                subscribed.set()
 
     server = foxglove.start_server(name="floor", port=0, context=context,
                                    server_listener=Listener(),
-                                   message_backlog_size=replay.MESSAGE_BACKLOG)
+                                   message_backlog_size=max(replay.MESSAGE_BACKLOG,
+                                                            len(timeline)))
     done = threading.Event()
 
     def send() -> None:
@@ -308,7 +377,7 @@ def _sdk_floor_once(log: Path, count: int, n_channels: int) -> float:
     th.start()
     client = _Client(f"ws://127.0.0.1:{server.port}", n_channels)
     try:
-        return client.receive(count)
+        return client.receive(count, "SDK floor")
     finally:
         client.close()
         th.join()

@@ -19,8 +19,10 @@ topics and frames as they are.
 
 Playback:
 
-- The replay waits, paused, for the first viewer to subscribe to a channel, then plays:
-  nothing is streamed before anyone listens.
+- The replay waits, paused, for the first viewer to subscribe to channels, then plays
+  (once its request's subscriptions have all arrived): nothing is streamed before anyone
+  listens, and no channel a viewer asked for at once misses the start.
+- No message is dropped for a slow viewer: the server queues up to a whole timeline for it.
 - The server offers the PlaybackControl capability over the logs' time range: play,
   pause, seek and speed from the Foxglove app act on the replay, and the server answers
   each request with its playback state. Once a viewer has sent such a request, the
@@ -61,9 +63,14 @@ MAX_SLEEP_S = 0.05
 MAX_BATCH = 512
 #: the server's clock is broadcast at most this often (wall-clock seconds)
 TIME_BROADCAST_S = 1 / 60
-#: messages the server queues for a viewer before it drops the oldest: a whole log's worth
-#: of a burst (a seek, a high speed) rather than the SDK's default of 1024
+#: messages the server queues for a viewer before it drops the oldest, at least: the server
+#: queues as many as the logs hold (the SDK's default of 1024 drops messages whenever a viewer
+#: falls a few milliseconds behind a fast replay)
 MESSAGE_BACKLOG = 1 << 17
+#: a viewer subscribes to many channels in one request, one ``on_subscribe`` call each:
+#: playback starts when this long (s) has passed without another, so that no channel of the
+#: request misses the first messages
+SUBSCRIBE_SETTLE_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -393,13 +400,27 @@ class _Player:
 
 
 
-def _listener(player: _Player, subscribed: threading.Event):
+class _Subscriptions:
+    """When viewers subscribed; playback starts once a burst of subscriptions has settled."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None  # monotonic seconds of the latest one
+
+    def mark(self) -> None:
+        self._last = time.monotonic()  # a float store: no lock needed
+
+    def settled(self) -> bool:
+        last = self._last
+        return last is not None and time.monotonic() - last >= SUBSCRIBE_SETTLE_S
+
+
+def _listener(player: _Player, subscribed: _Subscriptions):
     from foxglove.websocket import ServerListener
 
     class Listener(ServerListener):
         # called on the server's threads
         def on_subscribe(self, client, channel) -> None:
-            subscribed.set()  # no lock here: the replay loop may hold it while logging
+            subscribed.mark()  # no lock here: the replay loop may hold it while logging
 
         def on_playback_control_request(self, playback_control_request):
             with player.lock:
@@ -408,7 +429,8 @@ def _listener(player: _Player, subscribed: threading.Event):
     return Listener()
 
 
-def _start_server(host: str, port: int, name: str, listener, context, time_range):
+def _start_server(host: str, port: int, name: str, listener, context, time_range,
+                  backlog: int = MESSAGE_BACKLOG):
     import foxglove
     from foxglove.websocket import Capability
 
@@ -416,7 +438,7 @@ def _start_server(host: str, port: int, name: str, listener, context, time_range
         return foxglove.start_server(
             name=name, host=host, port=port, context=context, server_listener=listener,
             capabilities=[Capability.Time, Capability.PlaybackControl],
-            playback_time_range=time_range, message_backlog_size=MESSAGE_BACKLOG)
+            playback_time_range=time_range, message_backlog_size=backlog)
     except RuntimeError as e:
         detail = re.sub(r"^(FoxgloveError: )?(Failed to bind port: )?|\s*\(os error \d+\)", "",
                         " ".join(str(e).split()))
@@ -463,10 +485,11 @@ def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
         start = min(log.start_ns for log in opened)
         end = max(log.end_ns for log in opened)
         player = _Player(opened, float(speed), loop, unpaced)
-        subscribed = threading.Event()
+        subscribed = _Subscriptions()
         server = _start_server(
             host, port, "riotlog replay: " + ", ".join(lg.name for lg in opened),
-            _listener(player, subscribed), context, (start, end))
+            _listener(player, subscribed), context, (start, end),
+            max(MESSAGE_BACKLOG, len(player.timeline)))
         player.server = server
         try:
             if on_ready is not None:
@@ -474,7 +497,7 @@ def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
                                tuple(topics), start, end, float(speed), loop))
             while not stop.is_set():
                 with player.lock:
-                    if player.waiting and subscribed.is_set():
+                    if player.waiting and subscribed.settled():
                         player.play()
                         player.announce()
                     delay = player.step()
