@@ -72,7 +72,7 @@ def summarise(times: dict[str, list[float]], measured: str, floor: str) -> dict:
 
 
 # --- the logs ------------------------------------------------------------------------------------
-def _sources(root: Path | None, sequences: int, tmp: Path) -> Path:
+def _sources(root: Path | None, sequences: int, tmp: Path, minutes: float = SYNTH_MINUTES) -> Path:
     """An OxIOD tree of ``sequences`` sequences: the first ones under ``root`` (linked), or
     synthetic ones."""
     from riotlog.errors import RiotlogError
@@ -80,7 +80,7 @@ def _sources(root: Path | None, sequences: int, tmp: Path) -> Path:
 
     out = tmp / "oxiod"
     if root is None:
-        synth.synthesize(out, seed=1, sequences=sequences, minutes=SYNTH_MINUTES)
+        synth.synthesize(out, seed=1, sequences=sequences, minutes=minutes)
         return out
     found = oxiod.discover(Path(root)).sequences[:sequences]
     if len(found) < sequences:
@@ -130,12 +130,13 @@ def _read_mcap(log: Path) -> int:
     return len(data)
 
 
-def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = 3) -> dict:
+def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = 3,
+               minutes: float = SYNTH_MINUTES) -> dict:
     from riotlog.ingest import pipeline
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-logs-") as tmp:
         tmp = Path(tmp)
-        src = _sources(root, sequences, tmp)
+        src = _sources(root, sequences, tmp, minutes)
         lake, lake_b = tmp / "lake", tmp / "lake-ingest"
         pipeline.ingest(src, lake, jobs=1)
         paths = sorted((lake / "logs").glob("*.mcap"))
@@ -167,7 +168,7 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = 3) -
 
 def format_logs(r: dict) -> list[str]:
     rd, wr = r["read"], r["write"]
-    ok = lambda good: "meets" if good else "MISSES"  # noqa: E731
+    ok = lambda good: "meets" if good else "MISSES"
     return [
         f"logs: {r['sequences']} sequences, {r['samples']:,} samples, {r['held_versions']} "
         f"versions held ({r['log_mb_with_versions']} MB), {r['repeats']} interleaved repeats, "
@@ -384,13 +385,14 @@ def _sdk_floor_once(log: Path, count: int, n_channels: int) -> float:
         server.stop()
 
 
-def bench_replay(root: Path | None = None, repeats: int = 3) -> dict:
+def bench_replay(root: Path | None = None, repeats: int = 3,
+                 minutes: float = SYNTH_MINUTES) -> dict:
     from riotlog.ingest import pipeline
     from riotlog.lake import logs
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-replay-") as tmp:
         tmp = Path(tmp)
-        src = _sources(root, 1, tmp)
+        src = _sources(root, 1, tmp, minutes)
         lake = tmp / "lake"
         pipeline.ingest(src, lake, jobs=1)
         log = next((lake / "logs").glob("*.mcap"))

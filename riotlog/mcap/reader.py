@@ -1,23 +1,21 @@
-"""The one MCAP reader every command goes through: CRCs checked, errors in one line.
+"""The ``mcap`` package's reader behind one-line errors: summaries and whole logs, CRCs checked.
 
-Built on the ``mcap`` package's public API. A missing, empty, corrupt or truncated file
-becomes a :class:`~riotlog.errors.RiotlogError` naming the path and what is wrong, never a
-traceback.
+Commands read messages through :mod:`riotlog.mcap.bulkread` (columns, no Python loop over
+messages), which reads a log's summary, metadata and attachments through :func:`reading`.
+A missing, empty, corrupt or truncated file becomes a :class:`~riotlog.errors.RiotlogError`
+naming the path and what is wrong, never a traceback.
 
 - :func:`info`: channels, counts, time range, metadata and attachments, from the summary.
-- :func:`read_all`: every record of a log (for rewriting it or decoding whole channels).
-- :class:`OpenLog` / :func:`open_log`: a log kept open for lazy, time-ordered reading
-  (replay), every chunk's CRC checked when it is opened.
+- :func:`read_all`: every record of a log as Python objects (for tests, and for a rewrite
+  of messages a caller has edited: :func:`riotlog.lake.logs.rewrite`).
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
 
 from riotlog.errors import RiotlogError
 
@@ -65,21 +63,6 @@ def reading(path: Path):
         raise
     except OSError as e:
         raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
-    except _errors() as e:
-        raise invalid(path, e) from e
-
-
-def verify_chunks(path: Path, f: BinaryIO) -> None:
-    """Read ``f`` from the start record by record, one chunk in memory at a time, checking
-    every chunk's CRC (and the data section's)."""
-    from mcap.records import Chunk
-    from mcap.stream_reader import StreamReader, get_chunk_data_stream
-
-    f.seek(0)
-    try:
-        for record in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
-            if isinstance(record, Chunk):
-                get_chunk_data_stream(record, validate_crc=True)
     except _errors() as e:
         raise invalid(path, e) from e
 
@@ -180,69 +163,3 @@ def read_all(path: Path) -> LogContents:
         metadata = list(r.iter_metadata())
         attachments = list(r.iter_attachments())
     return LogContents(path, header.profile, chans, metadata, attachments)
-
-
-# --- a log kept open ------------------------------------------------------------------------------
-@dataclass
-class OpenLog:
-    """A log opened for lazy reading: its file, reader, summary and metadata records."""
-
-    path: Path
-    file: BinaryIO
-    reader: object  # mcap.reader.SeekingReader
-    summary: object  # mcap.records.Summary
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-
-    def time_range(self) -> tuple[int, int] | None:
-        """(first, last) message log time, ns, from the summary; None: no messages."""
-        st = self.summary.statistics
-        if st is not None:
-            if st.message_count == 0:
-                return None
-            return st.message_start_time, st.message_end_time
-        if self.summary.chunk_indexes:
-            return (min(ci.message_start_time for ci in self.summary.chunk_indexes),
-                    max(ci.message_end_time for ci in self.summary.chunk_indexes))
-        return None
-
-    def messages(self, start_ns: int = 0) -> Iterator[tuple[int, int, bytes]]:
-        """(log time, channel id, bytes) from ``start_ns`` on, in log-time order."""
-        try:
-            for _, channel, m in self.reader.iter_messages(starting_at=start_ns,
-                                                           log_time_order=True):
-                yield m.log_time, channel.id, m.data
-        except _errors() as e:
-            raise invalid(self.path, e) from e
-
-    def close(self) -> None:
-        self.file.close()
-
-
-def open_log(path: Path) -> OpenLog:
-    """Open ``path`` for lazy reading after checking every chunk's CRC; the caller closes it."""
-    from mcap.reader import make_reader
-
-    path = Path(path)
-    _check_file(path)
-    try:
-        f = open(path, "rb")
-    except OSError as e:
-        raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
-    try:
-        verify_chunks(path, f)
-        f.seek(0)
-        reader = make_reader(f, validate_crcs=True)
-        summary = reader.get_summary()
-        if summary is None:
-            raise RiotlogError(f"{path}: no summary section (a truncated MCAP file?)")
-        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    except RiotlogError:
-        f.close()
-        raise
-    except OSError as e:
-        f.close()
-        raise RiotlogError(f"{path}: cannot read it ({e.strerror or e})") from e
-    except _errors() as e:
-        f.close()
-        raise invalid(path, e) from e
-    return OpenLog(path, f, reader, summary, meta)

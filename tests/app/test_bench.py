@@ -15,3 +15,38 @@ def test_bench_train_reports_loader_and_floor() -> None:
     assert r["ratio"] == pytest.approx(r["floor_samples_per_s"] / r["samples_per_s"], rel=1e-3)
     assert r["config"]["model"]["gru_hidden"] == 200  # the paper configuration
     assert len(format_result(r)) == 5
+
+
+def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
+    from riotlog.app.benchlogs import interleaved, summarise
+
+    calls = []
+    times = interleaved({"a": lambda: calls.append("a") or 2.0,
+                         "b": lambda: calls.append("b") or 1.0}, repeats=4)
+    assert calls == ["a", "b", "b", "a", "a", "b", "b", "a"]
+    s = summarise({"a": [2.0, 4.0, 3.0], "b": [1.0, 1.0, 2.0]}, "a", "b")
+    assert s["a_s"] == 3.0 and s["b_s"] == 1.0 and s["a_spread"] == pytest.approx(2 / 3, abs=1e-3)
+    assert s["pair_ratio_median"] == 2.0 and times == {"a": [2.0] * 4, "b": [1.0] * 4}
+
+
+def test_bench_logs_reads_the_same_messages_both_ways_and_times_both_sides() -> None:
+    from riotlog.app.benchlogs import bench_logs, format_logs
+
+    r = bench_logs(sequences=2, repeats=1, minutes=0.2)
+    assert r["sequences"] == 2 and r["samples"] == 2 * 1200 and r["held_versions"] == 3
+    assert r["read_messages"] == 2 * r["samples"]  # /imu and /gt/pose, a message a sample each
+    assert r["read"]["bulk_s"] > 0 and r["read"]["mcap_s"] > 0 and r["write"]["ingest_s"] > 0
+    assert r["read_speedup"] == pytest.approx(r["read"]["mcap_s"] / r["read"]["bulk_s"], rel=0.01)
+    assert len(format_logs(r)) == 9
+
+
+def test_bench_replay_gets_every_message_of_a_log_with_four_versions() -> None:
+    from riotlog.app.benchlogs import bench_replay, format_replay
+    from riotlog.schemas import names
+
+    r = bench_replay(repeats=1, minutes=0.2)
+    assert r["versions"] == 4 and r["channels"] == 4 + 4 * 4
+    per_s = names.SYN_RATE_HZ
+    assert r["messages"] > 1200 * 2 + 4 * 1200 * 2 and r["log_seconds"] == pytest.approx(12, abs=0.1)
+    assert r["realtime_factor"] == pytest.approx(r["log_seconds"] / r["replay_s"], rel=0.02)
+    assert r["messages_per_s"] > per_s and len(format_replay(r)) == 4
