@@ -5,7 +5,10 @@ data (``synthesize`` -> ``ingest`` -> a split) and hands it over.
 
 ``ingest``: a synthetic corpus of at least ``rows`` IMU rows is ingested with ``--jobs 1``
 in a fresh process (its peak RSS is that process's); the floor is ``polars.read_csv`` of
-the same CSV files, timed before and after the ingest, the faster of the two kept.
+the same CSV files. Ingest and floor are repeated, interleaved (the order alternating from
+round to round); the medians, their spreads and the ratio of the medians are reported.
+
+``logs`` and ``replay``: see :mod:`riotlog.app.benchlogs`.
 """
 
 from __future__ import annotations
@@ -50,7 +53,21 @@ def _floor(files: list[Path]) -> float:
     return time.perf_counter() - t0
 
 
-def bench_ingest(rows: int) -> dict:
+def _ingest_once(root: Path, lake: Path) -> tuple[float, int]:
+    """One ingest with ``--jobs 1`` in a fresh process: (seconds, its peak RSS in kB)."""
+    ctx = multiprocessing.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_ingest_child, args=(str(root), str(lake), child))
+    proc.start()
+    seconds, rss_kb, errors = parent.recv()
+    proc.join()
+    if errors:
+        raise RuntimeError(f"ingest failed during the benchmark: {errors[0]}")
+    return seconds, rss_kb
+
+
+def bench_ingest(rows: int, repeats: int = 3) -> dict:
+    from riotlog.app.benchlogs import interleaved, summarise
     from riotlog.ingest import synth
 
     sequences = max(1, math.ceil(rows / ROWS_PER_SEQUENCE))
@@ -61,31 +78,32 @@ def bench_ingest(rows: int) -> dict:
         n_rows = sum(s.n_rows for s in made)
         files = sorted(root.rglob("*.csv"))
         files = [f for f in files if f.name.startswith(("imu", "vi"))]
-        floor_a = _floor(files)
-        ctx = multiprocessing.get_context("spawn")
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_ingest_child, args=(str(root), str(lake), child))
-        proc.start()
-        seconds, rss_kb, errors = parent.recv()
-        proc.join()
-        if errors:
-            raise RuntimeError(f"ingest failed during the benchmark: {errors[0]}")
-        floor_b = _floor(files)
-        floor = min(floor_a, floor_b)
+        rss: list[int] = []
+
+        def ingest() -> float:
+            seconds, rss_kb = _ingest_once(root, lake)
+            rss.append(rss_kb)
+            return seconds
+
+        times = interleaved({"ingest": ingest, "floor": lambda: _floor(files)}, repeats)
         log_bytes = sum(p.stat().st_size for p in (lake / "logs").glob("*.mcap"))
         csv_bytes = sum(f.stat().st_size for f in files)
+    s = summarise(times, "ingest", "floor")
+    seconds, floor = s["ingest_s"], s["floor_s"]
     return {
         "rows": n_rows,
         "sequences": sequences,
+        "repeats": repeats,
         "seconds": round(seconds, 3),
         "floor_seconds": round(floor, 3),
         "rows_per_s": round(n_rows / seconds),
         "floor_rows_per_s": round(n_rows / floor),
         "ratio": round(seconds / floor, 3),
         "target_ratio": TARGET_INGEST_RATIO,
+        **s,
         "mcap_bytes_per_sample": round(log_bytes / n_rows, 1),
         "attachment_bytes_per_sample": round(csv_bytes / n_rows, 1),
-        "peak_rss_mb": round(rss_kb / 1024.0, 1),
+        "peak_rss_mb": round(max(rss) / 1024.0, 1),
         "target_peak_rss_mb": TARGET_INGEST_RSS_MB,
     }
 
@@ -166,17 +184,21 @@ def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
             for line in format_result(result):
                 console.out(line)
         return 0
-    result = bench_ingest(rows)
+    result = bench_ingest(rows, repeats)
     if as_json:
         console.out(json.dumps(result))
         return 0
     r = result
-    console.out(f"ingest of {r['rows']:,} IMU rows in {r['sequences']} sequences, --jobs 1")
-    console.out(f"  ingest  {r['seconds']:8.2f} s  {r['rows_per_s']:>12,} rows/s")
+    console.out(f"ingest of {r['rows']:,} IMU rows in {r['sequences']} sequences, --jobs 1; "
+                f"{r['repeats']} interleaved repeats, medians (spread = (max - min) / median)")
+    console.out(f"  ingest  {r['seconds']:8.2f} s  {r['rows_per_s']:>12,} rows/s  "
+                f"(spread {r['ingest_spread']:.2f})")
     console.out(f"  floor   {r['floor_seconds']:8.2f} s  {r['floor_rows_per_s']:>12,} rows/s  "
-                "(polars.read_csv of the same files)")
+                f"(spread {r['floor_spread']:.2f}; polars.read_csv of the same files)")
     ok = "meets" if r["ratio"] <= TARGET_INGEST_RATIO else "MISSES"
-    console.out(f"  ratio ingest/floor {r['ratio']:.2f}  ({ok} the target <= {TARGET_INGEST_RATIO:g})")
+    console.out(f"  ratio ingest/floor {r['ratio']:.2f}  (per round: median "
+                f"{r['pair_ratio_median']:.2f}, spread {r['pair_ratio_spread']:.2f}; {ok} the "
+                f"target <= {TARGET_INGEST_RATIO:g})")
     ok = "meets" if r["peak_rss_mb"] <= TARGET_INGEST_RSS_MB else "MISSES"
     console.out(f"  peak RSS {r['peak_rss_mb']:.0f} MB  ({ok} the target < {TARGET_INGEST_RSS_MB:g} MB)")
     console.out(f"  MCAP {r['mcap_bytes_per_sample']:.0f} bytes/sample, of which the source CSV "

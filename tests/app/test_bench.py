@@ -50,3 +50,13 @@ def test_bench_replay_gets_every_message_of_a_log_with_four_versions() -> None:
     assert r["messages"] > 1200 * 2 + 4 * 1200 * 2 and r["log_seconds"] == pytest.approx(12, abs=0.1)
     assert r["realtime_factor"] == pytest.approx(r["log_seconds"] / r["replay_s"], rel=0.02)
     assert r["messages_per_s"] > per_s and len(format_replay(r)) == 4
+
+
+def test_bench_ingest_reports_medians_of_ingest_and_floor() -> None:
+    from riotlog.app.bench import bench_ingest
+
+    r = bench_ingest(3000, repeats=1)  # the interleaving itself: the test above
+    assert r["rows"] >= 3000 and r["repeats"] == 1
+    assert r["seconds"] == pytest.approx(r["ingest_s"], abs=1e-3) and r["floor_seconds"] > 0
+    assert r["ratio"] == pytest.approx(r["seconds"] / r["floor_seconds"], rel=0.01)
+    assert r["ingest_spread"] >= 0 and r["peak_rss_mb"] > 0
