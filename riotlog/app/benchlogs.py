@@ -110,9 +110,9 @@ def _read_bulk(log: Path) -> int:
     from riotlog.schemas import names
 
     b = logs.open_bulk(log)
-    imu, schema = b.topic(names.TOPIC_IMU)
-    cols = enc.decode_imu(imu, schema, log)
-    _, pos, _ = logs.read_poses(b, names.TOPIC_GT_POSE)
+    got = b.topics_messages([names.TOPIC_IMU, names.TOPIC_GT_POSE])
+    cols = enc.decode_imu(*got[names.TOPIC_IMU], log)
+    _, pos, _ = logs.read_poses(b, names.TOPIC_GT_POSE, got[names.TOPIC_GT_POSE])
     return cols["gyro"].shape[0] + pos.shape[0]
 
 

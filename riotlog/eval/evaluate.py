@@ -105,9 +105,9 @@ def resolve_versions(seqs: list[SequenceInfo], versions: list[str] | None, *,
 
 
 # --- one log -----------------------------------------------------------------------------------
-def _imu_flags(log: logs.BulkLog, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
-    """(n,) FLAG_* bits of the ground-truth samples from /imu; zeros and a note without it."""
-    got = log.topic(names.TOPIC_IMU)
+def _imu_flags(log: logs.BulkLog, got, t_gt: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """(n,) FLAG_* bits of the ground-truth samples from /imu (``got``: its messages and schema,
+    or None); zeros and a note without it."""
     flags = np.zeros(t_gt.shape[0], dtype=np.int64)
     if got is None or not len(got[0]):
         return flags, (f"no {names.TOPIC_IMU} channel: the ground truth was repaired "
@@ -148,6 +148,8 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     """Metrics of each of ``versions`` in ``seq``'s log; a version the log lacks, or a log
     without ground truth, gives a row of NaNs and a note."""
     contents = logs.open_bulk(seq.log)
+    channels = contents.topics_messages(  # the chunks they share are read once
+        [names.TOPIC_IMU, names.TOPIC_GT_POSE, *(names.topic_est_pose(v) for v in versions)])
     info: dict[str, dict[str, str]] = {}
     for m in contents.metadata:
         if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") in versions:
@@ -155,14 +157,16 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     est: dict[str, Trajectory] = {}
     est_quat: dict[str, np.ndarray] = {}
     for v in versions:
-        c = logs.read_poses(contents, names.topic_est_pose(v))
+        topic = names.topic_est_pose(v)
+        c = logs.read_poses(contents, topic, channels[topic]) if topic in channels else None
         if c is not None:
             t, pos, quat = c
             order = np.argsort(t, kind="stable")
             est[v] = Trajectory(t[order], pos[order])
             est_quat[v] = quat[order]
     result = SequenceEval(seq, None, est, {}, [], estimate_info=info)
-    gt_poses = logs.read_poses(contents, names.TOPIC_GT_POSE)
+    gt_poses = (logs.read_poses(contents, names.TOPIC_GT_POSE, channels[names.TOPIC_GT_POSE])
+                if names.TOPIC_GT_POSE in channels else None)
     if gt_poses is None or not gt_poses[0].shape[0]:
         result.notes.append(f"no ground truth ({names.TOPIC_GT_POSE}) in the log: no metrics")
         for v in versions:
@@ -173,7 +177,7 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     t_gt, gt_raw, gt_quat = gt_poses
     order = np.argsort(t_gt, kind="stable")
     t_gt, gt_raw, gt_quat = t_gt[order], gt_raw[order], gt_quat[order]
-    flags, note = _imu_flags(contents, t_gt)
+    flags, note = _imu_flags(contents, channels.get(names.TOPIC_IMU), t_gt)
     if note:
         result.notes.append(note)
     track = metrics.repair_jumps(gt_raw, flags)

@@ -166,10 +166,11 @@ def rewrite_log(path: Path, *, keep_channel=lambda topic: True,
     return path.stat().st_size
 
 
-def read_poses(log: BulkLog, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def read_poses(log: BulkLog, topic: str, got=None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel, in
-    file order; None: the log has no such channel."""
-    got = log.topic(topic)
+    file order; None: the log has no such channel. ``got``: its (messages, schema) if read
+    already (:meth:`BulkLog.topics_messages`)."""
+    got = log.topic(topic) if got is None else got
     if got is None:
         return None
     msgs, schema = got

@@ -314,10 +314,20 @@ class BulkLog:
 
     def topic(self, topic: str) -> tuple[Messages, object] | None:
         """One channel's messages in file order and its schema; None: no such channel."""
-        cid = self.channel_id(topic)
-        if cid is None:
-            return None
-        return self.messages([cid]), self.schema(cid)
+        return self.topics_messages([topic]).get(topic)
+
+    def topics_messages(self, topics: list[str]) -> dict[str, tuple[Messages, object]]:
+        """Several channels' messages (each in file order) and schemas, their chunks read
+        once; topics the log lacks are left out."""
+        ids = {t: self.channel_id(t) for t in topics}
+        ids = {t: cid for t, cid in ids.items() if cid is not None}
+        if not ids:
+            return {}
+        msgs = self.messages(sorted(set(ids.values())))
+        if len(ids) == 1:
+            ((t, cid),) = ids.items()
+            return {t: (msgs, self.schema(cid))}
+        return {t: (msgs.of(cid), self.schema(cid)) for t, cid in ids.items()}
 
 
 def open_bulk(path: Path) -> BulkLog:

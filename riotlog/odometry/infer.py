@@ -34,7 +34,8 @@ def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
     """A log's IMU stream and first ground-truth pose, and apart from them its whole ground
     truth (n, 3) for the error channel (None if the log has none); CRCs checked."""
     bulk = logs.open_bulk(log)
-    got = bulk.topic(names.TOPIC_IMU)
+    channels = bulk.topics_messages([names.TOPIC_IMU, names.TOPIC_GT_POSE])  # chunks read once
+    got = channels.get(names.TOPIC_IMU)
     if got is None or not len(got[0]):
         raise RiotlogError(f"{log}: no {names.TOPIC_IMU} channel: not a riotlog log?")
     imu_msgs, imu_schema = got
@@ -51,7 +52,8 @@ def read_sequence(log: Path) -> tuple[SequenceInput, np.ndarray | None]:
         attitude = geometry.derived_attitude(t, gyro, accel).astype(np.float32).astype(np.float64)
         source = names.ATTITUDE_DERIVED
     meta = bulk.metadata_dict(names.METADATA_SEQUENCE)
-    poses = logs.read_poses(bulk, names.TOPIC_GT_POSE)
+    gt_got = channels.get(names.TOPIC_GT_POSE)
+    poses = None if gt_got is None else logs.read_poses(bulk, names.TOPIC_GT_POSE, gt_got)
     gt = None
     pos0, quat0 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
     if poses is not None and poses[0].shape[0]:
