@@ -58,5 +58,6 @@ def test_bench_ingest_reports_medians_of_ingest_and_floor() -> None:
     r = bench_ingest(3000, repeats=1)  # the interleaving itself: the test above
     assert r["rows"] >= 3000 and r["repeats"] == 1
     assert r["seconds"] == pytest.approx(r["ingest_s"], abs=1e-3) and r["floor_seconds"] > 0
-    assert r["ratio"] == pytest.approx(r["seconds"] / r["floor_seconds"], rel=0.01)
+    # the ratio is of the unrounded medians; floor_seconds is rounded to 1 ms, floor_s to 0.1 ms
+    assert r["ratio"] == pytest.approx(r["ingest_s"] / r["floor_s"], rel=0.02)
     assert r["ingest_spread"] >= 0 and r["peak_rss_mb"] > 0
