@@ -54,7 +54,7 @@ def write(lake: Path, log: Path, seq_id: str, version: str, t_ns: np.ndarray, po
     table = estimates_path(lake, version, seq_id)
     atomic.write_bytes(entry, json.dumps({"version": version, "seq_id": seq_id,
                                           "log": str(log), "table": str(table)}).encode())
-    logs.write_estimates(logs.read_all(log), version, t_ns, pos, quat, info, gt=gt)
+    logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt)
     _write_table(table, estimates_table(seq_id, t_ns, pos, quat))
     entry.unlink()
 
