@@ -130,7 +130,8 @@ def rewrite_log(path: Path, *, keep_channel=lambda topic: True,
     """Rewrite the log at ``path`` atomically, copying what it keeps.
 
     Chunks that hold only kept channels (``keep_channel(topic)``) are copied byte for byte,
-    compressed, with their message indexes; the kept messages of chunks that also hold
+    compressed, with their message indexes, once their CRCs are checked (a damaged log is
+    refused in one line, never copied on); the kept messages of chunks that also hold
     dropped channels are written again (ids, sequence numbers, times and bytes unchanged).
     Metadata records that ``keep_metadata_record(record)`` accepts and every attachment are
     kept; ``add(writer)`` adds new channels, whose messages go into chunks of their own.
@@ -147,6 +148,7 @@ def rewrite_log(path: Path, *, keep_channel=lambda topic: True,
         schema = ChannelSchema(s.name, s.encoding, s.data) if s is not None else None
         w.add_channel(c.topic, schema, c.message_encoding, dict(c.metadata), channel_id=cid,
                       schema_id=s.id if s is not None else None)
+    log.check_chunks([c for c in chunks if c.channels <= kept])  # copied, so checked first
     mixed = []
     for chunk in chunks:
         if chunk.channels <= kept:
@@ -169,6 +171,12 @@ def rewrite_log(path: Path, *, keep_channel=lambda topic: True,
         add(w)
     w.close()
     return path.stat().st_size
+
+
+def check_log(path: Path) -> None:
+    """Read every chunk of the log at ``path`` and check its CRC (one-line RiotlogError)."""
+    log = bulkread.open_bulk(Path(path))
+    log.check_chunks(log.chunks())
 
 
 def read_poses(log: BulkLog, topic: str, got=None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

@@ -276,6 +276,13 @@ class BulkLog:
                 out.append(Chunk(ci, record, mi, {c: k for c, k in counts.items() if k}))
         return out
 
+    def check_chunks(self, chunks: list[Chunk]) -> None:
+        """Decompress ``chunks`` (as :meth:`chunks` gives them) and check their CRCs, keeping
+        nothing: a rewrite copies chunks as they are, but never a damaged one."""
+        with ThreadPoolExecutor(DECOMPRESS_THREADS) as pool:
+            for _ in pool.map(lambda c: self._decompress(c.index, memoryview(c.record)), chunks):
+                pass
+
     def _open(self):
         try:
             return open(self.path, "rb")

@@ -67,6 +67,22 @@ def reading(path: Path):
         raise invalid(path, e) from e
 
 
+def verify_chunks(path: Path, f) -> None:
+    """Read the binary file ``f`` from the start record by record, one chunk in memory at a
+    time, checking every chunk's CRC (and the data section's): ``riotlog info``'s check,
+    through the ``mcap`` package's own stream reader."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
+    f.seek(0)
+    try:
+        for record in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                get_chunk_data_stream(record, validate_crc=True)
+    except _errors() as e:
+        raise invalid(path, e) from e
+
+
 # --- a summary of a log ---------------------------------------------------------------------------
 @dataclass
 class ChannelInfo:

@@ -147,6 +147,8 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
         for line in estimates.repair(lake):
             if log:
                 log(line)
+        for s in inputs:  # every chunk of every log CRC-checked before any log is touched
+            logs.check_log(s.log)
         for s, (_, gt), e in zip(inputs, read, results):
             estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
                             {**info, **e.info}, gt=gt)

@@ -1,12 +1,15 @@
 """Fuzzing the commands that read logs with corrupted and truncated MCAP files (hypothesis,
-bounded): ``info``, ``infer``, ``eval``, ``export`` and ``replay`` each fail in one line
-(exit status 2) and change nothing in the lake or beside it."""
+bounded): ``info``, ``infer``, ``eval`` and ``replay`` each fail in one line (exit status 2)
+and change nothing in the lake or beside it. ``export`` reads only the chunks of the channel
+it exports (each CRC-checked): it fails in one line, or, where the damage lies in chunks it
+does not read, writes exactly what it writes from the intact log."""
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
 import io
+import shutil
 import threading
 from pathlib import Path
 
@@ -68,6 +71,9 @@ def test_corrupt_logs_get_one_line_errors_and_change_nothing(lake, tmp_path, cor
     _, corrupt = corruption
     good, bad = (logs.log_path(lake, s) for s in seq_ids(lake))
     original = bad.read_bytes()
+    exports = {"gt": tmp_path / "gt-intact.tum", "stationary": tmp_path / "st-intact.tum"}
+    for version, path in exports.items():
+        assert run("export", str(bad), "--version", version, str(path))[0] == 0
     bad.write_bytes(corrupt(original))
     try:
         try:
@@ -79,12 +85,19 @@ def test_corrupt_logs_get_one_line_errors_and_change_nothing(lake, tmp_path, cor
         out = tmp_path / "out"
         for argv in (["info", str(bad)], ["info", "--json", str(bad)],
                      ["infer", "pdr", "--lake", str(lake), "--log", str(good), str(bad)],
-                     ["eval", "--lake", str(lake), "--out", str(out / "eval"), "--no-plots"],
-                     ["export", str(bad), "--version", "gt", str(out / "gt.tum")],
-                     ["export", str(bad), "--version", "stationary", str(out / "st.tum")]):
+                     ["eval", "--lake", str(lake), "--out", str(out / "eval"), "--no-plots"]):
             code, err = run(*argv)
             assert code == 2, (argv, err)
             assert err.count("\n") == 1 and err.startswith(f"riotlog: error: {bad}: "), (argv, err)
+        assert not out.exists()
+        for version, intact in exports.items():
+            target = out / intact.name
+            code, err = run("export", str(bad), "--version", version, str(target))
+            if code == 0:  # the damage is in chunks this channel does not use
+                assert target.read_bytes() == intact.read_bytes(), version
+            else:
+                assert code == 2 and not target.exists(), (version, err)
+                assert err.count("\n") == 1 and err.startswith(f"riotlog: error: {bad}: "), err
         stop = threading.Event()
         stop.set()
         with pytest.raises(RiotlogError) as e:
@@ -93,6 +106,6 @@ def test_corrupt_logs_get_one_line_errors_and_change_nothing(lake, tmp_path, cor
         after = snapshot(lake.parent)
         assert after == before, {k for k in set(after) | set(before)
                                  if after.get(k) != before.get(k)}
-        assert not out.exists()
     finally:
         bad.write_bytes(original)
+        shutil.rmtree(tmp_path / "out", ignore_errors=True)  # tmp_path serves every example
