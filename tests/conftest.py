@@ -79,3 +79,14 @@ def tiny_tree(tmp_path: Path) -> Path:
     write_pair(root, "handheld/data1", 2, seed=2)
     write_pair(root, "slow walking/data1", 1, seed=3)
     return root
+
+
+@pytest.fixture
+def one_torch_thread():  # type: ignore[no-untyped-def]
+    """Tiny models run faster on one thread, and a loaded machine does not oversubscribe."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-import torch
 from riotlog.ingest import synth
 from riotlog.schemas import names
 from riotlog.train.config import RunConfig, builtin_config
@@ -25,12 +24,7 @@ from riotlog.lake import splits, tables
 OXIOD = "Oxford Inertial Odometry Dataset"
 
 
-@pytest.fixture(autouse=True)
-def one_thread():  # type: ignore[no-untyped-def]
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny() -> RunConfig:

@@ -29,13 +29,7 @@ from tests.conftest import write_pair
 WINDOW, STRIDE = 20, 10
 
 
-@pytest.fixture(autouse=True)
-def one_thread():  # type: ignore[no-untyped-def]
-    """Tiny models run faster on one thread, and a loaded machine does not oversubscribe."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny(kind: str = "riot", **train: float) -> RunConfig:
