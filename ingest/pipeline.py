@@ -60,7 +60,7 @@ class IngestReport:
 
 def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride: int,
                lake: Path) -> bool:
-    if old is None or old.get("gt_source") is None:  # made before the issue 9 columns
+    if old is None or old.get("gt_source") is None:  # made before the ground-truth source columns
         return False
     same = (old["imu_sha256"], old["vicon_sha256"], old["window"], old["stride"]) == (
         imu_sha, vi_sha, window, stride)

@@ -101,7 +101,7 @@ def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float) -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(x, axis=0) * gain, x.shape[0], axis=0)
 
 
-#: derived_attitude: the accelerometer's low-pass cut-off (FINDINGS of issue 9: 2.1° median
+#: derived_attitude: the accelerometer's low-pass cut-off (measured: 2.1° median
 #: tilt error against Vicon on the nexus 5 file, the best of 0.2-1 Hz and a complementary filter)
 DERIVED_TILT_CUTOFF_HZ = 0.5
 DERIVED_BIAS_S = 1.0  #: the gyro bias is the mean rate over the first second (sequences start at rest)

@@ -94,7 +94,7 @@ SEQUENCES = pa.schema([
     _f("vicon_sha256", pa.string(), doc="of the ground-truth file: viK.csv, or tangoK.csv"),
     _f("log_path", pa.string(), doc="the sequence's MCAP log, relative to the lake"),
     _f("log_bytes", pa.int64()),
-    # issue 9: devices, ground-truth sources, the dataset's own lists
+    # devices, ground-truth sources, the dataset's own lists
     _f("imu_fields", pa.string(), doc="the /imu fields the device measured, comma-separated "
        "(riotlog.schemas.names.IMU_FIELD_*)"),
     _f("has_attitude", pa.bool_(), doc="the device gives CoreMotion's attitude and gravity"),

@@ -48,8 +48,8 @@ PHONE_TO_MARKER_YAW_DEG = heading_sources.PHONE_TO_MARKER_YAW_DEG
 
 #: A fixed forward direction in the phone's body frame, halfway between its top (+y) and
 #: its back (-z): its horizontal part points ahead for a phone held in front, from flat
-#: (top ahead) to upright with the screen towards the walker (back ahead). PDR used it until
-#: issue 10; it fails where the phone is carried reversed (6 of the 10 multi-device handheld
+#: (top ahead) to upright with the screen towards the walker (back ahead). PDR used it at
+#: first; it fails where the phone is carried reversed (6 of the 10 multi-device handheld
 #: sequences) or in a pocket or bag, so PDR now finds the walking direction from the
 #: acceleration (:func:`walking_direction`). Kept for :func:`heading`.
 PDR_FORWARD_BODY = np.array([0.0, 1.0, -1.0]) / np.sqrt(2.0)
@@ -62,8 +62,8 @@ PDR_DETREND_S = 2.0
 #: PDR: the walking direction's sign. Walking, the body decelerates along the walking
 #: direction just after the foot strikes (the vertical acceleration's peak): the mean of
 #: a_vertical(t) * a_forward(t + PDR_GAIT_LAG_S) is negative when the axis points ahead.
-#: It gave the right sign on every handheld and pocket sequence of 22 real ones (issue 10
-#: research); it fails running (once) and the handbag (where the axis itself is off).
+#: It gave the right sign on every handheld and pocket sequence of 22 real ones
+#: (docs/odometry.md); it fails running (once) and the handbag (where the axis itself is off).
 PDR_GAIT_LAG_S = 0.15
 #: PDR: least time between two steps, s.
 PDR_MIN_STEP_S = 0.3

@@ -47,9 +47,9 @@ from riotlog.schemas import names
 #: marker's attitude is ``q_phone * Rz(PHONE_TO_MARKER_YAW_DEG)`` (as in
 #: riotlog.ingest.synth). A dataset-level constant, not per-sequence ground truth:
 #: OxIOD.md gives about 172° plus about 3° of tilt, fitted from the gyro against the Vicon
-#: body rates; per-sequence fits on 22 real sequences give 168-176° (scratch research of
-#: issue 10). The tilt is left out: only yaw is aligned. Its per-sequence error shows up as
-#: a constant heading offset of a few degrees that no honest method can remove.
+#: body rates; per-sequence fits on 22 real sequences give 168-176° (docs/odometry.md).
+#: The tilt is left out: only yaw is aligned. Its per-sequence error shows up as a constant
+#: heading offset of a few degrees that no honest method can remove.
 PHONE_TO_MARKER_YAW_DEG = 172.0
 
 #: the sources, the alignments and the tilt origins an estimate's info names

@@ -28,7 +28,7 @@ def test_discovery_ids_metadata_and_skips(tmp_path):
     write_pair(root, "large scale/floor1", 1)
     found = oxiod.discover(root)
     by_id = {s.seq_id: s for s in found.sequences}
-    # issue 9: nexus 5 and large scale are read now (large scale pairs imuK with tangoK)
+    # nexus 5 and large scale are read (large scale pairs imuK with tangoK)
     assert sorted(by_id) == ["handheld-data1-2", "large_scale-floor1-1",
                              "multi_devices-iphone_6-1", "multi_devices-nexus_5-1",
                              "multi_users-user3-4", "slow_walking-data1-1"]

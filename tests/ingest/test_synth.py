@@ -104,7 +104,7 @@ def test_tree_has_oxiod_layout_and_reports_what_it_wrote(dataset) -> None:
         assert s.user == ("user2" if s.folder.startswith("multi users") else DEFAULT_USER)
         assert s.device == ("iPhone 6" if s.folder.startswith("multi devices") else DEFAULT_DEVICE)
         assert 20.0 < s.path_length_m < 300.0
-    assert (root / "slow walking" / "Train.txt").read_text() == "data1/imu1.csv\n"  # as the real lists: no syn/ (issue 9)
+    assert (root / "slow walking" / "Train.txt").read_text() == "data1/imu1.csv\n"  # as the real lists: no syn/
     assert (root / "multi users" / "user2" / "syn" / "Readme.txt").read_text() == "1: handheld\n"
 
 
@@ -115,7 +115,7 @@ def test_readme_and_lists_follow_the_sequences(tmp_path: Path) -> None:
     root = tmp_path / synth.OXIOD_ROOT
     readme = (root / "multi users" / "user2" / "syn" / "Readme.txt").read_text()
     assert readme == "1-2: handheld, 3-4: pocket, 5: handbag\n"
-    assert (root / "handheld" / "Test.txt").read_text() == "data1/imu3.csv\n"  # no syn/ (issue 9)
+    assert (root / "handheld" / "Test.txt").read_text() == "data1/imu3.csv\n"  # no syn/
     assert (root / "handheld" / "Train.txt").read_text().splitlines() == [
         f"data1/imu{k}.csv" for k in (1, 2, 4, 5)]
 

@@ -224,7 +224,7 @@ def test_leakage_matches_brute_force(seed: int) -> None:
 # --- built-ins ----------------------------------------------------------------------------------
 
 def test_builtins_ship_as_sql_files_with_a_header() -> None:
-    assert splits.builtin_names() == ["by-sequence", "leave-one-out", "oxiod", "paper"]  # oxiod: issue 9
+    assert splits.builtin_names() == ["by-sequence", "leave-one-out", "oxiod", "paper"]
     summaries = splits.builtin_summaries()
     assert all(summaries.values())
     assert set(splits.declared_params(splits.builtin_sql("leave-one-out"))) == {"column", "value"}
