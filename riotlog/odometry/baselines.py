@@ -104,8 +104,10 @@ def _check(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarra
     if np.shape(pos0) != (3,) or np.shape(quat0) != (4,):
         raise RiotlogError(f"pos0 and quat0: expected shapes (3,) and (4,), got "
                            f"{np.shape(pos0)} and {np.shape(quat0)}")
-    if n > 1 and np.any(np.diff(t) <= 0):
-        raise RiotlogError("t_ns: timestamps must increase")
+    if n > 1 and np.any(np.diff(t) < 0):  # equal neighbours: repeated IMU stamps (large scale)
+        k = int(np.flatnonzero(np.diff(t) < 0)[0])
+        raise RiotlogError(f"t_ns: timestamps must not decrease (sample {k + 1}: {int(t[k + 1])} "
+                           f"ns after {int(t[k])} ns)")
     return n
 
 

@@ -124,6 +124,22 @@ def test_bad_input_is_a_one_line_error(walk: Walk) -> None:
             fn(t, gyro, accel[:-1], mag, att, walk.pos[0], walk.quat[0])
         with pytest.raises(RiotlogError, match="pos0"):
             fn(t, gyro, accel, mag, att, walk.pos[:2], walk.quat[0])
+        back = t.copy()
+        back[50] = back[48]  # time going back: refused, naming the sample
+        with pytest.raises(RiotlogError, match="must not decrease .sample 50"):
+            fn(back, gyro, accel, mag, att, walk.pos[0], walk.quat[0])
+
+
+def test_repeated_time_stamps_are_estimated(walk: Walk) -> None:
+    """Large-scale IMU files repeat a time stamp now and then (3 in floor1's imu1.csv): every
+    baseline estimates such a stream, and a repeat changes its estimate only locally."""
+    t, gyro, accel, mag, att = walk.imu()
+    rep = t.copy()
+    rep[100] = rep[99]
+    for name, fn in B.BASELINES.items():
+        pos, quat = fn(rep, gyro, accel, mag, att, walk.pos[0], walk.quat[0])[:2]
+        assert np.isfinite(pos).all() and np.isfinite(quat).all(), name
+        assert pos.shape == (t.shape[0], 3), name
 
 
 # --- alignment and stationary -----------------------------------------------------------------
