@@ -7,7 +7,6 @@ expected (:class:`riotlog.errors.InputError`), and no row is ever dropped.
 
 from __future__ import annotations
 
-import hashlib
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,14 +198,6 @@ def discover(root: Path) -> Discovery:
 
 
 # --- reading ------------------------------------------------------------------------------
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def read_bytes(path: Path) -> bytes:
     try:
         return Path(path).read_bytes()

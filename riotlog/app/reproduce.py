@@ -39,6 +39,7 @@ from typing import Any
 from riotlog import atomic
 from riotlog.app import console
 from riotlog.errors import RiotlogError
+from riotlog.lake.tables import sha256_file
 from riotlog.schemas import names
 
 STATE_FILE = "reproduce.json"
@@ -90,14 +91,6 @@ class ReproduceResult:
 
 # --- hashing --------------------------------------------------------------------------------
 
-def _sha_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _sha_json(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -105,7 +98,7 @@ def _sha_json(obj: Any) -> str:
 def _files_key(paths: list[Path]) -> str | None:
     if not paths or not all(p.is_file() for p in paths):
         return None
-    return _sha_json([[p.name, _sha_file(p)] for p in sorted(paths)])
+    return _sha_json([[p.name, sha256_file(p)] for p in sorted(paths)])
 
 
 def tree_fingerprint(root: Path) -> str:
@@ -186,7 +179,7 @@ def _stages(root: Path, out: Path, models: list[str], configs: dict[str, Any], l
         stages.append(Stage(
             f"split {name}",
             lambda name=name: None if not seqs.is_file() else _sha_json(
-                ["split", _sha_file(seqs), splits.builtin_sql(name)]),
+                ["split", sha256_file(seqs), splits.builtin_sql(name)]),
             make_builtin(name), lambda name=name: split_file(name).is_file()))
 
     def unseen(bar) -> None:
@@ -251,7 +244,7 @@ def _stages(root: Path, out: Path, models: list[str], configs: dict[str, Any], l
             stages.append(Stage(
                 f"train {version(kind, split)}",
                 lambda kind=kind, split=split: None if not split_file(split).is_file() else
-                _sha_json(["train", kind, config_json(kind), _sha_file(split_file(split))]),
+                _sha_json(["train", kind, config_json(kind), sha256_file(split_file(split))]),
                 train(kind, split), lambda kind=kind, split=split: trained(kind, split),
                 lambda kind=kind, split=split: half_trained(kind, split)))
 

@@ -71,7 +71,6 @@ _PARAM_DECL = re.compile(
     r"(?:\s*=\s*([^\s:]+))?\s*(?::\s*(.*))?$")
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 _VIEWS = (names.TABLE_SEQUENCES, names.TABLE_SAMPLES, names.TABLE_WINDOWS)
-_HASH_CHUNK = 1 << 20
 
 
 # --- records --------------------------------------------------------------------------------
@@ -247,14 +246,6 @@ def _table_files(lake: Path, seq_ids: list[str]) -> dict[str, list[Path]]:
     return out
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(_HASH_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def table_hashes(lake: Path, which: tuple[str, ...] = _VIEWS) -> dict[str, str]:
     """sha256 per table of the lake (see the module docstring for what each one covers)."""
     lake = Path(lake)
@@ -265,7 +256,7 @@ def table_hashes(lake: Path, which: tuple[str, ...] = _VIEWS) -> dict[str, str]:
     jobs: list[Path] = [seq_path] + [p for t in which if t in files for p in files[t]]
     # hashlib drops the GIL on large buffers: threads hash files side by side
     with ThreadPoolExecutor(max_workers=8) as pool:
-        digests = dict(zip(jobs, pool.map(_sha256_file, jobs)))
+        digests = dict(zip(jobs, pool.map(tables.sha256_file, jobs)))
     out = {}
     for table in which:
         if table == names.TABLE_SEQUENCES:

@@ -7,6 +7,7 @@ Every file is written atomically.
 
 from __future__ import annotations
 
+import hashlib
 import io
 from pathlib import Path
 
@@ -18,6 +19,15 @@ from riotlog import atomic, geometry
 from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 from riotlog.schemas import tables as ts
+
+
+def sha256_file(path: Path) -> str:
+    """The sha256 of a file's bytes, read a MiB at a time."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def tables_dir(lake: Path) -> Path:
