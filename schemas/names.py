@@ -201,6 +201,10 @@ PRIORS_ESTIMATED = "estimated"  #: the honest recursion: a window's priors are t
 PRIORS_TRUTH = "truth"  #: a window's priors from the ground truth (uses it after t0)
 FRAME_INPUT_BODY = "body"  #: the phone's IMU frame, world positions: the paper's, literal
 FRAME_INPUT_LEVEL = "level"  #: gravity-aligned, turned with the phone's heading at the window's start
+#: the level frame turned further by the sequence's walking direction relative to the phone
+#: (riotlog.odometry.baselines.walking_direction: IMU only)
+FRAME_INPUT_WALK = "walk"
+FRAMES_INPUT_LEVELLED = (FRAME_INPUT_LEVEL, FRAME_INPUT_WALK)  #: the frames with a heading source
 
 # --- reports: evaluations, diffs and exports (riotlog.eval.evaluate, riotlog.eval.diff, riotlog.eval.export)
 LAKE_REPORTS = "reports"  #: LAKE/reports/eval-<name>/ and LAKE/reports/diff-<A>-vs-<B>/

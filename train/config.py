@@ -158,9 +158,10 @@ class TrainConfig:
     num_workers: int = 0
     #: input features (riotlog.train.data.FEATURE_SETS): imu9 (gyro, accel, mag), imu6, imu9+att
     features: str = names.FEATURES_IMU9
-    #: the frame of inputs, targets and priors (riotlog.train.frames): body (the paper's) or level
+    #: the frame of inputs, targets and priors (riotlog.train.frames): body (the paper's),
+    #: level or walk
     input_frame: str = names.FRAME_INPUT_BODY
-    #: level frame only: turn each training window (inputs and targets) by a random yaw
+    #: level and walk frames only: turn each training window (inputs and targets) by a random yaw
     augment_yaw: bool = False
     #: a random constant gyro bias a window, this standard deviation an axis (deg/s); 0: off
     augment_gyro_bias_dps: float = 0.0
@@ -178,13 +179,13 @@ class TrainConfig:
     def __post_init__(self) -> None:
         _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT),
                  "features", f"expected imu9, imu6 or imu9+att, got {self.features!r}")
-        _require(self.input_frame in (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL),
-                 "input_frame", f"expected body or level, got {self.input_frame!r}")
-        _require(not (self.input_frame == names.FRAME_INPUT_LEVEL
+        _require(self.input_frame in (names.FRAME_INPUT_BODY, *names.FRAMES_INPUT_LEVELLED),
+                 "input_frame", f"expected body, level or walk, got {self.input_frame!r}")
+        _require(not (self.input_frame in names.FRAMES_INPUT_LEVELLED
                       and self.features == names.FEATURES_IMU9_ATT),
-                 "features", "imu9+att has no meaning in the level frame: use imu9 or imu6")
-        _require(not (self.augment_yaw and self.input_frame != names.FRAME_INPUT_LEVEL),
-                 "augment_yaw", "a random yaw is an augmentation of the level frame only")
+                 "features", f"imu9+att has no meaning in the {self.input_frame} frame: use imu9 or imu6")
+        _require(not (self.augment_yaw and self.input_frame not in names.FRAMES_INPUT_LEVELLED),
+                 "augment_yaw", "a random yaw is an augmentation of the level and walk frames only")
         _require(0.0 <= self.prior_dropout <= 1.0, "prior_dropout",
                  f"expected a share in [0, 1], got {self.prior_dropout}")
         _require(self.augment_gyro_bias_dps >= 0.0, "augment_gyro_bias_dps",

@@ -149,7 +149,9 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
 
     ``frame``: ``body`` gives the inputs as the phone measured them and world positions;
     ``level`` turns both into each window's heading-agnostic frame
-    (:func:`riotlog.train.frames.level_windows`, from the windows' attitude and ground truth).
+    (:func:`riotlog.train.frames.level_windows`, from the windows' attitude and ground truth);
+    ``walk`` into the walk frame (the level frame turned by each sequence's
+    :func:`riotlog.train.frames.walk_angle`, from its samples table's IMU).
 
     ``labels`` is a split table (columns seq_id, win, start, split; one row a window). A
     window the split names but the table lacks, or whose ``start`` differs, raises a
@@ -159,7 +161,7 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     wanted = part_labels(labels, part)
     n = wanted.num_rows
     cols = _feature_columns(features)
-    level = frame == names.FRAME_INPUT_LEVEL
+    level = frame in names.FRAMES_INPUT_LEVELLED
     need_quat = quat or level
     extra = ["att"] if level and "att" not in cols else []
     read_cols = ["win", "start", *cols, *extra, "pos", *(["quat"] if need_quat else [])]
@@ -235,10 +237,34 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
         seq_col, win_col = seq_col[ok], win_col[ok]
         arrays = {k: v[ok] for k, v in arrays.items()}
     if level:
+        walk = None
+        if frame == names.FRAME_INPUT_WALK:
+            angle = {str(s): sequence_walk_angle(lake, str(s)) for s in np.unique(seq_col)}
+            walk = np.array([angle[str(s)] for s in seq_col])
         arrays["inputs"], arrays["pos"], arrays["quat"] = frames.level_windows(
-            arrays["inputs"], arrays["att"], arrays["pos"], arrays["quat"])
+            arrays["inputs"], arrays["att"], arrays["pos"], arrays["quat"], walk)
     return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"],
                      arrays.get("quat") if quat else None)
+
+
+def sequence_walk_angle(lake: Path, seq_id: str) -> float:
+    """rad: the walk frame's turn of one sequence (:func:`riotlog.train.frames.walk_angle`)
+    from the IMU columns of its samples table."""
+    path = tables.samples_path(lake, seq_id)
+    if not path.exists():
+        raise RiotlogError(f"{path}: missing samples table of sequence {seq_id!r}, which the walk "
+                           f"frame reads")
+    cols = ["t_ns", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z",
+            "att_w", "att_x", "att_y", "att_z"]
+    t = pq.read_table(path, columns=cols)
+
+    def block(names_: list[str]) -> np.ndarray:
+        return np.column_stack([t.column(c).to_numpy(zero_copy_only=False).astype(np.float64)
+                                for c in names_])
+
+    att = block(cols[7:])
+    return frames.walk_angle(t.column("t_ns").to_numpy(), block(cols[4:7]),
+                             None if np.isnan(att).all() else att, block(cols[1:4]))
 
 
 # -- normalisation -------------------------------------------------------------------------------

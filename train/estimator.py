@@ -25,6 +25,7 @@ marker's attitude), as the baselines write theirs.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -97,10 +98,17 @@ class RunEstimator:
             u, h = frames.tilted(s.features(self.features), s.attitude)
             src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0,
                                    source=heading.SOURCE_AUTO, field=self.field)
-            infos.append(dict(src.info))
+            info = dict(src.info)
+            psi = geometry.heading(src.quat)
+            if self.frame == names.FRAME_INPUT_WALK:  # IMU only, as in training
+                a = frames.walk_angle(s.t_ns, s.accel, s.attitude if s.attitude_source
+                                      == names.ATTITUDE_COREMOTION else None, s.gyro)
+                u, psi = frames.rotate_z(u, np.full(u.shape[0], -a)), psi + a
+                info["walk_angle_deg"] = f"{math.degrees(a):.1f}"
+            infos.append(info)
             tilted.append(u)
             rel_heading.append(h)
-            world_heading.append(geometry.heading(src.quat))
+            world_heading.append(psi)
             attitudes.append(heading.marker_attitude(src.quat))
         rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
                                  stride=self.stride, passes=self.passes, device=self.device,

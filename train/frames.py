@@ -16,6 +16,17 @@ in training (the marker's attitude less the phone-to-marker rotation), from a he
 source at inference (:mod:`riotlog.odometry.heading`), which turns the outputs back into
 the world with ``Rz(psi(s))``. The network learns speed and the walking direction relative
 to the phone (the placement), not the room.
+
+``walk``: the level frame turned further about z by ``a``, the sequence's walking direction
+in the phone's level frame (:func:`walk_angle`: the principal axis of the horizontal specific
+force with its sign from the gait phase, one angle a sequence, from the IMU alone), so that x
+points roughly where the walker goes however the phone is carried. Inputs become
+``Rz(h(t) - h(s) - a) T(t) v(t)``, targets and priors are turned by ``Rz(-psi(s) - a)`` and
+outputs back by ``Rz(psi(s) + a)``. In the level frame the network must remember which way
+the phone is carried (on the real corpus the walking direction relative to the phone is
+-62° to 178° from recording to recording, two holdings of the same iPhone 95° and -50°); in
+the walk frame it learns what is left (within ±10° of x for hand, trolley and device
+recordings; 16-45° for handbags, whose gait sign can flip).
 """
 
 from __future__ import annotations
@@ -29,7 +40,7 @@ from riotlog.errors import RiotlogError
 from riotlog.odometry import heading as headings
 from riotlog.schemas import names
 
-FRAMES = (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL)
+FRAMES = (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL, names.FRAME_INPUT_WALK)
 
 
 def check_frame(frame: str) -> str:
@@ -68,15 +79,33 @@ def phone_heading(quat_marker: np.ndarray) -> np.ndarray:
     return geometry.heading(headings.phone_from_marker(np.asarray(quat_marker, np.float64)))
 
 
+def walk_angle(t_ns: np.ndarray, accel: np.ndarray, attitude: np.ndarray | None,
+               gyro: np.ndarray | None = None) -> float:
+    """rad: the walk frame's turn for one sequence, its walking direction in the phone's level
+    frame (:func:`riotlog.odometry.baselines.walking_direction`), tilt from CoreMotion's
+    attitude (or, without one, from the accelerometer). IMU only: the same in training and at
+    inference."""
+    from riotlog.odometry import baselines
+
+    acc = np.asarray(accel, dtype=np.float64)
+    g = np.zeros_like(acc) if gyro is None else gyro
+    up, _ = headings.body_up(t_ns, g, acc, attitude)
+    return float(baselines.walking_direction(t_ns, acc, up))
+
+
 def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
-                  quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  quat: np.ndarray, walk: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Training windows in the level frame: ``inputs`` (n, T, 3k) body vectors, ``att``
     (n, T, 4) the phone's attitude, ``pos`` (n, T, 3) and ``quat`` (n, T, 4) the ground
     truth (world). Returns inputs (n, T, 3k), positions relative to the window's first
-    (n, T, 3) and the marker's attitude (n, T, 4), all in each window's F_s."""
+    (n, T, 3) and the marker's attitude (n, T, 4), all in each window's F_s; with ``walk``
+    (n,) rad, each window's walk-frame turn (:func:`walk_angle` of its sequence), in the walk
+    frame instead."""
     u, h = tilted(inputs, att)
-    x = rotate_z(u, h - h[:, :1])
-    psi = phone_heading(quat[:, 0])  # (n,)
+    a = np.zeros(h.shape[0]) if walk is None else np.asarray(walk, dtype=np.float64)
+    x = rotate_z(u, h - h[:, :1] - a[:, None])
+    psi = phone_heading(quat[:, 0]) + a  # (n,)
     rel = pos - pos[:, :1]
     turn = geometry.axis_angle_quat("z", -psi)[:, None, :]  # (n, 1, 4)
     q = geometry.canonical(geometry.quat_mul(np.broadcast_to(turn, quat.shape), quat))[0]

@@ -43,6 +43,11 @@ def lake(tmp_path_factory):
                                                    "augment_gyro_bias_dps": 0.5}} | {
         "model": {**TINY["model"], "n_features": 6}}))
     trainer.train_run(lake, "by-sequence", "gru", config=level, name="tiny-level", log=None)
+    walk = tmp / "tiny-walk.json"
+    walk.write_text(json.dumps({**TINY, "train": {**TINY["train"], "input_frame": "walk",
+                                                  "features": "imu6"}} | {
+        "model": {**TINY["model"], "n_features": 6}}))
+    trainer.train_run(lake, "by-sequence", "gru", config=walk, name="tiny-walk", log=None)
     return lake
 
 
@@ -61,7 +66,8 @@ def _corrupt_ground_truth_after_t0(log):
     logs.rewrite(contents)
 
 
-@pytest.mark.parametrize("version", ["tiny", "tiny-level", "stationary", "pdr", "strapdown"])
+@pytest.mark.parametrize("version", ["tiny", "tiny-level", "tiny-walk", "stationary", "pdr",
+                                     "strapdown"])
 def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(lake, version):
     log = lake / "logs" / "handheld-data1-1.mcap"
     estimators.infer(version, lake, log_paths=[log], log=None)
@@ -166,6 +172,24 @@ def test_a_level_run_says_its_frame_and_heading_source(lake):
     assert selfa[0]["alignment"] == "self" and "field_check" not in selfa[0]
     with pytest.raises(RiotlogError, match="always self-align"):
         estimators.infer("pdr", lake, log_paths=[log], alignment="self", log=None)
+
+
+def test_a_walk_run_turns_by_the_angle_its_training_windows_were_turned_by(lake):
+    """The walk frame's angle comes from the IMU alone, the same in training (the samples
+    table) and at inference (the log), and the estimate says which it took."""
+    from riotlog.train import data
+
+    log = lake / "logs" / "handheld-data1-2.mcap"
+    estimators.infer("tiny-walk", lake, log_paths=[log], log=None)
+    meta = [m.metadata for m in logs.read_all(log).metadata
+            if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == "tiny-walk"]
+    assert meta and meta[0]["input_frame"] == "walk"
+    trained = np.degrees(data.sequence_walk_angle(lake, "handheld-data1-2"))
+    assert float(meta[0]["walk_angle_deg"]) == pytest.approx(trained, abs=0.05)
+    level = _estimates(lake, "tiny-level", log) if logs.read_all(log).topic(
+        names.topic_est_pose("tiny-level")) else None
+    walk = _estimates(lake, "tiny-walk", log)
+    assert np.isfinite(walk).all() and (level is None or not np.array_equal(level, walk))
 
 
 def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):

@@ -49,6 +49,37 @@ def test_a_walk_turned_in_the_world_gives_the_same_targets():
     np.testing.assert_allclose(np.abs((qa * qb).sum(-1)), 1.0, atol=1e-4)  # same attitudes
 
 
+def test_the_walk_frame_is_the_level_frame_turned_by_the_walk_angle():
+    inputs, att, pos, quat = _windows(seed=3)
+    a = np.linspace(-2.0, 2.5, inputs.shape[0])
+    x0, rel0, q0 = frames.level_windows(inputs, att, pos, quat)
+    x1, rel1, q1 = frames.level_windows(inputs, att, pos, quat, a)
+    turn = np.broadcast_to(-a[:, None], x0.shape[:2])
+    np.testing.assert_allclose(x1, frames.rotate_z(x0.astype(np.float64), turn), atol=1e-4)
+    np.testing.assert_allclose(rel1, frames.rotate_z(rel0.astype(np.float64), turn), atol=1e-4)
+    rz = geometry.axis_angle_quat("z", -a)[:, None, :]
+    np.testing.assert_allclose(np.abs((geometry.quat_mul(np.broadcast_to(rz, q0.shape), q0)
+                                       * q1).sum(-1)), 1.0, atol=1e-4)
+    # and the targets turn back into the world by the phone's heading plus the angle
+    back = frames.rotate_z(rel1.astype(np.float64), (frames.phone_heading(quat[:, 0]) + a)[:, None])
+    np.testing.assert_allclose(back, pos - pos[:, :1], atol=1e-5)
+
+
+def test_the_walk_angle_points_where_a_synthetic_walker_goes():
+    """A phone held level, turned 60° from the walking direction: the body bobs forwards and
+    back along the walk at the step rate (decelerating after the vertical peak), the walk
+    angle finds the walking direction in the phone's frame."""
+    t = np.arange(3000) * 0.01
+    f = 2.0 * np.pi * 1.8 * t
+    fwd, up_ = 1.5 * np.sin(f - 0.9), 9.81 + 2.0 * np.sin(f)  # forward lags the vertical
+    walk = np.radians(60.0)  # the walking direction in the phone's level frame
+    accel = np.column_stack([fwd * np.cos(walk), fwd * np.sin(walk), up_])
+    att = np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1))  # level, no tilt
+    a = frames.walk_angle((t * 1e9).astype(np.int64), accel, att)
+    err = np.degrees(np.angle(np.exp(1j * (a - walk))))
+    assert abs(err) < 5.0 or abs(abs(err) - 180.0) < 5.0  # the axis, whatever the sign rule
+
+
 def test_the_first_input_vector_is_the_tilted_body_vector():
     """At the window's start the frame is the phone's own heading: only the tilt is removed."""
     inputs, att, pos, quat = _windows(seed=3)
