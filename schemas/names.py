@@ -190,6 +190,8 @@ RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validatio
 FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"
 FEATURES_IMU6 = "imu6"  #: gyro and accelerometer only (no magnetometer: nothing ties a model to a room)
+#: imu6 and the sequence's walking direction relative to the phone as a unit vector (level frame only)
+FEATURES_IMU6_WALK = "imu6+walk"
 #: the frame a model's inputs and outputs are in (riotlog.train.frames)
 #: ``riotlog infer RUN --priors truth``: the version a run writes when fed the ground-truth
 #: position priors after t0 (not honest: the paper's test-time protocol, for comparison)

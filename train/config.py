@@ -177,8 +177,12 @@ class TrainConfig:
     prior_dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT),
-                 "features", f"expected imu9, imu6 or imu9+att, got {self.features!r}")
+        _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT,
+                                   names.FEATURES_IMU6_WALK),
+                 "features", f"expected imu9, imu6, imu9+att or imu6+walk, got {self.features!r}")
+        _require(not (self.features == names.FEATURES_IMU6_WALK
+                      and self.input_frame != names.FRAME_INPUT_LEVEL),
+                 "features", "imu6+walk is an input of the level frame only")
         _require(self.input_frame in (names.FRAME_INPUT_BODY, *names.FRAMES_INPUT_LEVELLED),
                  "input_frame", f"expected body, level or walk, got {self.input_frame!r}")
         _require(not (self.input_frame in names.FRAMES_INPUT_LEVELLED
@@ -194,7 +198,8 @@ class TrainConfig:
                  f"expected an integer >= 0, got {self.augment_lag_samples}")
         _require(self.augment_hard_iron_ut >= 0.0, "augment_hard_iron_ut",
                  f"expected >= 0, got {self.augment_hard_iron_ut}")
-        _require(not (self.augment_hard_iron_ut > 0.0 and self.features == names.FEATURES_IMU6),
+        _require(not (self.augment_hard_iron_ut > 0.0
+                      and self.features in (names.FEATURES_IMU6, names.FEATURES_IMU6_WALK)),
                  "augment_hard_iron_ut", "imu6 inputs have no magnetometer to offset")
         _require(self.batch_size >= 1, "batch_size", f"expected an integer >= 1, got {self.batch_size}")
         _require(self.lr > 0.0, "lr", f"expected > 0, got {self.lr}")

@@ -53,10 +53,15 @@ from riotlog.errors import RiotlogError
 #: ``imu9+att``: those, then CoreMotion's attitude quaternion (w, x, y, z; arbitrary yaw
 #: reference), 13 values a step.
 #: ``imu6``: gyro and specific force only, the first 6 of the ``imu`` column.
+#: ``imu6+walk``: those, then the sequence's walking direction relative to the phone
+#: (:func:`riotlog.train.frames.walk_angle`) as a unit vector in the phone's level frame,
+#: turned into each window's frame like the IMU vectors (level frame only): a hint the network
+#: may take or leave, where the walk frame imposes it.
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     names.FEATURES_IMU9: ("imu",),
     names.FEATURES_IMU9_ATT: ("imu", "att"),
     names.FEATURES_IMU6: ("imu",),
+    names.FEATURES_IMU6_WALK: ("imu",),
 }
 _WIDTH = {"imu": len(WINDOW_IMU_FEATURES), "att": 4, "pos": 3, "quat": 4}
 _IMU6 = 6  #: imu6 keeps this many of the imu column's values
@@ -70,12 +75,16 @@ def feature_names(features: str) -> list[str]:
     out: list[str] = []
     for col in _feature_columns(features):
         out += list(WINDOW_IMU_FEATURES) if col == "imu" else [f"{col}_{c}" for c in "wxyz"]
+    if features == names.FEATURES_IMU6_WALK:
+        return out[:_IMU6] + ["walk_x", "walk_y", "walk_z"]
     return out[:_IMU6] if features == names.FEATURES_IMU6 else out
 
 
 def n_features(features: str) -> int:
     if features == names.FEATURES_IMU6:
         return _IMU6
+    if features == names.FEATURES_IMU6_WALK:
+        return _IMU6 + 3
     return sum(_WIDTH[c] for c in _feature_columns(features))
 
 
@@ -214,7 +223,8 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
             idx = np.flatnonzero(keep)
             feats = [tensor_column(batch.column(c))[idx] for c in cols]
             x = feats[0] if len(feats) == 1 else np.concatenate(feats, axis=2)
-            arrays["inputs"][at] = x[..., :arrays["inputs"].shape[2]]
+            width = _IMU6 if features == names.FEATURES_IMU6_WALK else arrays["inputs"].shape[2]
+            arrays["inputs"][at, :, :width] = x[..., :width]  # imu6+walk: the hint comes below
             arrays["pos"][at] = tensor_column(batch.column("pos"))[idx]
             if need_quat:
                 arrays["quat"][at] = tensor_column(batch.column("quat"))[idx]
@@ -236,13 +246,17 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     if not ok.all():
         seq_col, win_col = seq_col[ok], win_col[ok]
         arrays = {k: v[ok] for k, v in arrays.items()}
+    hint = features == names.FEATURES_IMU6_WALK
+    if hint and not level:
+        raise RiotlogError("features imu6+walk: the walking direction is a level-frame input")
     if level:
         walk = None
-        if frame == names.FRAME_INPUT_WALK:
+        if frame == names.FRAME_INPUT_WALK or hint:
             angle = {str(s): sequence_walk_angle(lake, str(s)) for s in np.unique(seq_col)}
             walk = np.array([angle[str(s)] for s in seq_col])
         arrays["inputs"], arrays["pos"], arrays["quat"] = frames.level_windows(
-            arrays["inputs"], arrays["att"], arrays["pos"], arrays["quat"], walk)
+            arrays["inputs"][..., :_IMU6] if hint else arrays["inputs"], arrays["att"],
+            arrays["pos"], arrays["quat"], None if hint else walk, hint=walk if hint else None)
     return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"],
                      arrays.get("quat") if quat else None)
 

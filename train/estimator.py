@@ -94,16 +94,21 @@ class RunEstimator:
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
         tilted, rel_heading, world_heading, attitudes, infos = [], [], [], [], []
+        hint = self.features == names.FEATURES_IMU6_WALK
         for s in seqs:
-            u, h = frames.tilted(s.features(self.features), s.attitude)
+            u, h = frames.tilted(s.features(names.FEATURES_IMU6 if hint else self.features),
+                                 s.attitude)
             src = heading.estimate(s.t_ns, s.gyro, s.accel, s.mag, s.attitude, s.quat0,
                                    source=heading.SOURCE_AUTO, field=self.field)
             info = dict(src.info)
             psi = geometry.heading(src.quat)
-            if self.frame == names.FRAME_INPUT_WALK:  # IMU only, as in training
+            if self.frame == names.FRAME_INPUT_WALK or hint:  # IMU only, as in training
                 a = frames.walk_angle(s.t_ns, s.accel, s.attitude if s.attitude_source
                                       == names.ATTITUDE_COREMOTION else None, s.gyro)
-                u, psi = frames.rotate_z(u, np.full(u.shape[0], -a)), psi + a
+                if hint:
+                    u = np.concatenate([u, frames.walk_hint(a, u.shape[0])], axis=1)
+                else:
+                    u, psi = frames.rotate_z(u, np.full(u.shape[0], -a)), psi + a
                 info["walk_angle_deg"] = f"{math.degrees(a):.1f}"
             infos.append(info)
             tilted.append(u)

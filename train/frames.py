@@ -93,16 +93,28 @@ def walk_angle(t_ns: np.ndarray, accel: np.ndarray, attitude: np.ndarray | None,
     return float(baselines.walking_direction(t_ns, acc, up))
 
 
+def walk_hint(angle: float, n: int) -> np.ndarray:
+    """(n, 3) float32: the walking direction ``angle`` (rad, :func:`walk_angle`) as a unit
+    vector in the phone's level frame, one row a sample: the ``imu6+walk`` features' last three
+    columns, appended after the tilt and turned into each window's frame like the IMU's."""
+    return np.tile(np.array([math.cos(angle), math.sin(angle), 0.0], np.float32), (n, 1))
+
+
 def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
-                  quat: np.ndarray, walk: np.ndarray | None = None
+                  quat: np.ndarray, walk: np.ndarray | None = None, *,
+                  hint: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Training windows in the level frame: ``inputs`` (n, T, 3k) body vectors, ``att``
     (n, T, 4) the phone's attitude, ``pos`` (n, T, 3) and ``quat`` (n, T, 4) the ground
     truth (world). Returns inputs (n, T, 3k), positions relative to the window's first
     (n, T, 3) and the marker's attitude (n, T, 4), all in each window's F_s; with ``walk``
     (n,) rad, each window's walk-frame turn (:func:`walk_angle` of its sequence), in the walk
-    frame instead."""
+    frame instead; with ``hint`` (n,) rad, each window's sequence's walking direction appended
+    to the tilted inputs (:func:`walk_hint`) before they are turned."""
     u, h = tilted(inputs, att)
+    if hint is not None:
+        T = u.shape[1]
+        u = np.concatenate([u, np.stack([walk_hint(float(a), T) for a in hint])], axis=-1)
     a = np.zeros(h.shape[0]) if walk is None else np.asarray(walk, dtype=np.float64)
     x = rotate_z(u, h - h[:, :1] - a[:, None])
     psi = phone_heading(quat[:, 0]) + a  # (n,)

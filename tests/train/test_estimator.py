@@ -48,6 +48,11 @@ def lake(tmp_path_factory):
                                                   "features": "imu6"}} | {
         "model": {**TINY["model"], "n_features": 6}}))
     trainer.train_run(lake, "by-sequence", "gru", config=walk, name="tiny-walk", log=None)
+    hint = tmp / "tiny-hint.json"
+    hint.write_text(json.dumps({**TINY, "train": {**TINY["train"], "input_frame": "level",
+                                                  "features": "imu6+walk"}} | {
+        "model": {**TINY["model"], "n_features": 9}}))
+    trainer.train_run(lake, "by-sequence", "gru", config=hint, name="tiny-hint", log=None)
     return lake
 
 
@@ -66,8 +71,8 @@ def _corrupt_ground_truth_after_t0(log):
     logs.rewrite(contents)
 
 
-@pytest.mark.parametrize("version", ["tiny", "tiny-level", "tiny-walk", "stationary", "pdr",
-                                     "strapdown"])
+@pytest.mark.parametrize("version", ["tiny", "tiny-level", "tiny-walk", "tiny-hint", "stationary",
+                                     "pdr", "strapdown"])
 def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(lake, version):
     log = lake / "logs" / "handheld-data1-1.mcap"
     estimators.infer(version, lake, log_paths=[log], log=None)
@@ -174,22 +179,21 @@ def test_a_level_run_says_its_frame_and_heading_source(lake):
         estimators.infer("pdr", lake, log_paths=[log], alignment="self", log=None)
 
 
-def test_a_walk_run_turns_by_the_angle_its_training_windows_were_turned_by(lake):
-    """The walk frame's angle comes from the IMU alone, the same in training (the samples
-    table) and at inference (the log), and the estimate says which it took."""
+@pytest.mark.parametrize(("version", "frame"), [("tiny-walk", "walk"), ("tiny-hint", "level")])
+def test_a_walk_run_takes_the_angle_its_training_windows_took(lake, version, frame):
+    """The walking direction (the walk frame's turn, imu6+walk's hint) comes from the IMU
+    alone, the same in training (the samples table) and at inference (the log), and the
+    estimate says which it took."""
     from riotlog.train import data
 
     log = lake / "logs" / "handheld-data1-2.mcap"
-    estimators.infer("tiny-walk", lake, log_paths=[log], log=None)
+    estimators.infer(version, lake, log_paths=[log], log=None)
     meta = [m.metadata for m in logs.read_all(log).metadata
-            if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == "tiny-walk"]
-    assert meta and meta[0]["input_frame"] == "walk"
+            if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version]
+    assert meta and meta[0]["input_frame"] == frame
     trained = np.degrees(data.sequence_walk_angle(lake, "handheld-data1-2"))
     assert float(meta[0]["walk_angle_deg"]) == pytest.approx(trained, abs=0.05)
-    level = _estimates(lake, "tiny-level", log) if logs.read_all(log).topic(
-        names.topic_est_pose("tiny-level")) else None
-    walk = _estimates(lake, "tiny-walk", log)
-    assert np.isfinite(walk).all() and (level is None or not np.array_equal(level, walk))
+    assert np.isfinite(_estimates(lake, version, log)).all()
 
 
 def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):

@@ -65,6 +65,22 @@ def test_the_walk_frame_is_the_level_frame_turned_by_the_walk_angle():
     np.testing.assert_allclose(back, pos - pos[:, :1], atol=1e-5)
 
 
+def test_the_walk_hint_is_a_level_frame_vector_turned_like_the_imu():
+    inputs, att, pos, quat = _windows(seed=4)
+    a = np.linspace(-1.0, 3.0, inputs.shape[0])
+    x0, rel0, _ = frames.level_windows(inputs[..., :6], att, pos, quat)
+    x1, rel1, _ = frames.level_windows(inputs[..., :6], att, pos, quat, hint=a)
+    assert x1.shape[-1] == 9
+    np.testing.assert_allclose(x1[..., :6], x0, atol=1e-6)
+    np.testing.assert_allclose(rel1, rel0, atol=1e-6)
+    np.testing.assert_allclose(x1[:, 0, 6:], np.c_[np.cos(a), np.sin(a), np.zeros_like(a)], atol=1e-5)
+    # later samples: turned by the phone's heading change since the window's start
+    u, h = frames.tilted(inputs[..., :6], att)
+    d = a[:, None] + h - h[:, :1]
+    np.testing.assert_allclose(x1[..., 6], np.cos(d), atol=1e-4)
+    np.testing.assert_allclose(x1[..., 7], np.sin(d), atol=1e-4)
+
+
 def test_the_walk_angle_points_where_a_synthetic_walker_goes():
     """A phone held level, turned 60° from the walking direction: the body bobs forwards and
     back along the walk at the step rate (decelerating after the vertical peak), the walk

@@ -263,7 +263,7 @@ def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: 
     ("input_frame", "world", "expected body, level or walk"),
     ("prior_dropout", 1.5, "expected a share in"),
     ("augment_yaw", True, "level and walk frames only"),
-    ("features", "imu12", r"expected imu9, imu6 or imu9\+att"),
+    ("features", "imu12", r"expected imu9, imu6, imu9\+att or imu6\+walk"),
     ("augment_lag_samples", -1, "expected an integer >= 0"),
     ("augment_hard_iron_ut", -2.0, "expected >= 0"),
 ])
