@@ -63,8 +63,12 @@ IMU_WINDOW_S = 10  #: live, the IMU plots show the last IMU_WINDOW_S seconds
 IMU_PLOT_FIELDS = (("angular_velocity", "rotation rate (rad/s)"),
                    ("linear_acceleration", "specific force (m/s²)"))
 ERROR_FIELD = "error_m"
-#: legends above the plot, not floating over the traces
-LEGEND = "top"
+#: legends in a column left of the plot, not floating over the traces; "top" stacks one
+#: 30 px row a series above the plot, which left a 250 px panel a third of its height
+LEGEND = "left"
+#: the legend column's width (px, Lichtblick's ``sidebarDimension``): the colour swatch and
+#: padding, and this much a character of the longest label (13 px Inter), within these bounds
+LEGEND_BASE_PX, LEGEND_CHAR_PX, LEGEND_MIN_PX, LEGEND_MAX_PX = 56, 8, 64, 240
 
 PANEL_3D = "3D!riotlog"
 PANEL_IMU = ("Plot!riotlog-gyro", "Plot!riotlog-accel")  #: one a field of IMU_PLOT_FIELDS
@@ -247,11 +251,18 @@ def _panel_3d(versions: list[str], follow: str, extent: Extent, preload: int) ->
     })
 
 
+def legend_width(labels: list[str]) -> int:
+    """The legend column's width (px) for these series labels."""
+    longest = max((len(s) for s in labels), default=0)
+    return min(max(LEGEND_BASE_PX + LEGEND_CHAR_PX * longest, LEGEND_MIN_PX), LEGEND_MAX_PX)
+
+
 def _plot(title: str, paths: list[dict], **extra) -> dict:
     return _titled(title, {
         "paths": paths, "showXAxisLabels": True, "showYAxisLabels": True, "showLegend": True,
         "legendDisplay": LEGEND, "showPlotValuesInLegend": False, "isSynced": True,
-        "xAxisVal": "timestamp", "sidebarDimension": 240, **extra,
+        "xAxisVal": "timestamp", "sidebarDimension": legend_width([p["label"] for p in paths]),
+        **extra,
     })
 
 

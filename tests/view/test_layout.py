@@ -83,7 +83,10 @@ def test_the_layout_has_a_3d_panel_plots_and_raw_messages_for_the_versions(tmp_p
     assert [p["value"] for p in error["paths"]] == [
         f"{names.topic_est_error(v)}.error_m" for v in VERSIONS]
     for plot in (gyro, accel, error):
-        assert plot["legendDisplay"] == "top"  # not floating over the traces
+        # a column beside the traces, as wide as the longest label needs
+        assert plot["legendDisplay"] == "left"
+        longest = max(len(p["label"]) for p in plot["paths"])
+        assert longest * layout.LEGEND_CHAR_PX <= plot["sidebarDimension"] <= layout.LEGEND_MAX_PX
         # from a file Lichtblick's follow window stays on its first range: the whole log
         # with the moving cursor instead
         assert "followingViewWidth" not in plot
