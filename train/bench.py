@@ -14,20 +14,25 @@ that drift in the machine's speed hits both alike:
 
 Same model, optimizer, batch size and number of steps; ``warmup`` steps (alternating the
 two) are not timed; timed steps come in pairs, one of each, the order alternating from
-pair to pair. ``ratio = floor_samples_per_s / samples_per_s``: how much slower a step
-is through the loader; "the loader costs at most 10%" is ``ratio <= 1.10``. Reading the
+pair to pair. The rates are of the median step of each side (the spreads of the steps and
+of each pair's ratio are reported, :mod:`riotlog.timing`); ``ratio = floor_samples_per_s /
+samples_per_s``: how much slower a step is through the loader; "the loader costs at most
+10%" is ``ratio <= 1.10``. Reading the
 windows from Parquet into memory happens once a run, not once a step: it is reported as
 ``load_seconds``, outside the ratio. Steps are cycle-1 steps (true priors) unless ``cycle=2``.
 """
 
 from __future__ import annotations
 
+import statistics
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from riotlog.timing import interleaved, summarise
 
 TARGET_LOADER_RATIO = 1.10
 BENCH_SPLIT = "bench"
@@ -114,17 +119,17 @@ def bench_train(lake: Path, split: str, model_kind: str = "riot", *, steps: int 
     for i in range(warmup):
         loader_step() if i % 2 == 0 else floor_step(i % steps)
     sync()
-    loader_s = floor_s = 0.0
+    loader_t: list[float] = []
+    floor_t: list[float] = []
     for i in range(steps):  # pairs of steps, in alternating order: no side gains from going first
         for through in ((True, False) if i % 2 == 0 else (False, True)):
             t = time.perf_counter()
             loader_step() if through else floor_step(i)
             sync()
-            if through:
-                loader_s += time.perf_counter() - t
-            else:
-                floor_s += time.perf_counter() - t
-    sps, floor_sps = steps * b / loader_s, steps * b / floor_s
+            (loader_t if through else floor_t).append(time.perf_counter() - t)
+    s = summarise({"loader": loader_t, "floor": floor_t}, "loader", "floor")
+    loader_med, floor_med = statistics.median(loader_t), statistics.median(floor_t)
+    sps, floor_sps = b / loader_med, b / floor_med
     # the loader alone, no model: what the pairs above measure through the noise of the steps
     n_alone = 50
     sync()
@@ -144,9 +149,13 @@ def bench_train(lake: Path, split: str, model_kind: str = "riot", *, steps: int 
         "floor_samples_per_s": round(floor_sps, 4),
         "ratio": round(floor_sps / sps, 4),
         "target_ratio": TARGET_LOADER_RATIO,
-        "loader_ms_per_step": round((loader_s - floor_s) / steps * 1e3, 3),
+        "loader_step_spread": s["loader_spread"],
+        "floor_step_spread": s["floor_spread"],
+        "pair_ratio_median": s["pair_ratio_median"],
+        "pair_ratio_spread": s["pair_ratio_spread"],
+        "loader_ms_per_step": round((loader_med - floor_med) * 1e3, 3),
         "loader_alone_ms_per_batch": round(alone_ms, 3),
-        "floor_ms_per_step": round(floor_s / steps * 1e3, 3),
+        "floor_ms_per_step": round(floor_med * 1e3, 3),
         "load_seconds": round(load_seconds, 3),
         "train_windows": len(train),
         "torch_threads": torch.get_num_threads(),
@@ -160,9 +169,12 @@ def format_result(r: dict[str, Any]) -> list[str]:
     return [
         (f"train {r['model']} (paper config), batch {r['batch_size']}, {r['steps']} timed steps after "
          f"{r['warmup']} warm-up, cycle {r['cycle']}, on {r['device']} ({r['torch_threads']} threads)"),
-        f"  loader  {r['samples_per_s']:10.1f} windows/s",
-        f"  floor   {r['floor_samples_per_s']:10.1f} windows/s  (the same steps on tensors already in memory)",
-        (f"  ratio floor/loader {r['ratio']:.3f}  ({ok} the target <= {r['target_ratio']:.2f}); "
+        (f"  loader  {r['samples_per_s']:10.1f} windows/s  (median step; spread of the steps "
+         f"{r['loader_step_spread']:.2f})"),
+        (f"  floor   {r['floor_samples_per_s']:10.1f} windows/s  (the same steps on tensors already in "
+         f"memory; spread {r['floor_step_spread']:.2f})"),
+        (f"  ratio floor/loader {r['ratio']:.3f}  (per pair: median {r['pair_ratio_median']:.3f}, "
+         f"spread {r['pair_ratio_spread']:.2f}; {ok} the target <= {r['target_ratio']:.2f}); "
          f"the loader adds {r['loader_ms_per_step']:.2f} ms to a {r['floor_ms_per_step']:.1f} ms step "
          f"(alone, no model: {r['loader_alone_ms_per_batch']:.3f} ms a batch)"),
         f"  reading {r['train_windows']} train windows into memory took {r['load_seconds']:.2f} s (once a run)",
@@ -179,20 +191,20 @@ TARGET_INFER_SPEEDUP = 5.0
 
 
 def bench_infer(feats: list, model_kind: str = "riot", *, passes: int = 3,
-                seed: int = 0) -> dict[str, Any]:
+                seed: int = 0, repeats: int = 3) -> dict[str, Any]:
     """Recursive inference of sequences given as their (n, 9) IMU features (gyro, accel,
     mag), batched across sequences as ``riotlog infer`` does, and in the same run one
-    sequence at a time (the floor).
+    sequence at a time (the floor), ``repeats`` times each, interleaved
+    (:mod:`riotlog.timing`); the rates are of the medians.
 
     The model is the small configuration of ``model_kind`` with its initial weights: the
     time of a forward pass does not depend on what the weights are. Returns model,
     sequences, windows, windows_per_s (batched), floor_windows_per_s (one at a time),
-    speedup and target_speedup.
+    speedup and target_speedup, with the spreads of both sides and of each round's ratio.
     """
     import numpy as np
     import torch
 
-    from riotlog.schemas import names
     from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
     from riotlog.train.estimator import _starts, recursive_estimate
@@ -202,24 +214,31 @@ def bench_infer(feats: list, model_kind: str = "riot", *, passes: int = 3,
     torch.manual_seed(seed)
     model = build_model(cfg.model).eval()
     window, stride = cfg.model.window, cfg.model.window // 2
+    feats = [f[:, : cfg.model.n_features] for f in feats]  # the small configs take imu6
     x = np.concatenate(feats)
-    norm = NormStats(names.FEATURES_IMU9, tuple(x.mean(0).tolist()), tuple(x.std(0).tolist()))
+    norm = NormStats(cfg.train.features, tuple(x.mean(0).tolist()), tuple(x.std(0).tolist()))
     n_windows = sum(len(_starts(f.shape[0], window, stride)) for f in feats)
     recursive_estimate(model, norm, [feats[0][: window * 2]], window=window, stride=stride,
                        passes=passes)  # warm-up
-    t0 = time.perf_counter()
-    recursive_estimate(model, norm, feats, window=window, stride=stride, passes=passes)
-    batched = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for f in feats:
-        recursive_estimate(model, norm, [f], window=window, stride=stride, passes=passes)
-    alone = time.perf_counter() - t0
+
+    def batched() -> None:
+        recursive_estimate(model, norm, feats, window=window, stride=stride, passes=passes)
+
+    def alone() -> None:
+        for f in feats:
+            recursive_estimate(model, norm, [f], window=window, stride=stride, passes=passes)
+
+    times = interleaved({"alone": alone, "batched": batched}, repeats)
+    s = summarise(times, "alone", "batched")
     return {
         "model": model_kind, "config": f"{model_kind}-small", "sequences": len(feats),
         "windows": n_windows, "passes": passes, "torch_threads": torch.get_num_threads(),
-        "windows_per_s": round(n_windows / batched, 1),
-        "floor_windows_per_s": round(n_windows / alone, 1),
-        "speedup": round(alone / batched, 2), "target_speedup": TARGET_INFER_SPEEDUP,
+        "repeats": repeats,
+        "windows_per_s": round(n_windows / s["batched_s"], 1),
+        "floor_windows_per_s": round(n_windows / s["alone_s"], 1),
+        "speedup": round(s["alone_s"] / s["batched_s"], 2), "target_speedup": TARGET_INFER_SPEEDUP,
+        "batched_spread": s["batched_spread"], "floor_spread": s["alone_spread"],
+        "pair_speedup_median": s["pair_ratio_median"], "pair_speedup_spread": s["pair_ratio_spread"],
     }
 
 
@@ -228,7 +247,10 @@ def format_infer(r: dict[str, Any]) -> list[str]:
     return [
         (f"infer {r['model']} ({r['config']}), {r['sequences']} sequences, {r['windows']} windows, "
          f"{r['passes']} passes a window, {r['torch_threads']} threads"),
-        f"  batched across sequences  {r['windows_per_s']:10.1f} windows/s",
-        f"  one sequence at a time    {r['floor_windows_per_s']:10.1f} windows/s",
-        f"  speed-up {r['speedup']:.2f}  ({ok} the target >= {r['target_speedup']:g})",
+        (f"  batched across sequences  {r['windows_per_s']:10.1f} windows/s  (median of "
+         f"{r['repeats']}, spread {r['batched_spread']:.2f})"),
+        (f"  one sequence at a time    {r['floor_windows_per_s']:10.1f} windows/s  (spread "
+         f"{r['floor_spread']:.2f})"),
+        (f"  speed-up {r['speedup']:.2f}  (per round: median {r['pair_speedup_median']:.2f}, spread "
+         f"{r['pair_speedup_spread']:.2f}; {ok} the target >= {r['target_speedup']:g})"),
     ]

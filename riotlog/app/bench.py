@@ -67,7 +67,7 @@ def _ingest_once(root: Path, lake: Path) -> tuple[float, int]:
 
 
 def bench_ingest(rows: int, repeats: int = 3) -> dict:
-    from riotlog.app.benchlogs import interleaved, summarise
+    from riotlog.timing import interleaved, summarise
     from riotlog.ingest import synth
 
     sequences = max(1, math.ceil(rows / ROWS_PER_SEQUENCE))
@@ -134,7 +134,7 @@ def bench_train(model: str, steps: int = 10, device: str = "auto", *, seed: int 
                                  **options)
 
 
-def bench_infer(model: str, seed: int = 0) -> dict:
+def bench_infer(model: str, seed: int = 0, repeats: int = 3) -> dict:
     """Synthetic sequences read as ingest reads them, timed by
     :func:`riotlog.train.bench.bench_infer`."""
     import numpy as np
@@ -149,7 +149,7 @@ def bench_infer(model: str, seed: int = 0) -> dict:
             rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
                                        oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
             feats.append(np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1))
-    return bench.bench_infer(feats, model, seed=seed)
+    return bench.bench_infer(feats, model, seed=seed, repeats=repeats)
 
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
@@ -173,7 +173,7 @@ def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
         return 0
 
     if what == "infer":
-        result = bench_infer(model)
+        result = bench_infer(model, repeats=repeats)
         console.out(json.dumps(result) if as_json else "\n".join(format_infer(result)))
         return 0
     if what == "train":

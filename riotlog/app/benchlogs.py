@@ -25,11 +25,11 @@ Spread: (max - min) / median of the repeats, for each median reported.
 
 from __future__ import annotations
 
-import statistics
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
+
+from riotlog.timing import interleaved, summarise
 
 TARGET_READ_SPEEDUP = 10.0
 TARGET_WRITE_RATIO = 1.0
@@ -37,38 +37,6 @@ TARGET_REALTIME_FACTOR = 50.0
 HELD_VERSIONS = 3
 SYNTH_MINUTES = 4.0  #: OxIOD's sequences run 2 to 6 minutes
 BENCH_VERSION = "bench-write"
-
-
-def spread(xs: list[float]) -> float:
-    """(max - min) / median."""
-    m = statistics.median(xs)
-    return (max(xs) - min(xs)) / m if m else 0.0
-
-
-def interleaved(sides: dict[str, Callable[[], float | None]], repeats: int
-                ) -> dict[str, list[float]]:
-    """Run each side ``repeats`` times, one of each a round, the order alternating from round
-    to round; a side returns its own time (s) or None to be timed whole."""
-    names_ = list(sides)
-    out: dict[str, list[float]] = {k: [] for k in names_}
-    for r in range(repeats):
-        for k in (names_ if r % 2 == 0 else names_[::-1]):
-            t0 = time.perf_counter()
-            got = sides[k]()
-            out[k].append(got if got is not None else time.perf_counter() - t0)
-    return out
-
-
-def summarise(times: dict[str, list[float]], measured: str, floor: str) -> dict:
-    """Medians and spreads of both sides and their ratio, measured / floor, with the ratio of
-    each round's pair (its median and spread)."""
-    pairs = [a / b for a, b in zip(times[measured], times[floor])]
-    return {f"{measured}_s": round(statistics.median(times[measured]), 4),
-            f"{measured}_spread": round(spread(times[measured]), 3),
-            f"{floor}_s": round(statistics.median(times[floor]), 4),
-            f"{floor}_spread": round(spread(times[floor]), 3),
-            "pair_ratio_median": round(statistics.median(pairs), 3),
-            "pair_ratio_spread": round(spread(pairs), 3)}
 
 
 # --- the logs ------------------------------------------------------------------------------------

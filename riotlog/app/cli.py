@@ -588,7 +588,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sequences", type=int, default=8,
                    help="logs: how many sequences (default 8)")
     s.add_argument("--repeats", type=int, default=3,
-                   help="ingest, logs, replay: interleaved repeats of each side (default 3)")
+                   help="ingest, infer, logs, replay: interleaved repeats of each side "
+                        "(default 3; train interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
     return p

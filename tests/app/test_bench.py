@@ -15,10 +15,26 @@ def test_bench_train_reports_loader_and_floor() -> None:
     assert r["ratio"] == pytest.approx(r["floor_samples_per_s"] / r["samples_per_s"], rel=1e-3)
     assert r["config"]["model"]["gru_hidden"] == 200  # the paper configuration
     assert len(format_result(r)) == 5
+    assert r["loader_step_spread"] >= 0 and r["floor_step_spread"] >= 0 and r["pair_ratio_median"] > 0
+
+
+def test_bench_infer_times_both_sides_interleaved_and_reports_medians() -> None:
+    import numpy as np
+
+    from riotlog.train.bench import bench_infer, format_infer
+
+    rng = np.random.default_rng(0)
+    feats = [rng.normal(size=(n, 9)).astype(np.float32) for n in (250, 320, 400)]
+    r = bench_infer(feats, "gru", passes=1, repeats=2)
+    assert r["sequences"] == 3 and r["repeats"] == 2 and r["windows"] > 3
+    assert r["windows_per_s"] > 0 and r["floor_windows_per_s"] > 0
+    assert r["speedup"] == pytest.approx(r["windows_per_s"] / r["floor_windows_per_s"], rel=0.02)
+    assert r["batched_spread"] >= 0 and r["pair_speedup_median"] > 0
+    assert len(format_infer(r)) == 4
 
 
 def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
-    from riotlog.app.benchlogs import interleaved, summarise
+    from riotlog.timing import interleaved, summarise
 
     calls = []
     times = interleaved({"a": lambda: calls.append("a") or 2.0,
