@@ -69,18 +69,19 @@ class Encoded:
         _check_nesting(self.ops)
         ops = np.array(_merge_consts(self.ops), dtype=np.int64).reshape(-1, 3)
         consts = np.frombuffer(self.consts, dtype=np.uint8) if self.consts else np.zeros(1, np.uint8)
-        # float columns go in as the bit patterns the kernel writes out
-        # (n, columns): the values of one row lie together
-        fbits = np.zeros((self.n, len(self.fcols)), dtype=np.uint64)
+        # float columns go in as the bit patterns the kernel writes out; (columns, n): each
+        # column is one contiguous row, filled in one pass (the kernel reads across them)
+        fbits = np.empty((len(self.fcols), self.n), dtype=np.uint64)
         for code, a, _ in self.ops:
             if code == OP_F32:
-                fbits[:, a] = np.asarray(self.fcols[a], dtype="<f4").view("<u4")
+                fbits[a] = np.asarray(self.fcols[a], dtype="<f4").view("<u4")
             elif code == OP_F64:
-                fbits[:, a] = np.asarray(self.fcols[a], dtype="<f8").view("<u8")
-        icols = (np.stack([np.asarray(c).astype(np.int64) for c in self.icols], axis=1)
-                 if self.icols else np.zeros((self.n, 0), dtype=np.int64))
+                fbits[a] = np.asarray(self.fcols[a], dtype="<f8").view("<u8")
+        icols = np.empty((len(self.icols), self.n), dtype=np.int64)
+        for j, c in enumerate(self.icols):
+            icols[j] = c
         for code, a, _ in self.ops:
-            if code == OP_VARINT and self.n and icols[:, a].min() < 0:
+            if code == OP_VARINT and self.n and icols[a].min() < 0:
                 raise ValueError("varints of negative integers are not written here")
         blob = self.blob if self.blob is not None else np.zeros(1, np.uint8)
         per_row = self._max_row_bytes(icols)
@@ -97,7 +98,7 @@ class Encoded:
         total = fixed * self.n
         for c, a, b in self.ops:
             if c == OP_BYTES:
-                total += int(icols[:, b].sum())
+                total += int(icols[b].sum())
         return total
 
     def flat(self) -> tuple[bytes, np.ndarray]:
@@ -132,7 +133,7 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                     out[pos + j] = consts[a + j]
                 pos += b
             elif code == 1:  # OP_F32
-                v = fbits[r, a]
+                v = fbits[a, r]
                 out[pos] = np.uint8(b)
                 out[pos + 1] = np.uint8(v & 0xFF)
                 out[pos + 2] = np.uint8((v >> 8) & 0xFF)
@@ -140,13 +141,13 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                 out[pos + 4] = np.uint8((v >> 24) & 0xFF)
                 pos += 5
             elif code == 2:  # OP_F64
-                v = fbits[r, a]
+                v = fbits[a, r]
                 out[pos] = np.uint8(b)
                 for j in range(8):
                     out[pos + 1 + j] = np.uint8((v >> (8 * j)) & 0xFF)
                 pos += 9
             elif code == 3:  # OP_VARINT
-                v = np.uint64(icols[r, a])
+                v = np.uint64(icols[a, r])
                 while v >= 0x80:
                     out[pos] = np.uint8((v & np.uint64(0x7F)) | np.uint64(0x80))
                     v >>= np.uint64(7)
@@ -176,11 +177,11 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                     v >>= 7
                 out[start + extra] = np.uint8(v)
             elif code == 6:  # OP_SKIP_UNLESS
-                if icols[r, a] == 0:
+                if icols[a, r] == 0:
                     i += b
             elif code == 7:  # OP_BYTES
-                o = icols[r, a]
-                m = icols[r, b]
+                o = icols[a, r]
+                m = icols[b, r]
                 for j in range(m):
                     out[pos + j] = blob[o + j]
                 pos += m
@@ -188,15 +189,15 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                 records[r, a, 0] = pos
                 out[pos] = 0x05
                 pos += 9  # the length is patched by OP_RECORD_END
-                ch = icols[r, b]
+                ch = icols[b, r]
                 out[pos] = np.uint8(ch & 0xFF)
                 out[pos + 1] = np.uint8((ch >> 8) & 0xFF)
-                seq = icols[r, b + 1]
+                seq = icols[b + 1, r]
                 for j in range(4):
                     out[pos + 2 + j] = np.uint8((seq >> (8 * j)) & 0xFF)
                 pos += 6
                 for c in range(2):
-                    u8[0] = np.uint64(icols[r, b + 2 + c])
+                    u8[0] = np.uint64(icols[b + 2 + c, r])
                     for j in range(8):
                         out[pos + j] = u8b[j]
                     pos += 8
@@ -207,10 +208,10 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                 for j in range(8):
                     out[start + 1 + j] = u8b[j]
             elif code == 10:  # OP_U8
-                out[pos] = np.uint8(icols[r, a] & 0xFF)
+                out[pos] = np.uint8(icols[a, r] & 0xFF)
                 pos += 1
             elif code == 11:  # OP_U64
-                u8[0] = np.uint64(icols[r, a])
+                u8[0] = np.uint64(icols[a, r])
                 for j in range(8):
                     out[pos + j] = u8b[j]
                 pos += 8
