@@ -18,6 +18,8 @@ import itertools
 import os
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
@@ -68,11 +70,31 @@ class AtomicFile:
         try:
             self._f.close()
             if exc_type is None:
-                _maybe_killed()
-                os.replace(self.tmp, self.path)
+                _commit(self.tmp, self.path)
         finally:
             if self.tmp.exists():
                 self.tmp.unlink()
+
+
+@contextmanager
+def atomic_path(path: Path | str) -> Iterator[Path]:
+    """``with atomic_path(path) as tmp: writer(tmp)``: for a writer that opens the file
+    itself (pyarrow writes a path without going through Python); ``path`` appears when the
+    block ends without an error, as :class:`AtomicFile` does it."""
+    path = Path(path)
+    tmp = temp_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        yield tmp
+        _commit(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    _maybe_killed()
+    os.replace(tmp, path)
 
 
 def write_bytes(path: Path | str, data: bytes) -> None:

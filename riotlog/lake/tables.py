@@ -8,7 +8,6 @@ Every file is written atomically.
 from __future__ import annotations
 
 import hashlib
-import io
 from pathlib import Path
 
 import numpy as np
@@ -47,17 +46,16 @@ def sequences_path(lake: Path) -> Path:
 
 
 def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
-    buf = io.BytesIO()
     # dictionaries only where values repeat (float dictionaries cost time, then fall back);
-    # byte-stream-split floats compress better and faster
+    # byte-stream-split floats compress better and faster. pyarrow writes the file itself:
+    # no copy of it in memory, and no Python call (nor the GIL) per page
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    pq.write_table(table, buf, compression=compression, use_dictionary=strings,
-                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
-                   write_statistics=compression != "none")
-    data = buf.getvalue()
-    atomic.write_bytes(path, data)
-    return len(data)
+    with atomic.atomic_path(path) as tmp:
+        pq.write_table(table, str(tmp), compression=compression, use_dictionary=strings,
+                       column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+                       write_statistics=compression != "none")
+        return tmp.stat().st_size
 
 
 def samples_table(rec: Recording) -> pa.Table:
