@@ -10,9 +10,11 @@ skipped unless ``force``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import (FIRST_COMPLETED, Future, ProcessPoolExecutor,
@@ -24,6 +26,7 @@ from riotlog import atomic
 from riotlog.lake import lock, logs
 from riotlog.lake import tables
 from riotlog.errors import RiotlogError
+from riotlog.mcap import protobulk
 from riotlog.schemas import names
 
 from . import convert, oxiod
@@ -153,16 +156,27 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: 
             on_progress(result, len(report.results), total)
 
     args = [(s, lake, window, stride, rows.get(s.seq_id), force) for s in found.sequences]
+    # the log encoder's compiled kernel loads while the first CSV files are read
+    warm = threading.Thread(target=_warm_up, daemon=True)
     try:
         if jobs == 1:
+            warm.start()
             for a in args:
                 done(ingest_sequence(*a))
         else:
             _run_parallel(args, jobs, done)
     except KeyboardInterrupt:
         report.interrupted = True
+    finally:
+        if warm.is_alive():
+            warm.join()
     report.results.sort(key=lambda r: r.seq_id)
     return report
+
+
+def _warm_up() -> None:
+    with contextlib.suppress(Exception):  # the first log written meets it again, in one line
+        protobulk.warm_up()
 
 
 def _run_parallel(args: list[tuple], jobs: int, done: Callable[[SequenceResult], None]) -> None:

@@ -140,7 +140,8 @@ def read_sequences(lake: Path) -> pa.Table:
     path = sequences_path(lake)
     if not path.exists():
         return ts.SEQUENCES.empty_table()
-    return pq.read_table(path)
+    with pq.ParquetFile(path) as f:  # one file: pq.read_table would import the dataset layer
+        return f.read()
 
 
 def write_sequences(lake: Path, rows: list[dict]) -> None:

@@ -222,6 +222,13 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
     return pos
 
 
+def warm_up() -> None:
+    """Load the compiled kernel (from numba's cache, or compile it): a first encode pays
+    for it, a fraction of a second; a writer may call this on a thread of its own first,
+    while it reads its inputs."""
+    field_varint(1, np.zeros(1, dtype=np.int64)).run()
+
+
 def _check_nesting(ops: list[tuple[int, int, int]]) -> None:
     """Refuse, before encoding, a program whose embedded-message lengths do not pair up or
     nest deeper than :data:`MAX_NESTING`."""

@@ -265,11 +265,11 @@ class _FileAssembler:
             self._copy_chunk(chunk)
         self._write_chunks()
         for a in w._attachments:
-            rec = _record(a)
-            start = self.put(rec)
+            start = self._put_attachment(a)
             self.attachment_indexes.append(AttachmentIndex(
-                offset=start, length=len(rec), log_time=a.log_time, create_time=a.create_time,
-                data_size=len(a.data), name=a.name, media_type=a.media_type))
+                offset=start, length=self.pos - start, log_time=a.log_time,
+                create_time=a.create_time, data_size=len(a.data), name=a.name,
+                media_type=a.media_type))
         for m in w._metadata:
             rec = _record(m)
             start = self.put(rec)
@@ -277,6 +277,21 @@ class _FileAssembler:
         data_end = _record(DataEnd(data_section_crc=0))
         self.put(data_end)
         self._write_summary()
+
+    def _put_attachment(self, a: Attachment) -> int:
+        """The record :meth:`mcap.records.Attachment.write` makes, its data written as it is
+        rather than copied into the record first (sources are megabytes)."""
+        name, media_type = a.name.encode(), a.media_type.encode()
+        head = (a.log_time.to_bytes(8, "little") + a.create_time.to_bytes(8, "little")
+                + len(name).to_bytes(4, "little") + name
+                + len(media_type).to_bytes(4, "little") + media_type
+                + len(a.data).to_bytes(8, "little"))
+        crc = zlib.crc32(a.data, zlib.crc32(head))
+        length = len(head) + len(a.data) + 4
+        start = self.put(bytes([Opcode.ATTACHMENT]) + length.to_bytes(8, "little") + head)
+        self.put(a.data)
+        self.put(crc.to_bytes(4, "little"))
+        return start
 
     def _merged(self) -> tuple[_Block, np.ndarray] | None:
         """All messages in log-time order, and the block each one is in."""
