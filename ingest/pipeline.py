@@ -25,6 +25,7 @@ from pathlib import Path
 from riotlog import atomic
 from riotlog.lake import lock, logs
 from riotlog.lake import tables
+from riotlog.lake.recording import Recording
 from riotlog.errors import RiotlogError
 from riotlog.mcap import protobulk
 from riotlog.schemas import names
@@ -72,9 +73,23 @@ def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride:
     return same and all(p.exists() for p in outputs)
 
 
-def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: int,
-                    old: dict | None, force: bool) -> SequenceResult:
-    """Ingest one sequence; any input problem becomes a failed result, not an exception."""
+@dataclass
+class _Read:
+    """A sequence read and converted, its files not yet written."""
+
+    src: oxiod.SequenceSource
+    rec: Recording
+    imu_raw: bytes
+    vi_raw: bytes
+    imu_sha: str
+    vi_sha: str
+    started: float
+
+
+def read_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: int,
+                  old: dict | None, force: bool) -> _Read | SequenceResult:
+    """Read and convert one sequence (nothing written): a :class:`SequenceResult` where it
+    is unchanged or its input has a problem."""
     started = time.perf_counter()
     try:
         imu_raw = oxiod.read_bytes(src.imu_path)
@@ -86,12 +101,30 @@ def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: 
         imu = oxiod.read_csv(src.imu_path, src.imu_columns, imu_raw)
         vicon = oxiod.read_csv(src.vicon_path, src.gt_columns, vi_raw)
         rec = convert.to_recording(src, imu, vicon, fmt.first_time_cell(imu_raw))
+    except RiotlogError as e:
+        return SequenceResult(src.seq_id, STATUS_FAILED, error=str(e),
+                              seconds=time.perf_counter() - started)
+    return _Read(src, rec, imu_raw, vi_raw, imu_sha, vi_sha, started)
+
+
+def ingest_sequence(src: oxiod.SequenceSource, lake: Path, window: int, stride: int,
+                    old: dict | None, force: bool) -> SequenceResult:
+    """Ingest one sequence; any input problem becomes a failed result, not an exception."""
+    got = read_sequence(src, lake, window, stride, old, force)
+    return got if isinstance(got, SequenceResult) else write_sequence(got, lake, window, stride)
+
+
+def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> SequenceResult:
+    """Write a sequence read by :func:`read_sequence`: its tables, its log, its row."""
+    src, rec, started = got.src, got.rec, got.started
+    imu_sha, vi_sha = got.imu_sha, got.vi_sha
+    try:
         # tables and log in two threads: parquet, numpy and zstd work without the GIL
         with ThreadPoolExecutor(max_workers=1) as pool:
             n_windows_f = pool.submit(tables.write_sequence_tables, lake, rec, window, stride)
             path = logs.log_path(lake, rec.seq_id)
             size = logs.write_log(
-                path, rec, [(src.imu_path.name, imu_raw), (src.vicon_path.name, vi_raw)],
+                path, rec, [(src.imu_path.name, got.imu_raw), (src.vicon_path.name, got.vi_raw)],
                 {"imu_sha256": imu_sha, "vicon_sha256": vi_sha, "window": str(window),
                  "stride": str(stride)})
             n_windows = n_windows_f.result()
@@ -161,8 +194,7 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: 
     try:
         if jobs == 1:
             warm.start()
-            for a in args:
-                done(ingest_sequence(*a))
+            _run_serial(args, lake, window, stride, done)
         else:
             _run_parallel(args, jobs, done)
     except KeyboardInterrupt:
@@ -172,6 +204,22 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: 
             warm.join()
     report.results.sort(key=lambda r: r.seq_id)
     return report
+
+
+def _run_serial(args: list[tuple], lake: Path, window: int, stride: int,
+                done: Callable[[SequenceResult], None]) -> None:
+    """One sequence after another, the next one read (on a thread) while one is written."""
+    reader = ThreadPoolExecutor(max_workers=1)
+    try:
+        ahead = reader.submit(read_sequence, *args[0]) if args else None
+        for i in range(len(args)):
+            got = ahead.result()
+            if i + 1 < len(args):
+                ahead = reader.submit(read_sequence, *args[i + 1])
+            done(got if isinstance(got, SequenceResult) else write_sequence(got, lake, window,
+                                                                            stride))
+    finally:
+        reader.shutdown(wait=True, cancel_futures=True)
 
 
 def _warm_up() -> None:

@@ -58,11 +58,16 @@ def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
         return tmp.stat().st_size
 
 
+def _repeated(text: str, n: int) -> pa.Array:
+    """A string column holding ``text`` ``n`` times (built in Arrow, not from a Python list)."""
+    return pa.repeat(pa.scalar(text, pa.string()), n)
+
+
 def samples_table(rec: Recording) -> pa.Table:
     n = rec.n
     absent = pa.nulls(n, pa.float32())  # a field the device does not have
     cols: dict[str, np.ndarray] = {
-        "seq_id": pa.array([rec.seq_id] * n, pa.string()) if n else pa.array([], pa.string()),
+        "seq_id": _repeated(rec.seq_id, n),
         "sample": rec.samples_index.astype(np.int32),
         "t_ns": rec.t_ns,
     }
@@ -94,7 +99,8 @@ def _tensor(values: np.ndarray, starts: np.ndarray, window: int) -> pa.Array:
     """(n, k) per-sample values -> fixed-size lists (m, window, k) of float32."""
     k = values.shape[1]
     idx = starts[:, None] + np.arange(window)[None, :]  # (m, window)
-    flat = np.ascontiguousarray(values[idx].astype(np.float32).reshape(-1))
+    # to float32 before the gather: each sample lands in window / stride windows
+    flat = values.astype(np.float32, copy=False)[idx].reshape(-1)
     inner = pa.FixedSizeListArray.from_arrays(pa.array(flat), k)
     return pa.FixedSizeListArray.from_arrays(inner, window)
 
@@ -115,7 +121,7 @@ def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
     imu = np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1)
     schema = ts.windows_schema(window)
     return pa.Table.from_arrays([
-        pa.array([rec.seq_id] * m, pa.string()),
+        _repeated(rec.seq_id, m),
         pa.array(np.arange(m, dtype=np.int32)),
         pa.array(starts.astype(np.int32)),
         pa.array(rec.t_ns[starts] if m else np.zeros(0, np.int64)),

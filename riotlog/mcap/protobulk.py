@@ -222,11 +222,23 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
     return pos
 
 
+@numba.njit(cache=True, nogil=True)
+def gather(src, src_start, length, out_start, out):  # pragma: no cover - compiled
+    """Copy ``src[src_start[i] : src_start[i] + length[i]]`` to ``out`` at ``out_start[i]``
+    for every i (uint8 arrays; int64 positions): records into a chunk, without the GIL."""
+    for i in range(src_start.shape[0]):
+        s = src_start[i]
+        o = out_start[i]
+        out[o:o + length[i]] = src[s:s + length[i]]
+
+
 def warm_up() -> None:
-    """Load the compiled kernel (from numba's cache, or compile it): a first encode pays
-    for it, a fraction of a second; a writer may call this on a thread of its own first,
-    while it reads its inputs."""
+    """Load the compiled kernels (from numba's cache, or compile them): a first encode
+    pays for it, a fraction of a second; a writer may call this on a thread of its own
+    first, while it reads its inputs."""
     field_varint(1, np.zeros(1, dtype=np.int64)).run()
+    one = np.zeros(1, dtype=np.int64)
+    gather(np.zeros(1, np.uint8), one, one, one, np.zeros(1, np.uint8))
 
 
 def _check_nesting(ops: list[tuple[int, int, int]]) -> None:

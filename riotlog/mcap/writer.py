@@ -314,46 +314,46 @@ class _FileAssembler:
         if merged is None:
             return
         m, which = merged
-        blobs = [b.blob for b in self.w._blocks]
+        blocks = self.w._blocks
+        blobs = [np.frombuffer(b.blob, dtype=np.uint8) for b in blocks]
+        src = blobs[0] if len(blobs) == 1 else np.concatenate(blobs)
+        base = np.cumsum([0] + [b.size for b in blobs[:-1]])  # where each block starts in src
+        n = m.time.shape[0]
         out_end = np.cumsum(m.length)
         out_start = out_end - m.length
+        total = int(out_end[-1])
         # cut before the message that would take a chunk past chunk_size
         cuts = [0]
         target = self.w._chunk_size
         while True:
             i = int(np.searchsorted(out_end, out_start[cuts[-1]] + target, "right"))
             i = max(i, cuts[-1] + 1)
-            if i >= m.time.shape[0]:
+            if i >= n:
                 break
             cuts.append(i)
-        cuts.append(m.time.shape[0])
-        # runs: consecutive messages that lie back to back in the same block
-        contiguous = np.zeros(m.time.shape[0], dtype=bool)
+        cuts.append(n)
+        # runs: consecutive messages that lie back to back in the same block, copied at once
+        contiguous = np.zeros(n, dtype=bool)
         contiguous[1:] = (which[1:] == which[:-1]) & (m.offset[1:] == m.offset[:-1] + m.length[:-1])
-        cut_mask = np.zeros_like(contiguous)
-        cut_mask[np.array(cuts[:-1])] = True
-        run_starts = np.flatnonzero(~contiguous | cut_mask)
-        def gather(a: int, b: int) -> bytes:
-            r0 = int(np.searchsorted(run_starts, a))
-            r1 = int(np.searchsorted(run_starts, b))
-            starts = run_starts[r0:r1]
-            ends = np.append(starts[1:], b)
-            pieces = []
-            for s, e in zip(starts.tolist(), ends.tolist()):
-                o0 = int(m.offset[s])
-                o1 = int(m.offset[e - 1] + m.length[e - 1])
-                pieces.append(blobs[which[s]][o0:o1])
-            return b"".join(pieces)
+        contiguous[np.array(cuts[:-1])] = False  # a run never crosses a chunk boundary
+        run_starts = np.flatnonzero(~contiguous)
+        run_out = out_start[run_starts]
+        run_len = np.diff(np.append(run_out, total))
+        run_src = m.offset[run_starts] + base[which[run_starts]]
 
-        def pack(span: tuple[int, int]) -> tuple[int, int, int, bytes]:
-            records = gather(*span)
+        def pack(span: tuple[int, int]) -> tuple[int, int, bytes]:
+            a, b = span
+            r0, r1 = np.searchsorted(run_starts, [a, b])
+            o0 = int(out_start[a])
+            records = np.empty((int(out_end[b - 1]) - o0), dtype=np.uint8)
+            pb.gather(src, run_src[r0:r1], run_len[r0:r1], run_out[r0:r1] - o0, records)
             compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-            return len(records), zlib.crc32(records), span[0], compressor.compress(records)
+            return records.size, zlib.crc32(records), compressor.compress(records)
 
-        # zstd and crc32 run without the GIL: compress chunks on two threads, write in order
+        # the copy, zstd and crc32 run without the GIL: chunks on two threads, written in order
         spans = list(zip(cuts[:-1], cuts[1:]))
         with ThreadPoolExecutor(max_workers=COMPRESS_THREADS) as pool:
-            for (a, b), (size, crc, _, compressed) in zip(spans, pool.map(pack, spans)):
+            for (a, b), (size, crc, compressed) in zip(spans, pool.map(pack, spans)):
                 self._write_chunk(size, crc, compressed, m.time[a:b], m.channel[a:b],
                                   out_start[a:b] - out_start[a])
 
@@ -400,16 +400,24 @@ class _FileAssembler:
         chunk_length = self.pos - chunk_start
         index_offsets: dict[int, int] = {}
         index_start = self.pos
-        for cid in np.unique(channel).tolist():
-            sel = channel == cid
-            entries = np.zeros(int(sel.sum()), dtype=_INDEX_ENTRY)
-            entries["log"] = time[sel]
-            entries["offset"] = offset[sel]
-            body = entries.tobytes()
-            rec = (bytes([Opcode.MESSAGE_INDEX]) + (2 + 4 + len(body)).to_bytes(8, "little")
-                   + int(cid).to_bytes(2, "little") + len(body).to_bytes(4, "little") + body)
-            index_offsets[int(cid)] = self.put(rec)
-            self.stats.count[int(cid)] = self.stats.count.get(int(cid), 0) + int(sel.sum())
+        # one Message Index record a channel, in channel order, entries in log-time order
+        order = np.argsort(channel, kind="stable")
+        ids, firsts, counts = np.unique(channel[order], return_index=True, return_counts=True)
+        entries = np.empty(order.shape[0], dtype=_INDEX_ENTRY)
+        entries["log"] = time[order]
+        entries["offset"] = offset[order]
+        raw = memoryview(entries.tobytes())
+        records = []
+        pos = index_start
+        for cid, first, count in zip(ids.tolist(), firsts.tolist(), counts.tolist()):
+            body = raw[first * _INDEX_ENTRY.itemsize:(first + count) * _INDEX_ENTRY.itemsize]
+            head = (bytes([Opcode.MESSAGE_INDEX]) + (2 + 4 + len(body)).to_bytes(8, "little")
+                    + cid.to_bytes(2, "little") + len(body).to_bytes(4, "little"))
+            records += [head, body]
+            index_offsets[cid] = pos
+            pos += len(head) + len(body)
+            self.stats.count[cid] = self.stats.count.get(cid, 0) + count
+        self.put(b"".join(records))
         self.stats.start = t0 if self.stats.start is None else min(self.stats.start, t0)
         self.stats.end = t1 if self.stats.end is None else max(self.stats.end, t1)
         self.chunk_indexes.append(ChunkIndex(
