@@ -6,6 +6,11 @@ Per sequence: read both CSV files, convert units once, flag quirks, write
 every sequence, so a killed run loses at most the sequence in progress and the next run
 completes the work). Sequences whose source files and parameters are unchanged are
 skipped unless ``force``.
+
+With ``jobs=1`` the work overlaps in one process: the next sequence is read and converted
+on a thread while one is written, a sequence's tables are written on a thread beside its
+log, and the log encodes and compresses on two (the compiled code, polars, Parquet, zstd
+and the hashes work without the GIL).
 """
 
 from __future__ import annotations

@@ -73,3 +73,17 @@ def test_the_kill_hook_stops_the_process_before_the_rename(tmp_path):
     assert r.returncode == -9
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["0.bin"]
     assert atomic.remove_stale(tmp_path) == 1
+
+
+def test_atomic_path_appears_only_when_the_block_succeeds(tmp_path):
+    path = tmp_path / "sub" / "t.bin"
+    try:
+        with atomic.atomic_path(path) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("writer failed")
+    except RuntimeError:
+        pass
+    assert not path.exists() and list(path.parent.iterdir()) == []
+    with atomic.atomic_path(path) as tmp:
+        tmp.write_bytes(b"whole")
+    assert path.read_bytes() == b"whole" and [p.name for p in path.parent.iterdir()] == ["t.bin"]

@@ -93,6 +93,13 @@ class Encoded:
             raise ValueError("unbalanced embedded-message lengths in an encoding program")
         return memoryview(out)[:used], rows, records[:, : self.n_records]
 
+    def rows(self, start: int, stop: int) -> Encoded:
+        """Messages ``start`` to ``stop`` (exclusive) of these: the same program over a slice
+        of every value column (views, nothing copied), to encode a part on its own."""
+        return Encoded(stop - start, self.ops, self.consts,
+                       [c[start:stop] for c in self.fcols], [c[start:stop] for c in self.icols],
+                       self.blob, self.n_records)
+
     def _max_row_bytes(self, icols: np.ndarray) -> int:
         fixed = sum(b if c == OP_CONST else _MAX_BYTES.get(c, 0) for c, _, b in self.ops)
         total = fixed * self.n

@@ -3,10 +3,12 @@
 The ``mcap`` package writes one message per Python call; at 100 Hz and several channels
 that call dominates ingest. This writer takes messages in bulk (a channel's messages as
 one :class:`~riotlog.mcap.protobulk.Encoded`, or several channels with one message each per
-row), builds the message records with numpy, interleaves them in log-time order, and
-cuts zstd chunks with their message indexes. The other records (header, schemas,
-channels, metadata, attachments, summary, footer) are the ``mcap`` package's own
-record types. CRCs of chunks, attachments and the summary are written; the data section's
+row), builds the message records with the compiled encoder (a long call in two parts on
+two threads), interleaves them in log-time order, and cuts zstd chunks with their message
+indexes, each chunk gathered, checksummed and compressed on one of two threads. The other
+records (header, schemas, channels, metadata, summary, footer) are the ``mcap`` package's
+own record types; attachments are laid out as it lays them out, their data written as it
+is rather than copied into a record first. CRCs of chunks, attachments and the summary are written; the data section's
 CRC is left 0 ("not computed"), as the mcap package's writer does by default: every byte of
 content is already under a chunk or attachment CRC.
 
@@ -50,6 +52,8 @@ MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20  #: uncompressed bytes per chunk, as foxglove-sdk and mcap default to
 ZSTD_LEVEL = 1
 COMPRESS_THREADS = 2
+ENCODE_THREADS = 2  #: a long call to add_rows is encoded in this many parts at once
+ENCODE_PART_MIN_ROWS = 10_000  #: rows of a part, at least (a thread costs more than fewer)
 
 _INDEX_ENTRY = np.dtype([("log", "<u8"), ("offset", "<u8")])
 
@@ -175,16 +179,27 @@ class LogWriter:
             rec = pb.record(cid, seq % (1 << 32), t, pub, enc)
             parts.append(rec if not rest else pb.optional(present, rec))
             masks.append(present)
-        blob, _, records = pb.concat(*parts).run()
-        there = np.stack(masks, axis=1).reshape(-1)  # (n * k,) row-major, like records
+        program = pb.concat(*parts)
+        there = np.stack(masks, axis=1)  # (n, k), like records
         ids = np.array([c[0] for c in channels], dtype=np.uint16)
-        self._blocks.append(_Block(
-            blob=blob,
-            time=np.repeat(t, len(channels))[there],
-            channel=np.tile(ids, n)[there],
-            offset=records[:, :, 0].reshape(-1)[there],
-            length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[there],
-        ))
+        # the kernel runs without the GIL: long calls are encoded in parts, one a thread
+        k = min(ENCODE_THREADS, max(1, n // ENCODE_PART_MIN_ROWS))
+        bounds = [n * i // k for i in range(k + 1)]
+        spans = list(zip(bounds[:-1], bounds[1:]))
+        if k == 1:
+            encoded = [program.run()]
+        else:
+            with ThreadPoolExecutor(max_workers=k) as pool:
+                encoded = list(pool.map(lambda span: program.rows(*span).run(), spans))
+        for (a, b), (blob, _, records) in zip(spans, encoded):
+            sel = there[a:b].reshape(-1)  # (rows * k,) row-major, like records
+            self._blocks.append(_Block(
+                blob=blob,
+                time=np.repeat(t[a:b], len(channels))[sel],
+                channel=np.tile(ids, b - a)[sel],
+                offset=records[:, :, 0].reshape(-1)[sel],
+                length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[sel],
+            ))
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, data: pb.Encoded,
                      publish_time: np.ndarray | None = None) -> None:

@@ -228,3 +228,18 @@ def test_every_channel_message_type_equals_protobufs_own(data):
     check(ch.foxglove_schema(names.SCHEMA_POSES), enc.encode_trail(t, pos, quat, idx, present),
           lambda C, i: C(timestamp=_ts(t[i]), frame_id=names.FRAME_WORLD,
                          poses=[pose(j, pos, quat) for j in idx[i][present[i]]]))
+
+
+def test_rows_of_an_encoding_are_those_messages():
+    n = 50
+    enc = pb.concat(pb.field_varint(1, np.arange(n) * 1000),
+                    pb.optional(np.arange(n) % 3 == 0, pb.fields_float(2, np.ones((n, 2)))),
+                    pb.from_payloads([bytes([i]) * (i % 5) for i in range(n)]))
+    assert enc.rows(7, 31).messages() == enc.messages()[7:31]
+
+
+def test_gather_copies_runs_to_their_places():
+    src = np.arange(20, dtype=np.uint8)
+    out = np.zeros(7, dtype=np.uint8)
+    pb.gather(src, np.array([10, 2]), np.array([3, 4]), np.array([4, 0]), out)
+    assert out.tolist() == [2, 3, 4, 5, 10, 11, 12]

@@ -103,3 +103,20 @@ def test_refuses_to_overwrite_and_leaves_nothing_on_failure(tmp_path):
             a = w.add_channel("/a", None, message_encoding="json")
             w.add_messages(a, np.array([2, 1]), _payloads(2, 1))  # time goes back
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mcap"]
+
+
+def test_a_long_call_encoded_in_parts_writes_the_same_bytes(tmp_path, monkeypatch):
+    """add_rows encodes a long call in parts on threads; the file is byte for byte the one
+    a single part writes (chunks cut across the parts' boundary included)."""
+    from riotlog.mcap import writer
+
+    n = 4 * writer.ENCODE_PART_MIN_ROWS + 3
+    one, parts = tmp_path / "one.mcap", tmp_path / "parts.mcap"
+    monkeypatch.setattr(writer, "ENCODE_THREADS", 1)
+    _write(one, n=n, chunk_size=1 << 16)
+    monkeypatch.setattr(writer, "ENCODE_THREADS", 3)
+    _write(parts, n=n, chunk_size=1 << 16)
+    assert one.read_bytes() == parts.read_bytes()
+    with open(parts, "rb") as f:
+        r = make_reader(f, validate_crcs=True)
+        assert sum(1 for _ in r.iter_messages()) == 2 * n + len(range(0, n, 7))
