@@ -18,6 +18,7 @@ a hidden temporary file in the same folder, removed if anything fails.
 
 from __future__ import annotations
 
+import itertools
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -185,7 +186,7 @@ class LogWriter:
         # the kernel runs without the GIL: long calls are encoded in parts, one a thread
         k = min(ENCODE_THREADS, max(1, n // ENCODE_PART_MIN_ROWS))
         bounds = [n * i // k for i in range(k + 1)]
-        spans = list(zip(bounds[:-1], bounds[1:]))
+        spans = list(itertools.pairwise(bounds))
         if k == 1:
             encoded = [program.run()]
         else:
