@@ -8,7 +8,6 @@ Every file is written atomically.
 from __future__ import annotations
 
 import hashlib
-import io
 from pathlib import Path
 
 import numpy as np
@@ -47,24 +46,28 @@ def sequences_path(lake: Path) -> Path:
 
 
 def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
-    buf = io.BytesIO()
     # dictionaries only where values repeat (float dictionaries cost time, then fall back);
-    # byte-stream-split floats compress better and faster
+    # byte-stream-split floats compress better and faster. pyarrow writes the file itself:
+    # no copy of it in memory, and no Python call (nor the GIL) per page
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    pq.write_table(table, buf, compression=compression, use_dictionary=strings,
-                   column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
-                   write_statistics=compression != "none")
-    data = buf.getvalue()
-    atomic.write_bytes(path, data)
-    return len(data)
+    with atomic.atomic_path(path) as tmp:
+        pq.write_table(table, str(tmp), compression=compression, use_dictionary=strings,
+                       column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+                       write_statistics=compression != "none")
+        return tmp.stat().st_size
+
+
+def _repeated(text: str, n: int) -> pa.Array:
+    """A string column holding ``text`` ``n`` times (built in Arrow, not from a Python list)."""
+    return pa.repeat(pa.scalar(text, pa.string()), n)
 
 
 def samples_table(rec: Recording) -> pa.Table:
     n = rec.n
     absent = pa.nulls(n, pa.float32())  # a field the device does not have
     cols: dict[str, np.ndarray] = {
-        "seq_id": pa.array([rec.seq_id] * n, pa.string()) if n else pa.array([], pa.string()),
+        "seq_id": _repeated(rec.seq_id, n),
         "sample": rec.samples_index.astype(np.int32),
         "t_ns": rec.t_ns,
     }
@@ -96,7 +99,8 @@ def _tensor(values: np.ndarray, starts: np.ndarray, window: int) -> pa.Array:
     """(n, k) per-sample values -> fixed-size lists (m, window, k) of float32."""
     k = values.shape[1]
     idx = starts[:, None] + np.arange(window)[None, :]  # (m, window)
-    flat = np.ascontiguousarray(values[idx].astype(np.float32).reshape(-1))
+    # to float32 before the gather: each sample lands in window / stride windows
+    flat = values.astype(np.float32, copy=False)[idx].reshape(-1)
     inner = pa.FixedSizeListArray.from_arrays(pa.array(flat), k)
     return pa.FixedSizeListArray.from_arrays(inner, window)
 
@@ -117,7 +121,7 @@ def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
     imu = np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1)
     schema = ts.windows_schema(window)
     return pa.Table.from_arrays([
-        pa.array([rec.seq_id] * m, pa.string()),
+        _repeated(rec.seq_id, m),
         pa.array(np.arange(m, dtype=np.int32)),
         pa.array(starts.astype(np.int32)),
         pa.array(rec.t_ns[starts] if m else np.zeros(0, np.int64)),
@@ -142,7 +146,8 @@ def read_sequences(lake: Path) -> pa.Table:
     path = sequences_path(lake)
     if not path.exists():
         return ts.SEQUENCES.empty_table()
-    return pq.read_table(path)
+    with pq.ParquetFile(path) as f:  # one file: pq.read_table would import the dataset layer
+        return f.read()
 
 
 def write_sequences(lake: Path, rows: list[dict]) -> None:

@@ -3,10 +3,12 @@
 The ``mcap`` package writes one message per Python call; at 100 Hz and several channels
 that call dominates ingest. This writer takes messages in bulk (a channel's messages as
 one :class:`~riotlog.mcap.protobulk.Encoded`, or several channels with one message each per
-row), builds the message records with numpy, interleaves them in log-time order, and
-cuts zstd chunks with their message indexes. The other records (header, schemas,
-channels, metadata, attachments, summary, footer) are the ``mcap`` package's own
-record types. CRCs of chunks, attachments and the summary are written; the data section's
+row), builds the message records with the compiled encoder (a long call in two parts on
+two threads), interleaves them in log-time order, and cuts zstd chunks with their message
+indexes, each chunk gathered, checksummed and compressed on one of two threads. The other
+records (header, schemas, channels, metadata, summary, footer) are the ``mcap`` package's
+own record types; attachments are laid out as it lays them out, their data written as it
+is rather than copied into a record first. CRCs of chunks, attachments and the summary are written; the data section's
 CRC is left 0 ("not computed"), as the mcap package's writer does by default: every byte of
 content is already under a chunk or attachment CRC.
 
@@ -16,6 +18,7 @@ a hidden temporary file in the same folder, removed if anything fails.
 
 from __future__ import annotations
 
+import itertools
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -50,6 +53,8 @@ MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20  #: uncompressed bytes per chunk, as foxglove-sdk and mcap default to
 ZSTD_LEVEL = 1
 COMPRESS_THREADS = 2
+ENCODE_THREADS = 2  #: a long call to add_rows is encoded in this many parts at once
+ENCODE_PART_MIN_ROWS = 10_000  #: rows of a part, at least (a thread costs more than fewer)
 
 _INDEX_ENTRY = np.dtype([("log", "<u8"), ("offset", "<u8")])
 
@@ -175,16 +180,27 @@ class LogWriter:
             rec = pb.record(cid, seq % (1 << 32), t, pub, enc)
             parts.append(rec if not rest else pb.optional(present, rec))
             masks.append(present)
-        blob, _, records = pb.concat(*parts).run()
-        there = np.stack(masks, axis=1).reshape(-1)  # (n * k,) row-major, like records
+        program = pb.concat(*parts)
+        there = np.stack(masks, axis=1)  # (n, k), like records
         ids = np.array([c[0] for c in channels], dtype=np.uint16)
-        self._blocks.append(_Block(
-            blob=blob,
-            time=np.repeat(t, len(channels))[there],
-            channel=np.tile(ids, n)[there],
-            offset=records[:, :, 0].reshape(-1)[there],
-            length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[there],
-        ))
+        # the kernel runs without the GIL: long calls are encoded in parts, one a thread
+        k = min(ENCODE_THREADS, max(1, n // ENCODE_PART_MIN_ROWS))
+        bounds = [n * i // k for i in range(k + 1)]
+        spans = list(itertools.pairwise(bounds))
+        if k == 1:
+            encoded = [program.run()]
+        else:
+            with ThreadPoolExecutor(max_workers=k) as pool:
+                encoded = list(pool.map(lambda span: program.rows(*span).run(), spans))
+        for (a, b), (blob, _, records) in zip(spans, encoded):
+            sel = there[a:b].reshape(-1)  # (rows * k,) row-major, like records
+            self._blocks.append(_Block(
+                blob=blob,
+                time=np.repeat(t[a:b], len(channels))[sel],
+                channel=np.tile(ids, b - a)[sel],
+                offset=records[:, :, 0].reshape(-1)[sel],
+                length=(records[:, :, 1] - records[:, :, 0]).reshape(-1)[sel],
+            ))
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, data: pb.Encoded,
                      publish_time: np.ndarray | None = None) -> None:
@@ -265,11 +281,11 @@ class _FileAssembler:
             self._copy_chunk(chunk)
         self._write_chunks()
         for a in w._attachments:
-            rec = _record(a)
-            start = self.put(rec)
+            start = self._put_attachment(a)
             self.attachment_indexes.append(AttachmentIndex(
-                offset=start, length=len(rec), log_time=a.log_time, create_time=a.create_time,
-                data_size=len(a.data), name=a.name, media_type=a.media_type))
+                offset=start, length=self.pos - start, log_time=a.log_time,
+                create_time=a.create_time, data_size=len(a.data), name=a.name,
+                media_type=a.media_type))
         for m in w._metadata:
             rec = _record(m)
             start = self.put(rec)
@@ -277,6 +293,21 @@ class _FileAssembler:
         data_end = _record(DataEnd(data_section_crc=0))
         self.put(data_end)
         self._write_summary()
+
+    def _put_attachment(self, a: Attachment) -> int:
+        """The record :meth:`mcap.records.Attachment.write` makes, its data written as it is
+        rather than copied into the record first (sources are megabytes)."""
+        name, media_type = a.name.encode(), a.media_type.encode()
+        head = (a.log_time.to_bytes(8, "little") + a.create_time.to_bytes(8, "little")
+                + len(name).to_bytes(4, "little") + name
+                + len(media_type).to_bytes(4, "little") + media_type
+                + len(a.data).to_bytes(8, "little"))
+        crc = zlib.crc32(a.data, zlib.crc32(head))
+        length = len(head) + len(a.data) + 4
+        start = self.put(bytes([Opcode.ATTACHMENT]) + length.to_bytes(8, "little") + head)
+        self.put(a.data)
+        self.put(crc.to_bytes(4, "little"))
+        return start
 
     def _merged(self) -> tuple[_Block, np.ndarray] | None:
         """All messages in log-time order, and the block each one is in."""
@@ -299,46 +330,46 @@ class _FileAssembler:
         if merged is None:
             return
         m, which = merged
-        blobs = [b.blob for b in self.w._blocks]
+        blocks = self.w._blocks
+        blobs = [np.frombuffer(b.blob, dtype=np.uint8) for b in blocks]
+        src = blobs[0] if len(blobs) == 1 else np.concatenate(blobs)
+        base = np.cumsum([0] + [b.size for b in blobs[:-1]])  # where each block starts in src
+        n = m.time.shape[0]
         out_end = np.cumsum(m.length)
         out_start = out_end - m.length
+        total = int(out_end[-1])
         # cut before the message that would take a chunk past chunk_size
         cuts = [0]
         target = self.w._chunk_size
         while True:
             i = int(np.searchsorted(out_end, out_start[cuts[-1]] + target, "right"))
             i = max(i, cuts[-1] + 1)
-            if i >= m.time.shape[0]:
+            if i >= n:
                 break
             cuts.append(i)
-        cuts.append(m.time.shape[0])
-        # runs: consecutive messages that lie back to back in the same block
-        contiguous = np.zeros(m.time.shape[0], dtype=bool)
+        cuts.append(n)
+        # runs: consecutive messages that lie back to back in the same block, copied at once
+        contiguous = np.zeros(n, dtype=bool)
         contiguous[1:] = (which[1:] == which[:-1]) & (m.offset[1:] == m.offset[:-1] + m.length[:-1])
-        cut_mask = np.zeros_like(contiguous)
-        cut_mask[np.array(cuts[:-1])] = True
-        run_starts = np.flatnonzero(~contiguous | cut_mask)
-        def gather(a: int, b: int) -> bytes:
-            r0 = int(np.searchsorted(run_starts, a))
-            r1 = int(np.searchsorted(run_starts, b))
-            starts = run_starts[r0:r1]
-            ends = np.append(starts[1:], b)
-            pieces = []
-            for s, e in zip(starts.tolist(), ends.tolist()):
-                o0 = int(m.offset[s])
-                o1 = int(m.offset[e - 1] + m.length[e - 1])
-                pieces.append(blobs[which[s]][o0:o1])
-            return b"".join(pieces)
+        contiguous[np.array(cuts[:-1])] = False  # a run never crosses a chunk boundary
+        run_starts = np.flatnonzero(~contiguous)
+        run_out = out_start[run_starts]
+        run_len = np.diff(np.append(run_out, total))
+        run_src = m.offset[run_starts] + base[which[run_starts]]
 
-        def pack(span: tuple[int, int]) -> tuple[int, int, int, bytes]:
-            records = gather(*span)
+        def pack(span: tuple[int, int]) -> tuple[int, int, bytes]:
+            a, b = span
+            r0, r1 = np.searchsorted(run_starts, [a, b])
+            o0 = int(out_start[a])
+            records = np.empty((int(out_end[b - 1]) - o0), dtype=np.uint8)
+            pb.gather(src, run_src[r0:r1], run_len[r0:r1], run_out[r0:r1] - o0, records)
             compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-            return len(records), zlib.crc32(records), span[0], compressor.compress(records)
+            return records.size, zlib.crc32(records), compressor.compress(records)
 
-        # zstd and crc32 run without the GIL: compress chunks on two threads, write in order
+        # the copy, zstd and crc32 run without the GIL: chunks on two threads, written in order
         spans = list(zip(cuts[:-1], cuts[1:]))
         with ThreadPoolExecutor(max_workers=COMPRESS_THREADS) as pool:
-            for (a, b), (size, crc, _, compressed) in zip(spans, pool.map(pack, spans)):
+            for (a, b), (size, crc, compressed) in zip(spans, pool.map(pack, spans)):
                 self._write_chunk(size, crc, compressed, m.time[a:b], m.channel[a:b],
                                   out_start[a:b] - out_start[a])
 
@@ -385,16 +416,24 @@ class _FileAssembler:
         chunk_length = self.pos - chunk_start
         index_offsets: dict[int, int] = {}
         index_start = self.pos
-        for cid in np.unique(channel).tolist():
-            sel = channel == cid
-            entries = np.zeros(int(sel.sum()), dtype=_INDEX_ENTRY)
-            entries["log"] = time[sel]
-            entries["offset"] = offset[sel]
-            body = entries.tobytes()
-            rec = (bytes([Opcode.MESSAGE_INDEX]) + (2 + 4 + len(body)).to_bytes(8, "little")
-                   + int(cid).to_bytes(2, "little") + len(body).to_bytes(4, "little") + body)
-            index_offsets[int(cid)] = self.put(rec)
-            self.stats.count[int(cid)] = self.stats.count.get(int(cid), 0) + int(sel.sum())
+        # one Message Index record a channel, in channel order, entries in log-time order
+        order = np.argsort(channel, kind="stable")
+        ids, firsts, counts = np.unique(channel[order], return_index=True, return_counts=True)
+        entries = np.empty(order.shape[0], dtype=_INDEX_ENTRY)
+        entries["log"] = time[order]
+        entries["offset"] = offset[order]
+        raw = memoryview(entries.tobytes())
+        records = []
+        pos = index_start
+        for cid, first, count in zip(ids.tolist(), firsts.tolist(), counts.tolist()):
+            body = raw[first * _INDEX_ENTRY.itemsize:(first + count) * _INDEX_ENTRY.itemsize]
+            head = (bytes([Opcode.MESSAGE_INDEX]) + (2 + 4 + len(body)).to_bytes(8, "little")
+                    + cid.to_bytes(2, "little") + len(body).to_bytes(4, "little"))
+            records += [head, body]
+            index_offsets[cid] = pos
+            pos += len(head) + len(body)
+            self.stats.count[cid] = self.stats.count.get(cid, 0) + count
+        self.put(b"".join(records))
         self.stats.start = t0 if self.stats.start is None else min(self.stats.start, t0)
         self.stats.end = t1 if self.stats.end is None else max(self.stats.end, t1)
         self.chunk_indexes.append(ChunkIndex(
