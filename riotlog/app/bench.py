@@ -6,7 +6,10 @@ data (``synthesize`` -> ``ingest`` -> a split) and hands it over.
 ``ingest``: a synthetic corpus of at least ``rows`` IMU rows is ingested with ``--jobs 1``
 in a fresh process (its peak RSS is that process's); the floor is ``polars.read_csv`` of
 the same CSV files. Ingest and floor are repeated, interleaved (the order alternating from
-round to round); the medians, their spreads and the ratio of the medians are reported.
+round to round); the medians, their spreads and the ratio of the medians are reported. The
+floor takes half a second against ingest's several, so one read of it swings with whatever
+else the machine does in that half second: each round's floor is the median of
+:data:`FLOOR_READS` reads.
 
 ``logs`` and ``replay``: see :mod:`riotlog.app.benchlogs`.
 """
@@ -17,6 +20,7 @@ import json
 import math
 import multiprocessing
 import resource
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +30,7 @@ from riotlog.app import console
 TARGET_INGEST_RATIO = 4.0
 TARGET_INGEST_RSS_MB = 1500.0
 ROWS_PER_SEQUENCE = 50_000
+FLOOR_READS = 5  #: reads of the floor a round, their median its time
 
 
 def _ingest_child(root: str, lake: str, conn) -> None:
@@ -85,7 +90,10 @@ def bench_ingest(rows: int, repeats: int = 3) -> dict:
             rss.append(rss_kb)
             return seconds
 
-        times = interleaved({"ingest": ingest, "floor": lambda: _floor(files)}, repeats)
+        def floor() -> float:
+            return statistics.median(_floor(files) for _ in range(FLOOR_READS))
+
+        times = interleaved({"ingest": ingest, "floor": floor}, repeats)
         log_bytes = sum(p.stat().st_size for p in (lake / "logs").glob("*.mcap"))
         csv_bytes = sum(f.stat().st_size for f in files)
     s = summarise(times, "ingest", "floor")
