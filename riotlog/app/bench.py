@@ -162,7 +162,7 @@ def bench_infer(model: str, seed: int = 0, repeats: int = 3) -> dict:
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
         device: str = "auto", as_json: bool = False, root: Path | None = None,
-        sequences: int = 8, repeats: int = 3) -> int:
+        sequences: int = 8, repeats: int = 5) -> int:
     from riotlog.app import benchlogs
     from riotlog.errors import RiotlogError
     from riotlog.train.bench import format_infer, format_result

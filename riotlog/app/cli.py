@@ -587,9 +587,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "synthetic sequences of real size)")
     s.add_argument("--sequences", type=int, default=8,
                    help="logs: how many sequences (default 8)")
-    s.add_argument("--repeats", type=int, default=3,
+    s.add_argument("--repeats", type=int, default=5,
                    help="ingest, infer, logs, replay: interleaved repeats of each side "
-                        "(default 3; train interleaves its --steps)")
+                        "(default 5: three runs in a row then agree within 10%%; train "
+                        "interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
     return p
