@@ -73,10 +73,15 @@ class Distributed:
         # the only buffers are the constant position encodings: nothing to broadcast
         return DDP(module, device_ids=ids)
 
-    def close(self) -> None:
+    def close(self, sync: bool = True) -> None:
+        """Leave the group this process made. ``sync``: first wait until every rank is past its
+        last collective (a rank that leaves while a peer still talks to it can abort that peer's
+        gloo threads); not on an error, where the peers may never come."""
         if self.owned:
             import torch.distributed as dist
 
+            if sync:
+                dist.barrier()
             dist.destroy_process_group()
             self.owned = False
 

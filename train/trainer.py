@@ -200,10 +200,13 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
 
     dist = Distributed.from_env(cfg.train.device)
     try:
-        return _Trainer(lake, split, version, cfg, features, meta, labels, ckpt, dist,
-                        progress, log).run()
-    finally:
-        dist.close()
+        summary = _Trainer(lake, split, version, cfg, features, meta, labels, ckpt, dist,
+                           progress, log).run()
+    except BaseException:
+        dist.close(sync=False)
+        raise
+    dist.close()
+    return summary
 
 
 class _Trainer:

@@ -104,6 +104,7 @@ got = [torch.zeros_like(flat) for _ in range(dist.get_world_size())]
 dist.all_gather(got, flat)
 if dist.get_rank() == 0:
     print("AGREE" if all(torch.equal(g, got[0]) for g in got) else "DIFFER", s.epochs)
+dist.barrier()  # no rank leaves while another still talks to it
 dist.destroy_process_group()
 """
 
