@@ -86,3 +86,23 @@ def test_the_oxiod_split(corpus):
     assert len(per_seq) == 32 and all(len(v) == 1 for v in per_seq.values())
     assert sum(v == {"val"} for k, v in per_seq.items() if k.startswith(("handheld", "running",
                                                                           "trolley"))) == 1
+
+
+def test_the_documented_holdout_splits(corpus):
+    """docs/splits: one held-out sequence of each placement group (docs/odometry.md), and the
+    same with the large-scale sequences out of training."""
+    _, lake, _ = corpus
+    docs = Path(__file__).resolve().parents[2] / "docs" / "splits"
+    held = {"handheld-data1-3", "trolley-data2-2", "multi_users-user3-4", "multi_users-user5-9",
+            "multi_devices-iphone_6-5", "large_scale-floor4-5"}
+    for name, unused in (("holdout", set()),
+                         ("holdout-vicon", set(TANGO) - {"large_scale-floor4-5"})):
+        splits.make_split(lake, name, sql_file=docs / f"{name}.sql")
+        table, _ = splits.load_split(lake, name)
+        by_seq: dict[str, set[str]] = {}
+        for s, part in zip(table.column("seq_id").to_pylist(), table.column("split").to_pylist()):
+            by_seq.setdefault(s, set()).add(part)
+        assert {s for s, p in by_seq.items() if p == {names.SPLIT_TEST}} == held, name
+        assert {s for s, p in by_seq.items() if p == {"unused"}} == unused, name
+        rest = set(by_seq) - held - unused
+        assert rest and all(by_seq[s] == {names.SPLIT_TRAIN, names.SPLIT_VAL} for s in rest), name
