@@ -13,8 +13,8 @@ integrated from the first pose:
 
 - ``est``: the version as it is;
 - ``truth+est heading``: the TRUE path turned by this version's heading error, what its
-  heading source alone costs with a perfect network (a floor for any estimate that takes its
-  heading from that source);
+  heading source alone costs with a perfect network (not a floor: a network's own errors can
+  cancel part of it);
 - ``est+true heading``: the version's path turned by the opposite, its heading error taken
   away: what the network alone costs.
 
