@@ -11,6 +11,10 @@ import statistics
 import time
 from collections.abc import Callable
 
+#: repeats of each side a bench runs unless told: with 3, three runs in a row of ``bench logs``
+#: disagreed by 12-13% on its ratios, with 5 by 7-8%
+DEFAULT_REPEATS = 5
+
 
 def spread(xs: list[float]) -> float:
     """(max - min) / median."""

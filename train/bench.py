@@ -32,7 +32,7 @@ from typing import Any
 
 import torch
 
-from riotlog.timing import interleaved, summarise
+from riotlog.timing import DEFAULT_REPEATS, interleaved, summarise
 
 TARGET_LOADER_RATIO = 1.10
 BENCH_SPLIT = "bench"
@@ -191,7 +191,7 @@ TARGET_INFER_SPEEDUP = 5.0
 
 
 def bench_infer(feats: list, model_kind: str = "riot", *, passes: int = 3,
-                seed: int = 0, repeats: int = 3) -> dict[str, Any]:
+                seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict[str, Any]:
     """Recursive inference of sequences given as their (n, 9) IMU features (gyro, accel,
     mag), batched across sequences as ``riotlog infer`` does, and in the same run one
     sequence at a time (the floor), ``repeats`` times each, interleaved

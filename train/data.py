@@ -250,13 +250,14 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     if hint and not level:
         raise RiotlogError("features imu6+walk: the walking direction is a level-frame input")
     if level:
-        walk = None
+        angles = None  # each window's sequence's walking direction, where the frame or the hint needs it
         if frame == names.FRAME_INPUT_WALK or hint:
             angle = {str(s): sequence_walk_angle(lake, str(s)) for s in np.unique(seq_col)}
-            walk = np.array([angle[str(s)] for s in seq_col])
+            angles = np.array([angle[str(s)] for s in seq_col])
         arrays["inputs"], arrays["pos"], arrays["quat"] = frames.level_windows(
             arrays["inputs"][..., :_IMU6] if hint else arrays["inputs"], arrays["att"],
-            arrays["pos"], arrays["quat"], None if hint else walk, hint=walk if hint else None)
+            arrays["pos"], arrays["quat"], walk=None if hint else angles,
+            hint=angles if hint else None)
     return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"],
                      arrays.get("quat") if quat else None)
 

@@ -93,11 +93,17 @@ def walk_angle(t_ns: np.ndarray, accel: np.ndarray, attitude: np.ndarray | None,
     return float(baselines.walking_direction(t_ns, acc, up))
 
 
+def walk_vectors(angles: np.ndarray) -> np.ndarray:
+    """(m, 3) float32: walking directions ``angles`` (m,) rad (:func:`walk_angle`) as unit
+    vectors in the phone's level frame: the ``imu6+walk`` features' last three columns,
+    appended after the tilt and turned into each window's frame like the IMU's."""
+    a = np.asarray(angles, dtype=np.float64)
+    return np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=-1).astype(np.float32)
+
+
 def walk_hint(angle: float, n: int) -> np.ndarray:
-    """(n, 3) float32: the walking direction ``angle`` (rad, :func:`walk_angle`) as a unit
-    vector in the phone's level frame, one row a sample: the ``imu6+walk`` features' last three
-    columns, appended after the tilt and turned into each window's frame like the IMU's."""
-    return np.tile(np.array([math.cos(angle), math.sin(angle), 0.0], np.float32), (n, 1))
+    """(n, 3) float32: one sequence's walking direction (:func:`walk_vectors`), a row a sample."""
+    return np.repeat(walk_vectors(np.array([angle])), n, axis=0)
 
 
 def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
@@ -113,8 +119,8 @@ def level_windows(inputs: np.ndarray, att: np.ndarray, pos: np.ndarray,
     to the tilted inputs (:func:`walk_hint`) before they are turned."""
     u, h = tilted(inputs, att)
     if hint is not None:
-        T = u.shape[1]
-        u = np.concatenate([u, np.stack([walk_hint(float(a), T) for a in hint])], axis=-1)
+        vec = walk_vectors(hint)[:, None, :]  # (n, 1, 3): constant over each window
+        u = np.concatenate([u, np.broadcast_to(vec, (*u.shape[:2], 3))], axis=-1)
     a = np.zeros(h.shape[0]) if walk is None else np.asarray(walk, dtype=np.float64)
     x = rotate_z(u, h - h[:, :1] - a[:, None])
     psi = phone_heading(quat[:, 0]) + a  # (n,)

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 from riotlog.app import console
+from riotlog.timing import DEFAULT_REPEATS
 
 TARGET_INGEST_RATIO = 4.0
 TARGET_INGEST_RSS_MB = 1500.0
@@ -71,7 +72,7 @@ def _ingest_once(root: Path, lake: Path) -> tuple[float, int]:
     return seconds, rss_kb
 
 
-def bench_ingest(rows: int, repeats: int = 3) -> dict:
+def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
     from riotlog.timing import interleaved, summarise
     from riotlog.ingest import synth
 
@@ -142,7 +143,7 @@ def bench_train(model: str, steps: int = 10, device: str = "auto", *, seed: int 
                                  **options)
 
 
-def bench_infer(model: str, seed: int = 0, repeats: int = 3) -> dict:
+def bench_infer(model: str, seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict:
     """Synthetic sequences read as ingest reads them, timed by
     :func:`riotlog.train.bench.bench_infer`."""
     import numpy as np
@@ -162,7 +163,7 @@ def bench_infer(model: str, seed: int = 0, repeats: int = 3) -> dict:
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
         device: str = "auto", as_json: bool = False, root: Path | None = None,
-        sequences: int = 8, repeats: int = 5) -> int:
+        sequences: int = 8, repeats: int = DEFAULT_REPEATS) -> int:
     from riotlog.app import benchlogs
     from riotlog.errors import RiotlogError
     from riotlog.train.bench import format_infer, format_result

@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from riotlog.timing import interleaved, summarise
+from riotlog.timing import DEFAULT_REPEATS, interleaved, summarise
 
 TARGET_READ_SPEEDUP = 10.0
 TARGET_WRITE_RATIO = 1.0
@@ -98,7 +98,7 @@ def _read_mcap(log: Path) -> int:
     return len(data)
 
 
-def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = 3,
+def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFAULT_REPEATS,
                minutes: float = SYNTH_MINUTES) -> dict:
     from riotlog.ingest import pipeline
 
@@ -353,7 +353,7 @@ def _sdk_floor_once(log: Path, count: int, n_channels: int) -> float:
         server.stop()
 
 
-def bench_replay(root: Path | None = None, repeats: int = 3,
+def bench_replay(root: Path | None = None, repeats: int = DEFAULT_REPEATS,
                  minutes: float = SYNTH_MINUTES) -> dict:
     from riotlog.ingest import pipeline
     from riotlog.lake import logs

@@ -20,6 +20,7 @@ from pathlib import Path
 from riotlog import __version__
 from riotlog.errors import EXIT_ERROR, EXIT_GATE, EXIT_INTERRUPTED, EXIT_OK, RiotlogError
 from riotlog.schemas import names
+from riotlog.timing import DEFAULT_REPEATS
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
 MODELS = ("riot", "ariot", "gru")  #: riotlog.train.config.MODEL_KINDS, without importing it
@@ -587,10 +588,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "synthetic sequences of real size)")
     s.add_argument("--sequences", type=int, default=8,
                    help="logs: how many sequences (default 8)")
-    s.add_argument("--repeats", type=int, default=5,
+    s.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
                    help="ingest, infer, logs, replay: interleaved repeats of each side "
-                        "(default 5: three runs in a row then agree within 10%%; train "
-                        "interleaves its --steps)")
+                        f"(default {DEFAULT_REPEATS}: three runs in a row then agree within "
+                        "10%%; train interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
     return p
