@@ -8,7 +8,9 @@ Three kinds of pair: iPhone + Vicon (row k of one file is row k of the other), n
 Vicon (the same, but the 10-column Android ``imuK.csv``: its accelerometer already reads
 specific force, +g up at rest, and there is no attitude, gravity or user acceleration), and
 iPhone + Tango (large scale: IMU time from its precise unix time column, rows sorted, the
-Tango ground truth aligned and interpolated onto it; :mod:`riotlog.ingest.tango`).
+Tango ground truth aligned and interpolated onto it, :mod:`riotlog.ingest.tango`; the Tango's
+own attitude, another body's, replaced by the phone's turned onto the Tango's world,
+:mod:`riotlog.ingest.carried`).
 
 Time is the recording's unix time in ns: in ``syn/`` the file's column-0 constant (the
 recording's date, to +-14 h or coarser: ``format.SYN_TIME_UNIT_NS``) plus k * 10 ms for
@@ -25,7 +27,7 @@ from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 
 from . import format as fmt
-from . import quality, tango
+from . import carried, quality, tango
 from .oxiod import LAYOUT_ANDROID, SequenceSource
 
 
@@ -155,16 +157,17 @@ def _tango_recording(src: SequenceSource, imu: np.ndarray, tango_rows: np.ndarra
     counts.gt_missing = int(((flags & names.FLAGS_NO_GT) != 0).sum())
     counts.gt_stale = int(((flags & names.FLAG_GT_STALE) != 0).sum())
     rpy = imu[:, fmt.IMU_ATTITUDE]
+    attitude = geometry.canonical(geometry.coremotion_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2]))[0]
+    # the Tango's own attitude is not the phone's: the phone's, turned onto the Tango's world
+    phone = carried.phone_attitude(attitude, user_g * names.G, gt.pos, gt.quat)
     return Recording(
         seq_id=src.seq_id, metadata=src.metadata(),
         t_ns=t_unix, time_source=names.TIME_SOURCE_IMU,
         time_precision_ns=fmt.SYN_TIME_UNIT_NS // 2,  # printed to the 10 ms
-        attitude_rpy=rpy.astype(f32),
-        attitude=geometry.canonical(geometry.coremotion_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2]))[0]
-        .astype(f32),
+        attitude_rpy=rpy.astype(f32), attitude=attitude.astype(f32),
         gyro=gyro.astype(f32), accel=(-(gravity_g + user_g) * names.G).astype(f32),
         gravity=(gravity_g * names.G).astype(f32), user_accel=(user_g * names.G).astype(f32),
         mag=imu[:, fmt.IMU_MAGNETIC].astype(f32),
-        vicon_frame=gt.row, pos=gt.pos, quat=geometry.canonical(gt.quat)[0], flags=flags,
+        vicon_frame=gt.row, pos=gt.pos, quat=geometry.canonical(phone.marker())[0], flags=flags,
         quality=counts, sample=order.astype(np.int64), gt_source=names.GT_TANGO,
-        figures=al.figures())
+        figures={**al.figures(), **phone.figures()})

@@ -138,7 +138,7 @@ def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> Sequence
                               seconds=time.perf_counter() - started)
     q = rec.quality
     figures = {k: None for k in ("tango_lag", "tango_lag_turn", "tango_residual", "tango_r",
-                                 "tango_window_std")}
+                                 "tango_window_std", "carried_r", "carried_turn_deg")}
     figures.update(rec.figures)
     row = {
         **{k: v for k, v in src.metadata().items() if k not in ("index",)},

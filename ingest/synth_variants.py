@@ -11,7 +11,8 @@ order by 10 ms), and a ``tangoK.csv`` with one row a grid point of the IMU clock
 has more rows than the IMU file, minus the last grid point), a coarse time column (whole
 seconds: 5 significant digits of a time of day), stale rows (repeats of the row before),
 one run of placeholder rows (position 0, the fixed quaternion) and the Tango held upright,
-so that only its yaw rate is shared with the phone.
+:data:`TANGO_TURN_DEG` off the phone's heading, so that only its yaw rate is shared with the
+phone.
 
 The motion is :mod:`riotlog.ingest.synth`'s. Files are formatted row by row (these are
 small test and demo corpora, not benchmarks).
@@ -25,6 +26,7 @@ import numpy as np
 
 from riotlog.ingest import format as fmt
 from riotlog.ingest import synth_motion as sm
+from riotlog.schemas import names
 from riotlog.schemas.names import G
 
 NEXUS_ZERO_ROWS = 11  #: leading rows whose gyro and magnetometer read 0
@@ -32,6 +34,9 @@ NEXUS_TIME = "1.5145e+11"
 LARGE_SCALE_UNIX0 = 1504279978.91  #: the first IMU time, unix s
 TANGO_CLOCK0 = 59601.0  #: Tango-clock time of row 0 (s): printed to whole seconds
 TANGO_OFFSET_M = np.array([0.3, -0.2, 0.5])  #: the Tango beside the phone
+#: the Tango's heading minus the phone's, degrees (the real files: 9-19° on 9 of 10,
+#: ``carried_turn_deg``): it is not held as the Vicon marker is mounted (172°)
+TANGO_TURN_DEG = 15.0
 
 
 def _fmt(x: float) -> str:
@@ -85,7 +90,9 @@ def write_large_scale(tables, rng: np.random.Generator, imu_path: Path,
     # the Tango: one row a grid point but the last, held upright beside the phone
     n_tango = n_grid - 1
     q_marker = np.vstack([vicon[6], vicon[3:6]])[:, :n_tango]  # (4, n) w, x, y, z
-    q = sm.qmul(q_marker, sm.qaxis(0, np.radians(80.0)))
+    q_phone = sm.qmul(q_marker, sm.qaxis(2, -np.radians(names.PHONE_TO_MARKER_YAW_DEG)))
+    q = sm.qmul(sm.qmul(sm.qaxis(2, np.radians(TANGO_TURN_DEG)), q_phone),
+                sm.qaxis(0, np.radians(80.0)))
     pos = vicon[0:3, :n_tango] + TANGO_OFFSET_M[:, None]
     t = TANGO_CLOCK0 + np.arange(n_tango) * 0.01
     stale = rng.random(n_tango) < 0.06

@@ -144,7 +144,18 @@ DEFAULT_USER = "user1"
 DEFAULT_DEVICE = "iPhone 7"
 #: sequences.gt_source: the ground truth's system
 GT_VICON = "vicon"  #: the small Vicon room (about 3 x 5.5 m), marker attitude
-GT_TANGO = "tango"  #: a Google Tango phone beside the phone, tens of metres; its attitude is the Tango's
+#: a Google Tango phone carried beside the phone, tens of metres: its positions; the attitude
+#: stored is the phone's own turned onto the Tango's world (riotlog.ingest.carried)
+GT_TANGO = "tango"
+#: Rotation about z, degrees, from the phone's body frame to the Vicon marker frame: the
+#: marker's attitude is ``q_phone * Rz(PHONE_TO_MARKER_YAW_DEG)`` (as in
+#: riotlog.ingest.synth; riotlog.ingest.carried stores large scale's phone attitude the same
+#: way). A dataset-level constant, not per-sequence ground truth:
+#: OxIOD.md gives about 172° plus about 3° of tilt, fitted from the gyro against the Vicon
+#: body rates; per-sequence fits on 22 real sequences give 168-176° (docs/odometry.md).
+#: The tilt is left out: only yaw is aligned. Its per-sequence error shows up as a constant
+#: heading offset of a few degrees that no honest method can remove.
+PHONE_TO_MARKER_YAW_DEG = 172.0
 #: sequences.official_part: the dataset's own Train.txt / Test.txt (null: in neither)
 OFFICIAL_TRAIN = "train"
 OFFICIAL_TEST = "test"

@@ -55,8 +55,9 @@ SAMPLES = pa.schema([
     _f("vicon_frame", pa.int64(), doc="Vicon frame counter; Tango: the Tango file's row, -1 if none"),
     *_xyz("pos", F64, "m", "ground-truth position, world frame, z up; NaN: no ground truth "
           "(flags)"),
-    *_wxyz("quat", F64, "ground-truth attitude quaternion, w >= 0 (Tango: the Tango device's); "
-           "NaN: no ground truth"),
+    *_wxyz("quat", F64, "ground-truth attitude quaternion, w >= 0, the Vicon marker's "
+           "(Tango: the phone's, turned onto the Tango's world, in the marker's convention: "
+           "ingest.carried); NaN: no ground truth"),
     _f("flags", pa.uint16(), doc="quality flags, riotlog.schemas.names.FLAG_*"),
 ])
 
@@ -116,6 +117,11 @@ SEQUENCES = pa.schema([
        "Tango yaw rate at the lag", nullable=True),
     _f("tango_window_std", F64, doc="Tango: std of the lags of 20 s windows, samples",
        nullable=True),
+    _f("carried_r", F64, doc="Tango: correlation of the phone's and the Tango's horizontal "
+       "accelerations, the fit that turns the phone's attitude onto the Tango's world "
+       "(ingest.carried)", nullable=True),
+    _f("carried_turn_deg", F64, doc="Tango: mean heading of the Tango's own attitude minus "
+       "the phone's fitted one, degrees", nullable=True),
 ])
 
 

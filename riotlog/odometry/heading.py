@@ -43,14 +43,9 @@ from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 
 # --- frames -----------------------------------------------------------------------------------
-#: Rotation about z, degrees, from the phone's body frame to the Vicon marker frame: the
-#: marker's attitude is ``q_phone * Rz(PHONE_TO_MARKER_YAW_DEG)`` (as in
-#: riotlog.ingest.synth). A dataset-level constant, not per-sequence ground truth:
-#: OxIOD.md gives about 172° plus about 3° of tilt, fitted from the gyro against the Vicon
-#: body rates; per-sequence fits on 22 real sequences give 168-176° (docs/odometry.md).
-#: The tilt is left out: only yaw is aligned. Its per-sequence error shows up as a constant
-#: heading offset of a few degrees that no honest method can remove.
-PHONE_TO_MARKER_YAW_DEG = 172.0
+#: Rotation about z, degrees, from the phone's body frame to the Vicon marker frame
+#: (:data:`riotlog.schemas.names.PHONE_TO_MARKER_YAW_DEG`, where ingest finds it too).
+PHONE_TO_MARKER_YAW_DEG = names.PHONE_TO_MARKER_YAW_DEG
 
 #: the sources, the alignments and the tilt origins an estimate's info names
 SOURCE_COREMOTION = "coremotion"

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
-from riotlog.ingest import oxiod, pipeline
+from riotlog import geometry
+from riotlog.ingest import carried, oxiod, pipeline
 from riotlog.lake import logs, splits, tables
 from riotlog.schemas import names
 from tests.conftest import ROOT_ENV, env_folder
@@ -106,3 +109,40 @@ def test_the_documented_holdout_splits(corpus):
         assert {s for s, p in by_seq.items() if p == {"unused"}} == unused, name
         rest = set(by_seq) - held - unused
         assert rest and all(by_seq[s] == {names.SPLIT_TRAIN, names.SPLIT_VAL} for s in rest), name
+
+
+def _columns(table, prefix: str, axes: str) -> np.ndarray:
+    return np.column_stack([table.column(f"{prefix}_{a}").to_numpy() for a in axes])
+
+
+def test_the_phones_attitude_on_large_scale_and_the_fit_checked_on_vicon(corpus):
+    """Large scale stores the phone's attitude turned onto the Tango's world
+    (ingest.carried): the Tango is held 9-19° off the phone's heading on 9 files and -131°
+    on floor1-4 (measured). The same fit on the Vicon files, where the marker gives the
+    phone's heading: the marker's mounting (172°) found again, the heading within a few
+    degrees."""
+    _, lake, _ = corpus
+    rows = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
+    for seq_id in TANGO:
+        r = rows[seq_id]
+        assert r["carried_r"] > 0.35, r  # measured 0.43-0.72
+        turn = r["carried_turn_deg"]
+        assert (-140 < turn < -120) if seq_id == "large_scale-floor1-4" else (5 < turn < 25), r
+    errors = []
+    mount = geometry.axis_angle_quat("z", np.radians(names.PHONE_TO_MARKER_YAW_DEG))
+    for seq_id, r in rows.items():
+        if r["gt_source"] != names.GT_VICON or not r["has_attitude"]:
+            continue
+        s = pq.read_table(tables.samples_path(lake, seq_id))
+        pos, quat = _columns(s, "pos", "xyz"), _columns(s, "quat", "wxyz")
+        fit = carried.phone_attitude(_columns(s, "att", "wxyz"), _columns(s, "uacc", "xyz"),
+                                     pos, quat)
+        off = (fit.turn_deg - names.PHONE_TO_MARKER_YAW_DEG + 180) % 360 - 180
+        assert abs(off) < 30, (seq_id, fit.turn_deg)  # measured -9..+8°, the iPhone 5's -28°
+        ok = np.isfinite(quat).all(axis=1)
+        phone = geometry.quat_mul(geometry.unit(quat[ok]), geometry.quat_conj(mount))
+        errors.append(np.degrees(np.abs(geometry.wrap_angle(
+            geometry.heading(fit.quat[ok]) - geometry.heading(phone)))))
+    assert len(errors) == 21
+    e = np.concatenate(errors)
+    assert np.median(e) < 10.0 and np.percentile(e, 90) < 25.0  # measured 7.1° and 19.6°
