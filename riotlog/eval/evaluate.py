@@ -221,6 +221,18 @@ def weighted(ms: list[metrics.SequenceMetrics], versions: list[str]) -> dict[str
                 for f in WEIGHTED_FIELDS} for v in versions}
 
 
+def weighted_by_source(ms: list[metrics.SequenceMetrics], seqs: list[SequenceInfo],
+                       versions: list[str]) -> dict[str, dict[str, dict[str, float]]]:
+    """Each ground-truth source's own weighted means (a Vicon room's ATE and a Tango walk's
+    are not comparable); empty for sequences of one source."""
+    source = {s.seq_id: s.gt_source for s in seqs}
+    sources = sorted(set(source.values()))
+    if len(sources) < 2:
+        return {}
+    return {src: weighted([m for m in ms if source[m.seq_id] == src], versions)
+            for src in sources}
+
+
 def reports_dir(lake: Path) -> Path:
     return Path(lake) / names.LAKE_REPORTS
 
@@ -318,7 +330,8 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     result = EvalResult(lake, out, chosen, all_metrics, weighted(all_metrics, chosen), seqs,
                         notes, row_notes, est_info, split, part,
                         names.VERSION_STATIONARY in chosen, {}, plot_paths,
-                        now.isoformat(timespec="seconds"), no_gt)
+                        now.isoformat(timespec="seconds"), no_gt,
+                        weighted_by_source(all_metrics, seqs, chosen))
     if plots:
         cdf = out / names.REPORT_CDF_PLOT
         pooled = {v: np.concatenate(e) if e else np.zeros(0) for v, e in errors.items()}
@@ -338,6 +351,10 @@ def format_summary(result: EvalResult) -> list[str]:
     where = f"split {result.split!r}, part {result.part!r}" if result.split else "the whole lake"
     lines = [f"evaluated {len(result.versions)} versions on {n_seq} sequences ({where})"]
     lines += report.weighted_lines(result.versions, result.weighted)
+    for src, means in result.weighted_by_source.items():
+        n = sum(s.gt_source == src for s in result.sequences)
+        lines += [f"ground truth {src} only ({n} sequence{'s' if n != 1 else ''}):"]
+        lines += report.weighted_lines(result.versions, means)
     for v in truth_prior_versions(result.estimate_info):
         lines.append(f"NOT HONEST: {v} was fed the ground-truth priors after t0 (--priors truth)")
     if not result.stationary:

@@ -398,7 +398,8 @@ NO_STATIONARY_NOTE = (
 MIXED_GT_NOTE = (
     "**Two ground-truth sources** (vicon, tango): the small Vicon room (about 3 × 5.5 m, "
     "loops) and the large-scale Tango walks (tens of metres) give ATEs that are not "
-    "comparable, so the table groups them apart; the weighted means mix them.")
+    "comparable, so the table groups them apart and gives each its own weighted mean; the "
+    "last row mixes them.")
 
 
 def table_order(sequences: list) -> list:
@@ -439,11 +440,29 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
         per = {f: _cells(f, [getattr(m, f) for m in ms]) for f, _ in TABLE_METRICS}
         cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
         lines.append(_row(cells))
+    for src, means in result.weighted_by_source.items():
+        ms = [m for m in result.metrics if m.seq_id in {s.seq_id for s in result.sequences
+                                                        if s.gt_source == src}]
+        t, d = _totals(ms)
+        per = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in TABLE_METRICS}
+        cells = [f"**Weighted mean, {_esc(src)}**", f"{t:.1f}", f"{d:.1f}"]
+        lines.append(_row(cells + [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]))
     per = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in TABLE_METRICS}
     cells = ["**Weighted mean** (time, distance: totals)", f"{total_t:.1f}", f"{total_d:.1f}"]
     cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
     lines.append(_row(cells))
     return lines
+
+
+def _totals(ms: list) -> tuple[float, float]:
+    """Time and ground-truth distance of the sequences of ``ms`` (each counted once)."""
+    dur: dict[str, float] = {}
+    dist: dict[str, float] = {}
+    for m in ms:
+        dur[m.seq_id] = max(dur.get(m.seq_id, 0.0), m.duration_s)
+        if math.isfinite(m.distance_m):
+            dist.setdefault(m.seq_id, m.distance_m)
+    return sum(dur.values()), sum(dist.values())
 
 
 def heading_table_lines(result: EvalResult) -> list[str]:
@@ -524,6 +543,13 @@ def evaluation_markdown(result: EvalResult) -> str:
     cols = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in fields}
     for i, v in enumerate(vs):
         out.append(_row([f"`{_esc(v)}`", *(cols[f][i] for f, _ in fields)]))
+    for src, means in result.weighted_by_source.items():
+        out += ["", f"Ground truth {_esc(src)} only:", ""]
+        out.append(_row(["Version", *(h for _, h in fields)]))
+        out.append(_row(["---", *(["--:"] * len(fields))]))
+        cols = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in fields}
+        for i, v in enumerate(vs):
+            out.append(_row([f"`{_esc(v)}`", *(cols[f][i] for f, _ in fields)]))
     out += ["", "## Versions", ""]
     for v in vs:
         info = result.estimate_info.get(v)

@@ -85,6 +85,9 @@ class EvalResult:
     plots: list[Path]  #: every PNG written
     created: str  #: UTC time of the run, ISO 8601
     no_ground_truth: list[str] = field(default_factory=list)  #: seq_ids whose log has none
+    #: ground-truth source -> version -> WEIGHTED_FIELDS name -> mean, over that source's
+    #: sequences; empty unless the sequences have more than one source
+    weighted_by_source: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
 
     @property
     def report(self) -> Path:

@@ -311,3 +311,39 @@ def test_a_killed_eval_leaves_no_report_that_disagrees_and_changes_no_log(lake_c
     text = (out / names.REPORT_MARKDOWN).read_text()
     assert all(v in text for v in VERSIONS)
     assert not list(out.glob(f"*{atomic.TMP_MARK}*"))
+
+
+def test_each_ground_truth_source_gets_its_own_weighted_means(tmp_path):
+    """A Vicon room's ATE and a Tango walk's are not comparable: with both in the lake the
+    CLI and the report give each source's weighted means beside the mixed one."""
+    synth.synthesize(tmp_path / "src", seed=3, sequences=2, minutes=0.5, large_scale=1)
+    lake = tmp_path / "lake"
+    report = pipeline.ingest(tmp_path / "src", lake)
+    assert not report.failed, [r.error for r in report.failed]
+    for seq_id in seq_ids(lake):
+        for v in VERSIONS:
+            add_baseline(lake, seq_id, v)
+    result = evaluate.evaluate(lake, out=tmp_path / "report", plots=False)
+    source = {s.seq_id: s.gt_source for s in result.sequences}
+    assert sorted(set(source.values())) == [names.GT_TANGO, names.GT_VICON]
+    assert set(result.weighted_by_source) == {names.GT_TANGO, names.GT_VICON}
+    for src, means in result.weighted_by_source.items():
+        for v in VERSIONS:
+            mine = [m for m in result.metrics if m.version == v and source[m.seq_id] == src]
+            assert means[v]["ate_m"] == pytest.approx(metrics.weighted_mean(mine, "ate_m"))
+    assert result.weighted_by_source[names.GT_VICON]["stationary"]["ate_m"] != \
+        pytest.approx(result.weighted["stationary"]["ate_m"])
+    md = result.report.read_text()
+    rows = [r[0] for r in table_rows(md)]
+    assert "**Weighted mean, vicon**" in rows and "**Weighted mean, tango**" in rows
+    assert "Ground truth vicon only:" in md
+    lines = evaluate.format_summary(result)
+    assert any(line.startswith("ground truth vicon only (2 sequences)") for line in lines)
+    assert any(line.startswith("ground truth tango only (1 sequence)") for line in lines)
+
+
+def test_one_ground_truth_source_one_weighted_mean(lake, tmp_path):
+    result = evaluate.evaluate(lake, out=tmp_path / "report", plots=False)
+    assert result.weighted_by_source == {}
+    assert not any("only (" in line for line in evaluate.format_summary(result))
+    assert "Weighted mean," not in result.report.read_text()
