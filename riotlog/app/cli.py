@@ -343,7 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "window, with the SQL, its hash, the tables' hashes, counts "
                                    "and a leakage report. The query returns (seq_id, split) or "
                                    "(seq_id, win, split). Built-ins: paper, by-sequence, "
-                                   "leave-one-out (--param column=user --param value=user2).")
+                                   "leave-one-out (--param column=user --param value=user2), "
+                                   "one-per-placement, oxiod.")
     s.add_argument("name", metavar="NAME", help="the split's name (a built-in runs by its name)")
     _lake(s)
     g = s.add_mutually_exclusive_group()

@@ -224,7 +224,8 @@ def test_leakage_matches_brute_force(seed: int) -> None:
 # --- built-ins ----------------------------------------------------------------------------------
 
 def test_builtins_ship_as_sql_files_with_a_header() -> None:
-    assert splits.builtin_names() == ["by-sequence", "leave-one-out", "oxiod", "paper"]
+    assert splits.builtin_names() == ["by-sequence", "leave-one-out", "one-per-placement",
+                                      "oxiod", "paper"]
     summaries = splits.builtin_summaries()
     assert all(summaries.values())
     assert set(splits.declared_params(splits.builtin_sql("leave-one-out"))) == {"column", "value"}
@@ -335,6 +336,29 @@ def test_leave_one_out_folds_by_sequence(lake: Path, seqs: list[dict],
         _check_leave_one_out(lake, windows, info, {s["seq_id"]})
 
 
+def test_one_per_placement(lake: Path, seqs: list[dict], windows: list[dict]) -> None:
+    """One test sequence of every attachment with two or more, none of an attachment with
+    one; the others train, their ends val; the seed changes which one."""
+    by_attachment = defaultdict(list)
+    for s in seqs:
+        by_attachment[s["attachment"]].append(s["seq_id"])
+    assert any(len(v) >= 2 for v in by_attachment.values())
+    assert any(len(v) == 1 for v in by_attachment.values())
+    chosen = []
+    for seed in (0, 1, 2, 3):
+        info = splits.make_split(lake, f"placement-{seed}", builtin="one-per-placement",
+                                 params={"seed": str(seed)})
+        labels = _labels(lake, info.name)
+        held = {seq for (seq, _), label in labels.items() if label == TEST}
+        assert {a for a, v in by_attachment.items() if set(v) & held} == \
+            {a for a, v in by_attachment.items() if len(v) >= 2}
+        assert all(len(set(v) & held) == (1 if len(v) >= 2 else 0)
+                   for v in by_attachment.values())
+        _check_leave_one_out(lake, windows, info, held)
+        chosen.append(frozenset(held))
+    assert len(set(chosen)) > 1
+
+
 def test_leave_one_out_unknown_value(lake: Path) -> None:
     message = _refused(lake, r"^split loo: .*no sequence has the value usr2 \(values: user1, "
                              r"user2, user3\)", name="loo", builtin="leave-one-out",
@@ -433,7 +457,8 @@ def test_unsafe_names(lake: Path, name: str) -> None:
 
 
 def test_sources(lake: Path, tmp_path: Path) -> None:
-    _refused(lake, r"unknown built-in split 'nope' \(known: by-sequence, leave-one-out, oxiod, paper\)",
+    _refused(lake, r"unknown built-in split 'nope' \(known: by-sequence, leave-one-out, "
+                   r"one-per-placement, oxiod, paper\)",
              name="x", builtin="nope")
     _refused(lake, r"no SQL given and 'custom' is no built-in split \(built-ins: by-sequence",
              name="custom")
