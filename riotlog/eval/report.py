@@ -465,6 +465,15 @@ def _totals(ms: list) -> tuple[float, float]:
     return sum(dur.values()), sum(dist.values())
 
 
+def _weighted_table(vs: list[str], means: dict[str, dict[str, float]],
+                    fields: list[tuple[str, str]]) -> list[str]:
+    """A row a version, its weighted ``means`` of ``fields`` (name, header)."""
+    lines = [_row(["Version", *(h for _, h in fields)]), _row(["---", *(["--:"] * len(fields))])]
+    cols = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in fields}
+    lines += [_row([f"`{_esc(v)}`", *(cols[f][i] for f, _ in fields)]) for i, v in enumerate(vs)]
+    return lines
+
+
 def heading_table_lines(result: EvalResult) -> list[str]:
     """A row a sequence, columns version x (heading median, heading p90), degrees; then the
     weighted mean. A version without attitude (or a log without ground truth) shows –."""
@@ -538,18 +547,10 @@ def evaluation_markdown(result: EvalResult) -> str:
     fields = [("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%)"),
               ("mean_error_m", "mean error (m)"), ("median_error_m", "median error (m)"),
               ("p90_error_m", "90% error (m)"), *HEADING_METRICS]
-    out.append(_row(["Version", *(h for _, h in fields)]))
-    out.append(_row(["---", *(["--:"] * len(fields))]))
-    cols = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in fields}
-    for i, v in enumerate(vs):
-        out.append(_row([f"`{_esc(v)}`", *(cols[f][i] for f, _ in fields)]))
+    out += _weighted_table(vs, result.weighted, fields)
     for src, means in result.weighted_by_source.items():
         out += ["", f"Ground truth {_esc(src)} only:", ""]
-        out.append(_row(["Version", *(h for _, h in fields)]))
-        out.append(_row(["---", *(["--:"] * len(fields))]))
-        cols = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in fields}
-        for i, v in enumerate(vs):
-            out.append(_row([f"`{_esc(v)}`", *(cols[f][i] for f, _ in fields)]))
+        out += _weighted_table(vs, means, fields)
     out += ["", "## Versions", ""]
     for v in vs:
         info = result.estimate_info.get(v)
