@@ -70,10 +70,12 @@ def phone_attitude(attitude: np.ndarray, user_accel: np.ndarray, gt_pos: np.ndar
     """``attitude`` (n, 4) CoreMotion's, phone -> its world; ``user_accel`` (n, 3) m/s² in the
     phone's frame, as the IMU file stores it (the negated acceleration: ``docs/oxiod.md``);
     ``gt_pos`` (n, 3) m and ``gt_quat`` (n, 4) the ground truth on the same 100 Hz samples,
-    NaN where there is none (at least two samples with some). The result is NaN where the
-    ground truth is."""
+    NaN where there is none. The result is NaN where the ground truth is (everywhere, with
+    ``r`` 0, where fewer than two samples have some)."""
     att = geometry.unit(np.asarray(attitude, np.float64))
     has = np.isfinite(gt_pos).all(axis=1)
+    if has.sum() < 2:
+        return CarriedAttitude(np.full(att.shape, np.nan), 0.0, float("nan"))
     idx = np.arange(gt_pos.shape[0])
     filled = np.stack([np.interp(idx, idx[has], gt_pos[has, i]) for i in range(3)], axis=1)
     # the line from the first position to the last taken out first: the FFT's low-pass sees
@@ -89,9 +91,8 @@ def phone_attitude(attitude: np.ndarray, user_accel: np.ndarray, gt_pos: np.ndar
     valid = has & np.roll(has, 1) & np.roll(has, -1)
     valid[[0, -1]] = False
     c = np.where(valid, np.conj(zp) * zg, 0.0)
-    theta = np.angle(_window_sum(c, int(WINDOW_S * _RATE)))
-    psi = geometry.wrap_angle(theta)
-    quat = geometry.quat_mul(geometry.axis_angle_quat("z", psi), att)
+    theta = np.angle(_window_sum(c, int(WINDOW_S * _RATE)))  # in [-pi, pi]
+    quat = geometry.quat_mul(geometry.axis_angle_quat("z", theta), att)
     quat[~has] = np.nan
     # how well the fitted turn maps one acceleration onto the other (the drift taken out)
     fitted = np.sum(np.real(c * np.exp(-1j * theta)))

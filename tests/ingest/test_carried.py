@@ -84,6 +84,15 @@ def test_no_ground_truth_no_attitude():
     assert np.median(err) < 2.0
 
 
+def test_too_little_ground_truth_gives_none():
+    q_true, q_cm, user, pos = _walk(seconds=20.0, seed=3)
+    for keep in (0, 1):
+        few = np.full_like(pos, np.nan)
+        few[:keep] = pos[:keep]
+        fit = carried.phone_attitude(q_cm, user, few, q_true)
+        assert np.isnan(fit.quat).all() and fit.r == 0.0 and np.isnan(fit.turn_deg)
+
+
 @pytest.fixture(scope="module")
 def variants(tmp_path_factory):
     out = tmp_path_factory.mktemp("carried")
