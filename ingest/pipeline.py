@@ -34,6 +34,7 @@ from riotlog.lake.recording import Recording
 from riotlog.errors import RiotlogError
 from riotlog.mcap import protobulk
 from riotlog.schemas import names
+from riotlog.schemas import tables as ts
 
 from . import convert, oxiod
 from . import format as fmt
@@ -137,10 +138,10 @@ def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> Sequence
         return SequenceResult(src.seq_id, STATUS_FAILED, error=str(e),
                               seconds=time.perf_counter() - started)
     q = rec.quality
-    figures = {k: None for k in ("tango_lag", "tango_lag_turn", "tango_residual", "tango_r",
-                                 "tango_window_std", "carried_r", "carried_turn_deg")}
-    figures.update(rec.figures)
     row = {
+        # every column of the table, null unless set: the figures of another ground truth's
+        # sequences (the Tango alignment's and attitude fit's) stay null here
+        **{f.name: None for f in ts.SEQUENCES},
         **{k: v for k, v in src.metadata().items() if k not in ("index",)},
         "n_samples": rec.n, "duration_s": rec.duration_s(), "distance_m": rec.distance_m(),
         "imu_duplicates": q.imu_duplicates, "vicon_repeats": q.vicon_repeats,
@@ -153,7 +154,7 @@ def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> Sequence
                             else names.ATTITUDE_DERIVED),
         "gt_source": rec.gt_source, "official_part": src.official_part,
         "gt_samples": int(rec.has_gt.sum()), "imu_reordered": q.imu_reordered,
-        "imu_zero_rows": q.imu_zero_rows, "gt_stale": q.gt_stale, **figures,
+        "imu_zero_rows": q.imu_zero_rows, "gt_stale": q.gt_stale, **rec.figures,
     }
     return SequenceResult(src.seq_id, STATUS_INGESTED, row, seconds=time.perf_counter() - started)
 
