@@ -418,7 +418,6 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
     lines = [_row(head), _row(["---"] + ["--:"] * (len(head) - 1))]
     by = {(m.seq_id, m.version): m for m in result.metrics}
     blank = [""] * (len(head) - 1)
-    total_t = total_d = 0.0
     group = None
     source = None
     mixed = len({s.gt_source for s in result.sequences}) > 1
@@ -432,8 +431,6 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
         ms = [by[(s.seq_id, v)] for v in vs]
         dur = max(m.duration_s for m in ms)
         dist = next((m.distance_m for m in ms if math.isfinite(m.distance_m)), math.nan)
-        total_t += dur
-        total_d += dist if math.isfinite(dist) else 0.0
         no_gt = s.seq_id in result.no_ground_truth
         cells = [_esc(s.seq_id), f"{dur:.1f}", "no ground truth" if no_gt else
                  f"{dist:.1f}" if math.isfinite(dist) else MISSING]
@@ -441,13 +438,13 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
         cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
         lines.append(_row(cells))
     for src, means in result.weighted_by_source.items():
-        ms = [m for m in result.metrics if m.seq_id in {s.seq_id for s in result.sequences
-                                                        if s.gt_source == src}]
-        t, d = _totals(ms)
+        ids = {s.seq_id for s in result.sequences if s.gt_source == src}
+        t, d = _totals([m for m in result.metrics if m.seq_id in ids])
         per = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in TABLE_METRICS}
         cells = [f"**Weighted mean, {_esc(src)}**", f"{t:.1f}", f"{d:.1f}"]
         lines.append(_row(cells + [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]))
     per = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in TABLE_METRICS}
+    total_t, total_d = _totals(result.metrics)
     cells = ["**Weighted mean** (time, distance: totals)", f"{total_t:.1f}", f"{total_d:.1f}"]
     cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
     lines.append(_row(cells))
