@@ -62,10 +62,17 @@ IMU_TIME_TOLERANCE_NS = 50_000_000
 SYN_TIME_UNIT_NS = 10_000_000
 
 
+#: the latest start a time cell may give, unix ns: 2**62 (the year 2116), so that a
+#: recording's sample times (start + k * 10 ms) stay inside int64
+LATEST_START_NS = 1 << 62
+
+
 def syn_start_time(cell: str) -> tuple[int, int] | None:
     """(unix time ns, precision ns) of a ``syn/`` file's column-0 text ``cell``: the
     value times SYN_TIME_UNIT_NS, exact (decimal arithmetic), and half a unit of its last
-    printed digit. None for a cell that dates nothing (empty, zero, negative, not a number)."""
+    printed digit. None for a cell that dates nothing (empty, zero, negative, not a number,
+    or later than :data:`LATEST_START_NS`, which int64 nanoseconds could not carry through a
+    recording: a mistyped digit, ``9.4955e+11`` for ``1.4955e+11``)."""
     try:
         d = Decimal(cell.strip())
     except InvalidOperation:
@@ -74,6 +81,8 @@ def syn_start_time(cell: str) -> tuple[int, int] | None:
         return None
     exponent = d.as_tuple().exponent  # of the last printed digit
     start = int(d * SYN_TIME_UNIT_NS)
+    if start > LATEST_START_NS:
+        return None
     precision = int(Decimal(10) ** exponent * SYN_TIME_UNIT_NS / 2)
     return start, max(precision, 1)
 

@@ -23,7 +23,8 @@ def test_column_zero_is_the_unix_time_in_10_ms_units(cell, start_s, precision_s)
     assert precision == round(precision_s * S)
 
 
-@pytest.mark.parametrize("cell", ["0", "0.0", "", "-1.4955e+11", "nan", "inf", "x"])
+@pytest.mark.parametrize("cell", ["0", "0.0", "", "-1.4955e+11", "nan", "inf", "x",
+                                  "9.4955e+11", "1e30"])  # past int64 ns: a mistyped digit
 def test_a_cell_that_dates_nothing(cell):
     assert fmt.syn_start_time(cell) is None
 
