@@ -74,9 +74,19 @@ class Distributed:
         return DDP(module, device_ids=ids)
 
     def close(self, sync: bool = True) -> None:
-        """Leave the group this process made. ``sync``: first wait until every rank is past its
-        last collective (a rank that leaves while a peer still talks to it can abort that peer's
-        gloo threads); not on an error, where the peers may never come."""
+        """Leave the group this process made (a group the caller made stays). ``sync``: first
+        wait until every rank is past its last collective (a rank that leaves while a peer
+        still talks to it can abort that peer's gloo threads); not on an error, where the peers
+        may never come.
+
+        Either way the DistributedDataParallel wrappers :meth:`wrap` made are collected first:
+        a wrapper sits in a reference cycle (its reducer's hooks), so only the garbage
+        collector frees it, and one freed after the group is gone, or while the interpreter
+        shuts down, aborts the process ("terminate called without an active exception")."""
+        if self.world > 1:
+            import gc
+
+            gc.collect()
         if self.owned:
             import torch.distributed as dist
 

@@ -80,6 +80,7 @@ def test_two_ranks_train_one_run(lake: Path, tmp_path: Path) -> None:
 
 
 RANKS_AGREE = """
+import gc
 import sys
 import torch
 import torch.distributed as dist
@@ -104,6 +105,8 @@ got = [torch.zeros_like(flat) for _ in range(dist.get_world_size())]
 dist.all_gather(got, flat)
 if dist.get_rank() == 0:
     print("AGREE" if all(torch.equal(g, got[0]) for g in got) else "DIFFER", s.epochs)
+kept.clear()
+gc.collect()  # the DDP wrappers live in reference cycles: freed now, while the group is there
 dist.barrier()  # no rank leaves while another still talks to it
 dist.destroy_process_group()
 """
@@ -131,3 +134,33 @@ def test_module_entry_turns_errors_into_one_line_and_exit_2(tmp_path: Path) -> N
                        capture_output=True, text=True, timeout=120, env=env(), check=False)
     assert r.returncode == 2
     assert r.stderr.startswith("riotlog: error: ") and r.stderr.count("\n") == 1
+
+
+def test_close_frees_the_ddp_wrappers_while_the_group_is_there(tmp_path: Path) -> None:
+    """A DDP wrapper sits in a reference cycle: left to the garbage collector it may be freed
+    after the group is destroyed, or at interpreter shutdown, and abort the process. close()
+    collects it first (the collector is off here, so nothing else would)."""
+    import gc
+    import weakref
+
+    import torch.distributed as dist
+    from riotlog.train.distributed import Distributed
+
+    dist.init_process_group("gloo", init_method=(tmp_path / "store").as_uri(), rank=0,
+                            world_size=1)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        d = Distributed(world=2)  # as a rank of a job whose group the caller made
+        net = d.wrap(torch.nn.Linear(3, 3), torch.device("cpu"))
+        net(torch.zeros(2, 3)).sum().backward()
+        alive = weakref.ref(net)
+        del net
+        assert alive() is not None  # the cycle: dropping the name does not free it
+        d.close()
+        assert alive() is None
+        assert dist.is_initialized()  # not this process's group to leave
+    finally:
+        if enabled:
+            gc.enable()
+        dist.destroy_process_group()
