@@ -1,8 +1,9 @@
 """Arrow schemas of the lake's tables, with the unit of each column in its field metadata.
 
 ``samples``: one row a 100 Hz sample (one Parquet file a sequence under tables/samples/).
-``windows``: one row a window of ``window`` samples every ``stride``; its tensors are
-fixed-size lists, so a record batch becomes a (B, window, k) array without a copy per row.
+``windows``: one row a window of ``window`` samples every ``stride``: where it starts. Its
+values are the samples table's rows from there (each sample is stored once), gathered into
+(B, window, k) arrays by one vectorised copy (``riotlog.lake.tables.gather_windows``).
 ``sequences``: one row a sequence (tables/sequences.parquet).
 """
 
@@ -63,20 +64,13 @@ SAMPLES = pa.schema([
 
 
 def windows_schema(window: int) -> pa.Schema:
-    def tensor(k: int) -> pa.DataType:
-        return pa.list_(pa.list_(F32, k), window)
-
     return pa.schema([
         _f("seq_id", pa.string()),
         _f("win", pa.int32(), doc="window index within the sequence"),
-        _f("start", pa.int32(), doc="first sample of the window"),
+        _f("start", pa.int32(), doc=f"first sample of the window (the samples table's "
+           f"'sample' row order); it holds samples start .. start + {window} - 1"),
         _f("t0_ns", pa.int64(), "ns", "time of the first sample"),
         _f("n_flagged", pa.int32(), doc="samples of the window with any quality flag"),
-        _f("imu", tensor(len(WINDOW_IMU_FEATURES)), doc="gyro rad/s, acc m/s^2, mag uT"),
-        _f("att", tensor(4), doc="CoreMotion attitude (w, x, y, z), or where the device has "
-           "none the one derived from its sensors (sequences.attitude_source)"),
-        _f("pos", tensor(3), "m", "ground-truth position, world frame"),
-        _f("quat", tensor(4), doc="ground-truth attitude (w, x, y, z)"),
     ], metadata={"window": str(window)})
 
 

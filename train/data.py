@@ -1,17 +1,15 @@
 """Windows of a split -> tensors: Arrow record batches in, (B, T, k) tensors out.
 
-Reading (:func:`read_windows`). For one part of a split (``train``, ``val``, ...) the
-windows files ``LAKE/tables/windows/<seq_id>.parquet`` of the sequences the part names are
-scanned one at a time, as Arrow record batches of at most ``batch_rows`` windows, with the
-columns needed only. Each batch is joined with the split's labels on ``win`` (numpy
-``isin`` / ``searchsorted`` over the integer column, no Python loop over rows), and its
-fixed-size-list tensors become numpy views with :func:`tensor_column`
-(``.flatten().flatten().to_numpy(zero_copy_only=True).reshape(B, T, k)``); the kept
-windows are copied once, into arrays allocated for the whole part. Memory: those arrays are
-the part's tensors and nothing else: 4 bytes x T x (features + 3 positions [+ 4 attitude
-quaternion for ARIOT]) a window, 6.4 KB for T = 100 and ARIOT, so about 410 MB for the
-paper's 63,614 OxIOD training windows (plus one windows file's record batch at a time
-while reading). The windows are ordered by (seq_id, win).
+Reading (:func:`read_windows`). For one part of a split (``train``, ``val``, ...), per
+sequence the part names: its windows table ``LAKE/tables/windows/<seq_id>.parquet`` says
+where each window starts (checked against the split's ``start``), and the columns needed of
+its samples table (each sample stored once) are gathered into the windows by one
+vectorised copy (:func:`riotlog.lake.tables.gather_windows`), straight into arrays
+allocated for the whole part. Memory: those arrays are the part's tensors and nothing else:
+4 bytes x T x (features + 3 positions [+ 4 attitude quaternion for ARIOT]) a window,
+6.4 KB for T = 100 and ARIOT, so about 410 MB for the paper's 63,614 OxIOD training windows
+(plus one sequence's samples at a time while reading). The windows are ordered by
+(seq_id, win).
 
 Batches (:class:`WindowLoader`). A part held in memory is cut into batches by index:
 ``torch.index_select`` on the part's tensors (which may live on the GPU, so a batch costs
@@ -95,27 +93,6 @@ def _feature_columns(features: str) -> tuple[str, ...]:
         raise RiotlogError(f"unknown input feature set {features!r} (known: {', '.join(FEATURE_SETS)})") from None
 
 
-# -- Arrow -> numpy ---------------------------------------------------------------------------
-
-
-def tensor_column(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
-    """A ``fixed_size_list<fixed_size_list<float, k>, T>`` column as an (n, T, k) float32 array.
-
-    A view of the Arrow buffer when the column is one chunk without nulls (the windows
-    tables have none), else one copy.
-    """
-    if isinstance(column, pa.ChunkedArray):
-        column = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
-    T = column.type.list_size
-    k = column.type.value_type.list_size
-    values = column.flatten().flatten()  # (n * T * k,), honours the array's offset
-    try:
-        flat = values.to_numpy(zero_copy_only=True)
-    except pa.ArrowInvalid:
-        flat = values.to_numpy(zero_copy_only=False)
-    return flat.reshape(len(column), T, k)  # (n, T, k)
-
-
 # -- a part of a split, in memory ----------------------------------------------------------------
 
 
@@ -152,9 +129,9 @@ def part_labels(labels: pa.Table, part: str) -> pa.Table:
 
 
 def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = names.FEATURES_IMU9,
-                 quat: bool = False, frame: str = names.FRAME_INPUT_BODY,
-                 batch_rows: int = 1024) -> WindowSet:
-    """Read the windows of ``part`` of a split table from the lake's windows files.
+                 quat: bool = False, frame: str = names.FRAME_INPUT_BODY) -> WindowSet:
+    """Read the windows of ``part`` of a split table: where they start from the lake's
+    windows tables, their values from its samples tables.
 
     ``frame``: ``body`` gives the inputs as the phone measured them and world positions;
     ``level`` turns both into each window's heading-agnostic frame
@@ -173,7 +150,6 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     level = frame in names.FRAMES_INPUT_LEVELLED
     need_quat = quat or level
     extra = ["att"] if level and "att" not in cols else []
-    read_cols = ["win", "start", *cols, *extra, "pos", *(["quat"] if need_quat else [])]
     seq_col = wanted.column("seq_id").to_numpy(zero_copy_only=False).astype(str)
     win_col = wanted.column("win").to_numpy().astype(np.int64)
     start_col = wanted.column("start").to_numpy().astype(np.int64)
@@ -186,58 +162,34 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
     bounds = np.append(first, n)
     arrays: dict[str, np.ndarray] = {}
     T: int | None = None
+    values_of = (*cols, *extra, "pos", *(["quat"] if need_quat else []))
+    width = _IMU6 if features == names.FEATURES_IMU6_WALK else n_features(features)
     for s, seq in enumerate(seq_ids):
         lo, hi = int(bounds[s]), int(bounds[s + 1])
         wins = win_col[lo:hi]  # sorted
-        path = tables.windows_path(lake, str(seq))
-        if not path.exists():
-            raise RiotlogError(f"{path}: missing windows table of sequence {seq!r}, which split part "
-                               f"{part!r} names; rebuild the split")
-        pf = pq.ParquetFile(path)
-        schema = pf.schema_arrow
-        missing = [c for c in read_cols if c not in schema.names]
-        if missing:
-            raise RiotlogError(f"{path}: no column {missing[0]!r} (expected a riotlog windows table)")
-        file_T = schema.field("pos").type.list_size
+        file_T, starts = _window_starts(lake, str(seq), wins, start_col[lo:hi], part)
         if T is None:
             T = file_T
-            width = {"inputs": n_features(features), "pos": 3, "quat": 4, "att": 4}
-            arrays = {k: np.empty((n, T, w), np.float32) for k, w in width.items()
+            widths = {"inputs": n_features(features), "pos": 3, "quat": 4, "att": 4}
+            arrays = {k: np.empty((n, T, w), np.float32) for k, w in widths.items()
                       if (k != "quat" or need_quat) and (k != "att" or extra)}
         elif file_T != T:
-            raise RiotlogError(f"{path}: windows of {file_T} samples, but other sequences of split "
-                               f"part {part!r} have {T}")
-        found = 0
-        for batch in pf.iter_batches(batch_size=batch_rows, columns=read_cols):
-            bw = batch.column("win").to_numpy().astype(np.int64)
-            keep = np.isin(bw, wins)
-            if not keep.any():
-                continue
-            at = lo + np.searchsorted(wins, bw[keep])  # rows of the part, (m,)
-            bstart = batch.column("start").to_numpy().astype(np.int64)[keep]
-            if not np.array_equal(bstart, start_col[at]):
-                bad = int(np.flatnonzero(bstart != start_col[at])[0])
-                raise RiotlogError(
-                    f"{path}: window {int(bw[keep][bad])} starts at sample {int(bstart[bad])}, but the split "
-                    f"says {int(start_col[at][bad])}; the lake changed since the split was made")
-            idx = np.flatnonzero(keep)
-            feats = [tensor_column(batch.column(c))[idx] for c in cols]
-            x = feats[0] if len(feats) == 1 else np.concatenate(feats, axis=2)
-            width = _IMU6 if features == names.FEATURES_IMU6_WALK else arrays["inputs"].shape[2]
-            arrays["inputs"][at, :, :width] = x[..., :width]  # imu6+walk: the hint comes below
-            arrays["pos"][at] = tensor_column(batch.column("pos"))[idx]
-            if need_quat:
-                arrays["quat"][at] = tensor_column(batch.column("quat"))[idx]
-            if extra:
-                arrays["att"][at] = tensor_column(batch.column("att"))[idx]
-            found += idx.size
-        if found != hi - lo:
-            present = set()
-            for batch in pf.iter_batches(batch_size=batch_rows, columns=["win"]):
-                present.update(batch.column("win").to_numpy().tolist())
-            lost = [int(w) for w in wins if int(w) not in present]
-            raise RiotlogError(f"{path}: no window {lost[0] if lost else '?'} of sequence {seq!r}, which split "
-                               f"part {part!r} names; the lake changed since the split was made")
+            raise RiotlogError(f"{tables.windows_path(lake, str(seq))}: windows of {file_T} "
+                               f"samples, but other sequences of split part {part!r} have {T}")
+        values = tables.read_window_values(lake, str(seq), values_of)
+        if starts.size and int(starts[-1]) + T > values["pos"].shape[0]:
+            raise RiotlogError(f"{tables.samples_path(lake, str(seq))}: {values['pos'].shape[0]} "
+                               f"samples, fewer than window {int(wins[-1])} needs; the lake "
+                               "changed since the split was made")
+        x = np.concatenate([values[c] for c in cols], axis=1) if len(cols) > 1 else values[cols[0]]
+        rows = slice(lo, hi)
+        # imu6+walk: the hint comes below
+        arrays["inputs"][rows, :, :width] = tables.gather_windows(x[:, :width], starts, T)
+        arrays["pos"][rows] = tables.gather_windows(values["pos"], starts, T)
+        if need_quat:
+            arrays["quat"][rows] = tables.gather_windows(values["quat"], starts, T)
+        if extra:
+            arrays["att"][rows] = tables.gather_windows(values["att"], starts, T)
     # windows with samples without ground truth (NaN: Tango drop-outs, names.FLAGS_NO_GT) have
     # no target to learn: left out of the part
     ok = np.isfinite(arrays["pos"]).all(axis=(1, 2))
@@ -260,6 +212,43 @@ def read_windows(lake: Path, labels: pa.Table, part: str, *, features: str = nam
             hint=angles if hint else None)
     return WindowSet(part, features, seq_col, win_col, arrays["inputs"], arrays["pos"],
                      arrays.get("quat") if quat else None)
+
+
+def _window_starts(lake: Path, seq: str, wins: np.ndarray, want_start: np.ndarray,
+                   part: str) -> tuple[int, np.ndarray]:
+    """The window length of a sequence's windows table and the first samples of windows
+    ``wins`` (sorted), checked against the split's ``want_start``: a window the table lacks,
+    or one that starts elsewhere, means the lake changed since the split was made."""
+    path = tables.windows_path(lake, seq)
+    if not path.exists():
+        raise RiotlogError(f"{path}: missing windows table of sequence {seq!r}, which split part "
+                           f"{part!r} names; rebuild the split")
+    with pq.ParquetFile(path) as pf:
+        schema = pf.schema_arrow
+        missing = [c for c in ("win", "start") if c not in schema.names]
+        window = (schema.metadata or {}).get(b"window")
+        if missing or window is None:
+            what = f"column {missing[0]!r}" if missing else "window length in its metadata"
+            raise RiotlogError(f"{path}: no {what} (expected a riotlog windows table)")
+        t = pf.read(columns=["win", "start"])
+    win = t.column("win").to_numpy().astype(np.int64)
+    start = t.column("start").to_numpy().astype(np.int64)
+    order = np.argsort(win, kind="stable")
+    win, start = win[order], start[order]
+    at = np.searchsorted(win, wins)
+    found = (at < win.size) & (win[np.minimum(at, win.size - 1)] == wins) if win.size else \
+        np.zeros(wins.size, dtype=bool)
+    if not found.all():
+        lost = int(wins[np.flatnonzero(~found)[0]])
+        raise RiotlogError(f"{path}: no window {lost} of sequence {seq!r}, which split "
+                           f"part {part!r} names; the lake changed since the split was made")
+    got = start[at]
+    if not np.array_equal(got, want_start):
+        bad = int(np.flatnonzero(got != want_start)[0])
+        raise RiotlogError(
+            f"{path}: window {int(wins[bad])} starts at sample {int(got[bad])}, but the split "
+            f"says {int(want_start[bad])}; the lake changed since the split was made")
+    return int(window), got
 
 
 def sequence_walk_angle(lake: Path, seq_id: str) -> float:
@@ -462,5 +451,4 @@ __all__ = [
     "read_windows",
     "relative_positions",
     "shift_prior",
-    "tensor_column",
 ]

@@ -1,8 +1,8 @@
 """Splits: a DuckDB query over the lake's tables labels windows train / val / test / any.
 
 ``make_split`` runs a query over three views, ``sequences``, ``samples`` and ``windows``
-(the lake's Parquet tables; DuckDB reads only the columns a query uses, so the windows'
-tensors cost nothing unless selected). The query returns either
+(the lake's Parquet tables; DuckDB reads only the columns a query uses). The query returns
+either
 
 - ``(seq_id, split)`` rows: a label per sequence, given to every window of that sequence, or
 - ``(seq_id, win, split)`` rows: a label per window.
@@ -21,8 +21,8 @@ with a train window (same sequence, overlapping ``[start, start + window)``).
 Table hashes (``meta["tables"]``): ``sequences`` is the sha256 of ``sequences.parquet``;
 ``samples`` and ``windows`` are the sha256 of the lines ``<file name>\\t<file sha256>\\n`` of
 the table's files (``<seq_id>.parquet`` for each sequence of the sequences table), sorted by
-file name. A split records sequences and windows always (labels expand over the windows) and
-samples only when its query reads the samples view. :func:`verify_split` recomputes them.
+file name. A split records all three always: labels expand over the windows, and a window's
+values are its samples' rows. :func:`verify_split` recomputes them.
 
 Parameters: ``${name}`` in the SQL text is replaced before the query runs. A header comment
 line ``-- @param NAME KIND [= DEFAULT][: description]`` declares one, KIND being
@@ -313,22 +313,9 @@ def _arrow(con, query: str) -> pa.Table:
     return out.read_all() if isinstance(out, pa.RecordBatchReader) else out
 
 
-def _views_read(sql: str) -> set[str]:
-    """The views the query names. DuckDB's parser answers on a connection without the views
-    (with them it binds the views' file lists); where it cannot (it binds some joins), a word
-    match outside ``--`` comments, which may only over-count."""
-    import duckdb
-
-    try:
-        return set(duckdb.connect().get_table_names(sql, qualified=False)) & set(_VIEWS)
-    except duckdb.Error:
-        code = re.sub(r"--[^\n]*", "", sql)
-        return {v for v in _VIEWS if re.search(rf"\b{v}\b", code, re.IGNORECASE)}
-
-
-def _run_query(con, sql: str, split: str) -> tuple[pa.Table, bool, set[str]]:
-    """Run the user's query; returns its labels (seq_id, [win,] split), whether they are per
-    window, and which views it read."""
+def _run_query(con, sql: str, split: str) -> tuple[pa.Table, bool]:
+    """Run the user's query; returns its labels (seq_id, [win,] split) and whether they are
+    per window."""
     import duckdb
 
     try:
@@ -339,7 +326,6 @@ def _run_query(con, sql: str, split: str) -> tuple[pa.Table, bool, set[str]]:
         result = _arrow(con, sql)
     except duckdb.Error as e:
         raise RiotlogError(f"split {split}: {_one_line(e)}") from e
-    read = _views_read(sql)
     cols = [c.lower() for c in result.column_names]
     if sorted(cols) == ["seq_id", "split"]:
         per_window = False
@@ -349,7 +335,7 @@ def _run_query(con, sql: str, split: str) -> tuple[pa.Table, bool, set[str]]:
         got = ", ".join(result.column_names)
         raise RiotlogError(f"split {split}: the query must return the columns (seq_id, split) "
                            f"or (seq_id, win, split); it returned ({got})")
-    return result.rename_columns(cols), per_window, read
+    return result.rename_columns(cols), per_window
 
 
 def _where(row: tuple, per_window: bool) -> str:
@@ -474,7 +460,7 @@ def _make_split(lake: Path, name: str, sql: str | None, sql_file: Path | None,
 
     con = _connect(lake, seqs)
     try:
-        labels, per_window, read = _run_query(con, text, name)
+        labels, per_window = _run_query(con, text, name)
         split = _expand(con, labels, per_window, name)
     finally:
         con.close()
@@ -482,8 +468,7 @@ def _make_split(lake: Path, name: str, sql: str | None, sql_file: Path | None,
     if not counts.get(names.SPLIT_TRAIN):
         raise RiotlogError(f"split {name}: no window is labelled {names.SPLIT_TRAIN}")
     lengths = dict(zip(seqs["seq_id"].to_pylist(), seqs["window"].to_pylist()))
-    which = tuple(t for t in _VIEWS
-                  if t in read or t in (names.TABLE_SEQUENCES, names.TABLE_WINDOWS))
+    which = _VIEWS  # a window's values are its samples' rows: samples always count
     meta = {
         "name": name,
         "sql": text,

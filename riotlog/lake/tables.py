@@ -15,6 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from riotlog import atomic, geometry
+from riotlog.errors import RiotlogError
 from riotlog.lake.recording import Recording
 from riotlog.schemas import names
 from riotlog.schemas import tables as ts
@@ -95,50 +96,92 @@ def window_starts(n: int, window: int, stride: int) -> np.ndarray:
     return np.arange(0, n - window + 1, stride, dtype=np.int64)
 
 
-def _tensor(values: np.ndarray, starts: np.ndarray, window: int) -> pa.Array:
-    """(n, k) per-sample values -> fixed-size lists (m, window, k) of float32."""
-    k = values.shape[1]
-    idx = starts[:, None] + np.arange(window)[None, :]  # (m, window)
-    # to float32 before the gather: each sample lands in window / stride windows
-    flat = values.astype(np.float32, copy=False)[idx].reshape(-1)
-    inner = pa.FixedSizeListArray.from_arrays(pa.array(flat), k)
-    return pa.FixedSizeListArray.from_arrays(inner, window)
-
-
-def window_attitude(rec: Recording) -> np.ndarray:
-    """(n, 4) the windows' ``att``: CoreMotion's, or for a device without it the attitude
-    derived from its sensors (:func:`riotlog.geometry.derived_attitude`), the same that
-    ``riotlog.odometry.infer.read_sequence`` gives an estimator."""
-    if rec.attitude is not None:
-        return rec.attitude
-    return geometry.derived_attitude(rec.t_ns, rec.gyro, rec.accel).astype(np.float32)
+def window_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                     attitude: np.ndarray | None) -> np.ndarray:
+    """(n, 4) float32, the windows' ``att``: CoreMotion's, or for a device without it the
+    attitude derived from its sensors (:func:`riotlog.geometry.derived_attitude`), the same
+    that ``riotlog.odometry.infer.read_sequence`` gives an estimator."""
+    if attitude is not None:
+        return np.asarray(attitude, dtype=np.float32)
+    return geometry.derived_attitude(t_ns, gyro, accel).astype(np.float32)
 
 
 def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
+    """One row a window: where it starts and how many of its samples are flagged. Its
+    values are the samples table's rows ``start .. start + window - 1``
+    (:func:`read_window_values`, :func:`gather_windows`)."""
     starts = window_starts(rec.n, window, stride)
     m = starts.shape[0]
     flagged = np.concatenate([[0], np.cumsum(rec.flags != 0)])
-    imu = np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1)
-    schema = ts.windows_schema(window)
     return pa.Table.from_arrays([
         _repeated(rec.seq_id, m),
         pa.array(np.arange(m, dtype=np.int32)),
         pa.array(starts.astype(np.int32)),
         pa.array(rec.t_ns[starts] if m else np.zeros(0, np.int64)),
         pa.array((flagged[starts + window] - flagged[starts]).astype(np.int32)),
-        _tensor(imu, starts, window),
-        _tensor(window_attitude(rec), starts, window),
-        _tensor(rec.pos, starts, window),
-        _tensor(rec.quat, starts, window),
-    ], schema=schema)
+    ], schema=ts.windows_schema(window))
+
+
+#: A window's values by name, and the samples table's columns each is made of, in order.
+#: ``att``: CoreMotion's attitude, or where a device has none the derived one
+#: (:func:`window_attitude`).
+WINDOW_VALUES: dict[str, tuple[str, ...]] = {
+    "imu": ts.WINDOW_IMU_FEATURES,
+    "att": tuple(f"att_{c}" for c in "wxyz"),
+    "pos": tuple(f"pos_{c}" for c in "xyz"),
+    "quat": tuple(f"quat_{c}" for c in "wxyz"),
+}
+
+
+def read_window_values(lake: Path, seq_id: str, which: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """A sequence's per-sample values of the windows (names of :data:`WINDOW_VALUES`) from
+    its samples table: ``name -> (n, k)`` float32, one row a sample. Raises
+    :class:`RiotlogError` for a missing file or column."""
+    path = samples_path(lake, seq_id)
+    if not path.exists():
+        raise RiotlogError(f"{path}: missing samples table of sequence {seq_id!r}; "
+                           "run riotlog ingest again")
+    unknown = [w for w in which if w not in WINDOW_VALUES]
+    if unknown:
+        raise ValueError(f"unknown window values {unknown} (known: {', '.join(WINDOW_VALUES)})")
+    cols = [c for w in which for c in WINDOW_VALUES[w]]
+    if "att" in which:
+        cols += ["t_ns", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z"]
+    cols = list(dict.fromkeys(cols))
+    with pq.ParquetFile(path) as f:
+        missing = [c for c in cols if c not in f.schema_arrow.names]
+        if missing:
+            raise RiotlogError(f"{path}: no column {missing[0]!r} (expected a riotlog samples "
+                               "table)")
+        t = f.read(columns=cols)
+
+    def block(names_: tuple[str, ...] | list[str]) -> np.ndarray:
+        return np.column_stack([t.column(c).to_numpy(zero_copy_only=False) for c in names_]
+                               ).astype(np.float32, copy=False)
+
+    out = {w: block(WINDOW_VALUES[w]) for w in which if w != "att"}
+    if "att" in which:
+        att = block(WINDOW_VALUES["att"])
+        absent = t.column("att_w").null_count == t.num_rows
+        out["att"] = window_attitude(t.column("t_ns").to_numpy(),
+                                     block(["gyro_x", "gyro_y", "gyro_z"]),
+                                     block(["acc_x", "acc_y", "acc_z"]),
+                                     None if absent else att)
+    return out
+
+
+def gather_windows(values: np.ndarray, starts: np.ndarray, window: int) -> np.ndarray:
+    """(n, k) per-sample values -> (m, window, k) windows starting at ``starts``, one
+    vectorised copy."""
+    idx = np.asarray(starts, dtype=np.int64)[:, None] + np.arange(window)[None, :]
+    return values[idx]
 
 
 def write_sequence_tables(lake: Path, rec: Recording, window: int, stride: int) -> int:
     """Write the sequence's samples and windows; returns the number of windows."""
     _write_table(samples_path(lake, rec.seq_id), samples_table(rec), compression="lz4")
     win = windows_table(rec, window, stride)
-    # tensors of sensor floats hardly compress, and each sample is in two windows
-    _write_table(windows_path(lake, rec.seq_id), win, compression="none")
+    _write_table(windows_path(lake, rec.seq_id), win)
     return win.num_rows
 
 

@@ -95,11 +95,13 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
         w = pq.read_table(tables.windows_path(lake, src.seq_id))
         starts = tables.window_starts(n, 100, 50)
         assert w.num_rows == len(starts) == seqs[src.seq_id]["n_windows"]
-        if len(starts):
-            tensor = w.column("imu").combine_chunks().flatten().flatten().to_numpy().reshape(-1, 100, 9)
+        assert w.column("start").to_pylist() == starts.tolist()
+        if len(starts):  # a window's values are the samples table's rows from its start
             k = len(starts) // 2
+            got = tables.gather_windows(
+                tables.read_window_values(lake, src.seq_id, ("imu",))["imu"], starts, 100)
             expected = np.concatenate([imu[:, 4:7], acc.astype(np.float64), imu[:, 13:16]], 1)
-            assert np.array_equal(tensor[k], expected[starts[k]:starts[k] + 100].astype(f32))
+            assert np.array_equal(got[k], expected[starts[k]:starts[k] + 100].astype(f32))
 
 
 def test_real_sample_end_to_end(oxiod_sample, tmp_path):
@@ -138,7 +140,7 @@ def test_window_and_stride_are_parameters(tiny_tree, tmp_path):
     pipeline.ingest(tiny_tree, lake, window=50, stride=25)
     w = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
     assert w.num_rows == len(tables.window_starts(300, 50, 25)) == 11
-    assert w.schema.field("pos").type.list_size == 50
+    assert w.schema.metadata[b"window"] == b"50"
 
 
 def _set_cell(path: Path, line: int, column: int, text: str) -> None:

@@ -104,8 +104,9 @@ def test_nexus5_estimators_get_a_derived_attitude_that_finds_up(lake):
     a = geometry.lowpass(seq.accel.astype(np.float64), 0.5, 100.0)
     up = geometry.rotate(seq.attitude, a / np.linalg.norm(a, axis=1, keepdims=True))
     assert np.median(up[:, 2]) > 0.999
-    w = pq.read_table(tables.windows_path(lake, NEXUS)).column("att")
-    assert np.isfinite(np.asarray(w.to_pylist(), dtype=np.float64)).all()
+    # the windows' attitude (training's) is the one the estimators get
+    att = tables.read_window_values(lake, NEXUS, ("att",))["att"]
+    np.testing.assert_array_equal(att, seq.attitude.astype(np.float32))
 
 
 def test_tango_is_aligned_interpolated_and_flagged(lake):

@@ -11,6 +11,7 @@ from pathlib import Path
 import duckdb
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from riotlog.lake import splits
@@ -123,8 +124,10 @@ def test_saved_file_layout_and_record(lake: Path, windows: list[dict]) -> None:
     assert meta["counts"] == {TRAIN: len(windows)} and meta["leakage"] == {}
     assert meta["labels_per"] == "sequence" and meta["unlabelled"] == 0
     assert (meta["window"], meta["stride"]) == (names.DEFAULT_WINDOW, names.DEFAULT_STRIDE)
-    # the query read only sequences: samples is not hashed; windows is (labels expand over it)
-    assert set(meta["tables"]) == {names.TABLE_SEQUENCES, names.TABLE_WINDOWS}
+    # the query read only sequences; windows and samples are hashed all the same (labels
+    # expand over the windows, whose values are the samples' rows)
+    assert set(meta["tables"]) == {names.TABLE_SEQUENCES, names.TABLE_WINDOWS,
+                                   names.TABLE_SAMPLES}
     assert meta["tables"] == splits.table_hashes(lake, tuple(meta["tables"]))
     assert meta["riotlog_version"] and meta["created"].endswith("+00:00")
 
@@ -141,11 +144,18 @@ def test_table_hashes_are_defined_by_file_bytes(lake: Path, seqs: list[dict]) ->
         assert got[table] == hashlib.sha256("".join(lines).encode()).hexdigest()
 
 
-def test_a_query_on_samples_records_the_samples_hash(lake: Path) -> None:
-    info = splits.make_split(lake, "from-samples", sql=(
-        "SELECT seq_id, 'train' AS split FROM samples GROUP BY seq_id"))
-    _, meta = splits.load_split(lake, info.name)
-    assert set(meta["tables"]) == set(splits.table_hashes(lake))
+def test_a_changed_samples_table_invalidates_a_split_that_never_named_it(
+        lake: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "lake"
+    shutil.copytree(lake, copy)
+    splits.make_split(copy, "seq-only", sql="SELECT seq_id, 'train' AS split FROM sequences")
+    splits.verify_split(copy, "seq-only")
+    path = next((tables.tables_dir(copy) / names.TABLE_SAMPLES).glob("*.parquet"))
+    t = pq.read_table(path)
+    gyro = pa.array(t.column("gyro_x").to_numpy() + 1.0, type=pa.float32())
+    pq.write_table(t.set_column(t.schema.get_field_index("gyro_x"), "gyro_x", gyro), path)
+    with pytest.raises(RiotlogError, match="samples hash"):
+        splits.verify_split(copy, "seq-only")
 
 
 # --- sequence and window labels -----------------------------------------------------------------
@@ -496,14 +506,14 @@ def test_verify_detects_changed_tables(tree: Path, lake: Path, tmp_path: Path) -
     assert report.count(pipeline.STATUS_UNCHANGED) == len(SPECS)
     table, meta = splits.load_split(my_lake, "by-sequence", verify=True)
     assert table.num_rows == sum(meta["counts"].values())
-    # one sequence recorded again with other data: windows (and sequences) change
+    # one sequence recorded again with other data: its samples (and sequences) change
     rel, k, n = SPECS[0]
     write_pair(my_tree, rel, k, n=n, seed=99)
     report = pipeline.ingest(my_tree, my_lake)
     assert report.count(pipeline.STATUS_INGESTED) == 1
     for call in (splits.verify_split, lambda *a: splits.load_split(*a, verify=True)):
         with pytest.raises(RiotlogError, match=r"the lake's tables changed since split "
-                                               r"by-sequence was made \(.*windows hash "
+                                               r"by-sequence was made \(.*samples hash "
                                                r"\w{12} is now \w{12}.*\); make the split again$"):
             call(my_lake, "by-sequence")
 

@@ -1,5 +1,5 @@
 """riotlog.train.data: windows of a split -> tensors, against pyarrow's own reading of the
-same rows; batching, shuffling, ranks; normalisation from the train windows only."""
+samples tables' rows each window starts at; batching, shuffling, ranks; normalisation from the train windows only."""
 
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ from riotlog.train.data import (
     part_labels,
     read_windows,
     shift_prior,
-    tensor_column,
 )
 
 from riotlog.lake import splits
@@ -58,21 +57,38 @@ def labels_of(lake: Path, name: str) -> pa.Table:
 
 
 def pyarrow_rows(lake: Path, seq_id: str, win: int, column: str) -> np.ndarray:
-    """One window's tensor as pyarrow's plain reading gives it (Python lists)."""
-    t = pq.read_table(tables.windows_path(lake, seq_id))
-    row = t.filter(pc.equal(t.column("win"), win))
+    """One window's values as pyarrow's plain reading gives them (Python lists): the window's
+    start from its windows table, then that many rows of the samples table from there."""
+    w = pq.read_table(tables.windows_path(lake, seq_id))
+    row = w.filter(pc.equal(w.column("win"), win))
     assert row.num_rows == 1
-    return np.array(row.column(column).to_pylist()[0], dtype=np.float32)
+    start = row.column("start")[0].as_py()
+    cols = tables.WINDOW_VALUES[column]
+    rows = pq.read_table(tables.samples_path(lake, seq_id), columns=list(cols)).slice(start, WINDOW)
+    assert rows.num_rows == WINDOW
+    return np.array([[r[c] for c in cols] for r in rows.to_pylist()], dtype=np.float32)
 
 
-def test_tensor_column_is_a_view_with_the_rows_values(lake: Path) -> None:
-    t = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
-    arr = tensor_column(t.column("imu"))
-    assert arr.shape == (t.num_rows, WINDOW, 9) and arr.dtype == np.float32
-    assert not arr.flags.owndata  # a view of the Arrow buffer, no copy
-    np.testing.assert_array_equal(arr, np.array(t.column("imu").to_pylist(), dtype=np.float32))
-    sliced = t.column("pos").chunk(0).slice(3, 4)  # an offset into the buffer is honoured
-    np.testing.assert_array_equal(tensor_column(sliced), np.array(sliced.to_pylist(), dtype=np.float32))
+def test_windows_table_says_where_each_window_starts(lake: Path) -> None:
+    w = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
+    assert w.column_names == ["seq_id", "win", "start", "t0_ns", "n_flagged"]
+    assert w.schema.metadata[b"window"] == str(WINDOW).encode()
+    assert w.column("start").to_pylist() == tables.window_starts(400, WINDOW, STRIDE).tolist()
+    t = pq.read_table(tables.samples_path(lake, "handheld-data1-1"), columns=["t_ns"])
+    assert w.column("t0_ns").to_pylist() == [t.column("t_ns")[i].as_py()
+                                              for i in w.column("start").to_pylist()]
+
+
+def test_a_samples_table_shorter_than_its_windows_is_refused(lake: Path, tmp_path: Path) -> None:
+    import shutil
+
+    copy = tmp_path / "lake"
+    shutil.copytree(lake, copy)
+    path = tables.samples_path(copy, "handheld-data1-1")
+    t = pq.read_table(path)
+    pq.write_table(t.slice(0, 300), path)
+    with pytest.raises(RiotlogError, match="fewer than window"):
+        read_windows(copy, labels_of(copy, "seq"), names.SPLIT_TRAIN)
 
 
 def test_read_windows_equals_pyarrow_reading_for_the_labels(lake: Path) -> None:
@@ -88,14 +104,6 @@ def test_read_windows_equals_pyarrow_reading_for_the_labels(lake: Path) -> None:
         np.testing.assert_array_equal(ws.pos[i], pyarrow_rows(lake, seq, win, "pos"))
         np.testing.assert_array_equal(ws.quat[i], pyarrow_rows(lake, seq, win, "quat"))  # type: ignore[index]
     assert set(ws.seq_id.tolist()).isdisjoint(part_labels(labels, names.SPLIT_VAL).column("seq_id").to_pylist())
-
-
-def test_read_windows_in_small_record_batches_gives_the_same(lake: Path) -> None:
-    labels = labels_of(lake, "seq")
-    a = read_windows(lake, labels, names.SPLIT_TRAIN)
-    b = read_windows(lake, labels, names.SPLIT_TRAIN, batch_rows=7)
-    np.testing.assert_array_equal(a.inputs, b.inputs)
-    np.testing.assert_array_equal(a.pos, b.pos)
 
 
 def test_batches_equal_the_tables_rows(lake: Path) -> None:
