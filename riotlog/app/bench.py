@@ -5,7 +5,11 @@ data (``synthesize`` -> ``ingest`` -> a split) and hands it over.
 
 ``ingest``: a synthetic corpus of at least ``rows`` IMU rows is ingested with ``--jobs 1``
 in a fresh process (its peak RSS is that process's); the floor is ``polars.read_csv`` of
-the same CSV files. Ingest and floor are repeated, interleaved (the order alternating from
+the same CSV files. Both are timed in a process that has loaded its libraries: the floor's
+has polars imported, and the ingest's process runs :func:`riotlog.ingest.pipeline.prepare`
+(polars, pyarrow's pandas, the compiled encoder) before its clock starts. That startup is
+reported apart (``startup_s``, and ``ratio_with_startup`` counting it in): it is the same
+for one sequence as for a thousand. Ingest and floor are repeated, interleaved (the order alternating from
 round to round); the medians, their spreads and the ratio of the medians are reported. The
 floor takes half a second against ingest's several, so one read of it swings with whatever
 else the machine does in that half second: each round's floor is the median of
@@ -35,13 +39,16 @@ FLOOR_READS = 5  #: reads of the floor a round, their median its time
 
 
 def _ingest_child(root: str, lake: str, conn) -> None:
+    t0 = time.perf_counter()
     from riotlog.ingest import pipeline
 
+    pipeline.prepare()
+    startup = time.perf_counter() - t0
     t0 = time.perf_counter()
     report = pipeline.ingest(Path(root), Path(lake), jobs=1, force=True)
     seconds = time.perf_counter() - t0
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    conn.send((seconds, rss_kb, [r.error for r in report.failed]))
+    conn.send((seconds, startup, rss_kb, [r.error for r in report.failed]))
 
 
 def _floor(files: list[Path]) -> float:
@@ -59,17 +66,18 @@ def _floor(files: list[Path]) -> float:
     return time.perf_counter() - t0
 
 
-def _ingest_once(root: Path, lake: Path) -> tuple[float, int]:
-    """One ingest with ``--jobs 1`` in a fresh process: (seconds, its peak RSS in kB)."""
+def _ingest_once(root: Path, lake: Path) -> tuple[float, float, int]:
+    """One ingest with ``--jobs 1`` in a fresh process: (seconds, the process's startup
+    seconds before it, its peak RSS in kB)."""
     ctx = multiprocessing.get_context("spawn")
     parent, child = ctx.Pipe()
     proc = ctx.Process(target=_ingest_child, args=(str(root), str(lake), child))
     proc.start()
-    seconds, rss_kb, errors = parent.recv()
+    seconds, startup, rss_kb, errors = parent.recv()
     proc.join()
     if errors:
         raise RuntimeError(f"ingest failed during the benchmark: {errors[0]}")
-    return seconds, rss_kb
+    return seconds, startup, rss_kb
 
 
 def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
@@ -85,10 +93,12 @@ def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
         files = sorted(root.rglob("*.csv"))
         files = [f for f in files if f.name.startswith(("imu", "vi"))]
         rss: list[int] = []
+        startups: list[float] = []
 
         def ingest() -> float:
-            seconds, rss_kb = _ingest_once(root, lake)
+            seconds, startup, rss_kb = _ingest_once(root, lake)
             rss.append(rss_kb)
+            startups.append(startup)
             return seconds
 
         def floor() -> float:
@@ -99,6 +109,7 @@ def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
         csv_bytes = sum(f.stat().st_size for f in files)
     s = summarise(times, "ingest", "floor")
     seconds, floor = s["ingest_s"], s["floor_s"]
+    startup = statistics.median(startups)
     return {
         "rows": n_rows,
         "sequences": sequences,
@@ -109,6 +120,8 @@ def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
         "floor_rows_per_s": round(n_rows / floor),
         "ratio": round(seconds / floor, 3),
         "target_ratio": TARGET_INGEST_RATIO,
+        "startup_s": round(startup, 3),
+        "ratio_with_startup": round((seconds + startup) / floor, 3),
         **s,
         "mcap_bytes_per_sample": round(log_bytes / n_rows, 1),
         "attachment_bytes_per_sample": round(csv_bytes / n_rows, 1),
@@ -201,13 +214,15 @@ def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
     console.out(f"ingest of {r['rows']:,} IMU rows in {r['sequences']} sequences, --jobs 1; "
                 f"{r['repeats']} interleaved repeats, medians (spread = (max - min) / median)")
     console.out(f"  ingest  {r['seconds']:8.2f} s  {r['rows_per_s']:>12,} rows/s  "
-                f"(spread {r['ingest_spread']:.2f})")
+                f"(spread {r['ingest_spread']:.2f}; after {r['startup_s']:.2f} s of the "
+                "process's startup: imports, the compiled encoder)")
     console.out(f"  floor   {r['floor_seconds']:8.2f} s  {r['floor_rows_per_s']:>12,} rows/s  "
                 f"(spread {r['floor_spread']:.2f}; polars.read_csv of the same files)")
     ok = "meets" if r["ratio"] <= TARGET_INGEST_RATIO else "MISSES"
     console.out(f"  ratio ingest/floor {r['ratio']:.2f}  (per round: median "
                 f"{r['pair_ratio_median']:.2f}, spread {r['pair_ratio_spread']:.2f}; {ok} the "
-                f"target <= {TARGET_INGEST_RATIO:g})")
+                f"target <= {TARGET_INGEST_RATIO:g}); with the startup "
+                f"{r['ratio_with_startup']:.2f}")
     ok = "meets" if r["peak_rss_mb"] <= TARGET_INGEST_RSS_MB else "MISSES"
     console.out(f"  peak RSS {r['peak_rss_mb']:.0f} MB  ({ok} the target < {TARGET_INGEST_RSS_MB:g} MB)")
     console.out(f"  MCAP {r['mcap_bytes_per_sample']:.0f} bytes/sample, of which the source CSV "

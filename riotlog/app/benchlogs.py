@@ -12,6 +12,10 @@ alternating order:
 * writing: one more version written into every log (each already holding the others) against
   ingesting the same sequences with ``--jobs 1``; ``write_ratio`` = write / ingest, target
   <= :data:`TARGET_WRITE_RATIO`.
+* inferring: ``riotlog infer stationary --log`` of every log (reading each, estimating,
+  writing its version: :func:`riotlog.app.estimators.infer`, what the command calls), the logs
+  holding :data:`HELD_VERSIONS` + 1 other versions, against the same ingest, in the same
+  rounds; ``infer_ratio`` = infer / ingest, target <= :data:`TARGET_INFER_RATIO`.
 
 ``replay``: one such log with four versions served by :func:`riotlog.view.replay.serve`
 unpaced to a WebSocket client subscribed to every channel; ``realtime_factor`` = the log's
@@ -33,6 +37,7 @@ from riotlog.timing import DEFAULT_REPEATS, interleaved, summarise
 
 TARGET_READ_SPEEDUP = 10.0
 TARGET_WRITE_RATIO = 1.0
+TARGET_INFER_RATIO = 1.5
 TARGET_REALTIME_FACTOR = 50.0
 HELD_VERSIONS = 3
 SYNTH_MINUTES = 4.0  #: OxIOD's sequences run 2 to 6 minutes
@@ -100,6 +105,7 @@ def _read_mcap(log: Path) -> int:
 
 def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFAULT_REPEATS,
                minutes: float = SYNTH_MINUTES) -> dict:
+    from riotlog.app import estimators
     from riotlog.ingest import pipeline
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-logs-") as tmp:
@@ -118,11 +124,14 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
                             "mcap": lambda: [_read_mcap(p) for p in paths] and None}, repeats)
         write = interleaved({
             "write": lambda: [_write_version(lake, p, BENCH_VERSION) for p in paths] and None,
+            "infer": lambda: estimators.infer("stationary", lake, log_paths=paths,
+                                              log=None) and None,
             "ingest": lambda: pipeline.ingest(src, lake_b, jobs=1, force=True) and None},
             repeats)
         size = sum(p.stat().st_size for p in paths)
     r = summarise(read, "mcap", "bulk")
     w = summarise(write, "write", "ingest")
+    i = summarise(write, "infer", "ingest")
     return {
         "sequences": len(paths), "samples": samples, "repeats": repeats,
         "log_mb_with_versions": round(size / 2**20, 1), "held_versions": HELD_VERSIONS,
@@ -131,11 +140,13 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
         "target_read_speedup": TARGET_READ_SPEEDUP,
         "write": w, "write_ratio": round(w["write_s"] / w["ingest_s"], 3),
         "target_write_ratio": TARGET_WRITE_RATIO,
+        "infer": i, "infer_ratio": round(i["infer_s"] / i["ingest_s"], 3),
+        "target_infer_ratio": TARGET_INFER_RATIO,
     }
 
 
 def format_logs(r: dict) -> list[str]:
-    rd, wr = r["read"], r["write"]
+    rd, wr, inf = r["read"], r["write"], r["infer"]
     ok = lambda good: "meets" if good else "MISSES"
     return [
         f"logs: {r['sequences']} sequences, {r['samples']:,} samples, {r['held_versions']} "
@@ -152,6 +163,12 @@ def format_logs(r: dict) -> list[str]:
         f"    ratio {r['write_ratio']:.3f}  (per round: median {wr['pair_ratio_median']:.3f}, "
         f"spread {wr['pair_ratio_spread']:.2f}; {ok(r['write_ratio'] <= TARGET_WRITE_RATIO)} "
         f"the target <= {TARGET_WRITE_RATIO:g})",
+        f"  riotlog infer stationary --log (every log, {r['held_versions'] + 1} versions held) "
+        "/ the same ingest:",
+        f"    infer stationary       {inf['infer_s']:8.3f} s  (spread {inf['infer_spread']:.2f})",
+        f"    ratio {r['infer_ratio']:.3f}  (per round: median {inf['pair_ratio_median']:.3f}, "
+        f"spread {inf['pair_ratio_spread']:.2f}; {ok(r['infer_ratio'] <= TARGET_INFER_RATIO)} "
+        f"the target <= {TARGET_INFER_RATIO:g})",
     ]
 
 

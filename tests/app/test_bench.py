@@ -53,7 +53,10 @@ def test_bench_logs_reads_the_same_messages_both_ways_and_times_both_sides() -> 
     assert r["read_messages"] == 2 * r["samples"]  # /imu and /gt/pose, a message a sample each
     assert r["read"]["bulk_s"] > 0 and r["read"]["mcap_s"] > 0 and r["write"]["ingest_s"] > 0
     assert r["read_speedup"] == pytest.approx(r["read"]["mcap_s"] / r["read"]["bulk_s"], rel=0.01)
-    assert len(format_logs(r)) == 9
+    assert r["infer"]["infer_s"] > 0 and r["infer"]["ingest_s"] == r["write"]["ingest_s"]
+    assert r["infer_ratio"] == pytest.approx(r["infer"]["infer_s"] / r["infer"]["ingest_s"],
+                                             rel=0.01)
+    assert len(format_logs(r)) == 12
 
 
 def test_bench_replay_gets_every_message_of_a_log_with_four_versions() -> None:
