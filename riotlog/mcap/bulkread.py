@@ -23,7 +23,6 @@ naming the file and what is wrong.
 
 from __future__ import annotations
 
-import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ import numpy as np
 
 from riotlog.errors import RiotlogError
 from riotlog.mcap import reader
+from riotlog.mcap.crc import crc32
 
 _OP_CHUNK = 0x06
 _OP_MESSAGE = 0x05
@@ -251,7 +251,7 @@ class BulkLog:
             raise self._bad(ci, " ".join(str(e).split()) or type(e).__name__) from e
         if len(out) != size:
             raise self._bad(ci, f"{len(out)} bytes decompressed, {size} expected")
-        if crc != 0 and zlib.crc32(out) != crc:
+        if crc != 0 and crc32(out) != crc:
             raise self._bad(ci, "CRC mismatch")
         return out
 

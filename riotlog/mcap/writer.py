@@ -19,7 +19,6 @@ a hidden temporary file in the same folder, removed if anything fails.
 from __future__ import annotations
 
 import itertools
-import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,12 +45,15 @@ from mcap.records import (
 from mcap.well_known import MessageEncoding
 
 from riotlog.mcap import protobulk as pb
+from riotlog.mcap.crc import crc32
 from riotlog.atomic import AtomicFile
 from riotlog.schemas.channels import ChannelSchema
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20  #: uncompressed bytes per chunk, as foxglove-sdk and mcap default to
-ZSTD_LEVEL = 1
+#: zstd's fast mode: against level 1 on riotlog's channels, chunks 8% larger, compressed 26%
+#: and decompressed 90% faster (readers decompress every chunk they need)
+ZSTD_LEVEL = -1
 COMPRESS_THREADS = 2
 ENCODE_THREADS = 2  #: a long call to add_rows is encoded in this many parts at once
 ENCODE_PART_MIN_ROWS = 10_000  #: rows of a part, at least (a thread costs more than fewer)
@@ -302,7 +304,7 @@ class _FileAssembler:
                 + len(name).to_bytes(4, "little") + name
                 + len(media_type).to_bytes(4, "little") + media_type
                 + len(a.data).to_bytes(8, "little"))
-        crc = zlib.crc32(a.data, zlib.crc32(head))
+        crc = crc32(a.data, crc32(head))
         length = len(head) + len(a.data) + 4
         start = self.put(bytes([Opcode.ATTACHMENT]) + length.to_bytes(8, "little") + head)
         self.put(a.data)
@@ -364,7 +366,7 @@ class _FileAssembler:
             records = np.empty((int(out_end[b - 1]) - o0), dtype=np.uint8)
             pb.gather(src, run_src[r0:r1], run_len[r0:r1], run_out[r0:r1] - o0, records)
             compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-            return records.size, zlib.crc32(records), compressor.compress(records)
+            return records.size, crc32(records), compressor.compress(records)
 
         # the copy, zstd and crc32 run without the GIL: chunks on two threads, written in order
         spans = list(zip(cuts[:-1], cuts[1:]))
@@ -474,7 +476,7 @@ class _FileAssembler:
         footer_head = (bytes([Opcode.FOOTER]) + (8 + 8 + 4).to_bytes(8, "little")
                        + summary_start.to_bytes(8, "little")
                        + summary_offset_start.to_bytes(8, "little"))
-        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
+        crc = crc32(footer_head, crc32(bytes(summary)))
         self.put(bytes(summary))
         self.put(_record(Footer(summary_start=summary_start,
                                 summary_offset_start=summary_offset_start, summary_crc=crc)))
