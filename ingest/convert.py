@@ -39,6 +39,9 @@ MAX_VALUE = 1e15
 
 def check_range(path, values: np.ndarray) -> None:
     """Refuse, naming the line and column, a value of magnitude ``MAX_VALUE`` or more."""
+    # two reductions first, no temporary arrays: a file in range costs a read of its values
+    if values.size == 0 or -MAX_VALUE < values.min() and values.max() < MAX_VALUE:
+        return
     bad = np.abs(values) >= MAX_VALUE
     if bad.any():
         row, col = (int(i) for i in np.argwhere(bad)[0])

@@ -162,6 +162,8 @@ BAD_CASES = {
     "non_utf8": (lambda p: p.write_bytes(b"\xe9t\xe9,1\n"), "not UTF-8"),
     "partner": (lambda p: p.with_name("vi1.csv").unlink(), "vi1.csv: missing file"),
     "huge": (lambda p: _set_cell(p, 1, 0, "1e300"), "imu1.csv:2: column 1: 1e+300 is out of range"),
+    "huge_negative": (lambda p: _set_cell(p, 3, 5, "-1e20"),
+                      "imu1.csv:4: column 6: -1e+20 is out of range"),
     "lengths": (lambda p: write_rows(p, imu_rows(290)), "vi1.csv:291: 300 rows but imu1.csv has 290"),
 }
 
