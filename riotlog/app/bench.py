@@ -9,7 +9,9 @@ the same CSV files. Both are timed in a process that has loaded its libraries: t
 has polars imported, and the ingest's process runs :func:`riotlog.ingest.pipeline.prepare`
 (polars, pyarrow's pandas, the compiled encoder) before its clock starts. That startup is
 reported apart (``startup_s``, and ``ratio_with_startup`` counting it in): it is the same
-for one sequence as for a thousand. Ingest and floor are repeated, interleaved (the order alternating from
+for one sequence as for a thousand. Each round ingests into a new, empty lake (the last
+round's removed before the clock starts): replacing a lake's files would add the kernel's
+work of freeing the old ones (16 ms a 20 MB log here) to what is timed. Ingest and floor are repeated, interleaved (the order alternating from
 round to round); the medians, their spreads and the ratio of the medians are reported. The
 floor takes half a second against ingest's several, so one read of it swings with whatever
 else the machine does in that half second: each round's floor is the median of
@@ -24,6 +26,7 @@ import json
 import math
 import multiprocessing
 import resource
+import shutil
 import statistics
 import tempfile
 import time
@@ -96,6 +99,7 @@ def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
         startups: list[float] = []
 
         def ingest() -> float:
+            shutil.rmtree(lake, ignore_errors=True)  # each round makes a new lake
             seconds, startup, rss_kb = _ingest_once(root, lake)
             rss.append(rss_kb)
             startups.append(startup)
