@@ -8,7 +8,8 @@ alternating order:
 
 * reading: the channels ``infer`` reads (``/imu`` and ``/gt/pose``) through the bulk reader,
   decoded to arrays, against the ``mcap`` package's reader iterating the same channels' messages
-  (not decoding them); ``read_speedup`` = mcap / bulk, target >= :data:`TARGET_READ_SPEEDUP`.
+  (not decoding them); each round's bulk time is the median of :data:`BULK_READS` reads;
+  ``read_speedup`` = mcap / bulk, target >= :data:`TARGET_READ_SPEEDUP`.
 * writing: one more version written into every log (each already holding the others) against
   ingesting the same sequences with ``--jobs 1``; ``write_ratio`` = write / ingest, target
   <= :data:`TARGET_WRITE_RATIO`.
@@ -29,6 +30,7 @@ Spread: (max - min) / median of the repeats, for each median reported.
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -42,6 +44,15 @@ TARGET_REALTIME_FACTOR = 50.0
 HELD_VERSIONS = 3
 SYNTH_MINUTES = 4.0  #: OxIOD's sequences run 2 to 6 minutes
 BENCH_VERSION = "bench-write"
+#: the bulk reader takes a tenth of a second against the mcap reader's two: one read of it
+#: swings with whatever else the machine does then, so each round's is the median of this many
+BULK_READS = 5
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 # --- the logs ------------------------------------------------------------------------------------
@@ -120,7 +131,11 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
         samples = samples_of(paths)
         counts = [_read_bulk(p) for p in paths]
         assert counts == [_read_mcap(p) for p in paths], "the two readers disagree on counts"
-        read = interleaved({"bulk": lambda: [_read_bulk(p) for p in paths] and None,
+        def bulk() -> float:
+            return statistics.median(_timed(lambda: [_read_bulk(p) for p in paths])
+                                     for _ in range(BULK_READS))
+
+        read = interleaved({"bulk": bulk,
                             "mcap": lambda: [_read_mcap(p) for p in paths] and None}, repeats)
         write = interleaved({
             "write": lambda: [_write_version(lake, p, BENCH_VERSION) for p in paths] and None,
