@@ -28,14 +28,24 @@ def _vec(field: int, xyz: np.ndarray, double: bool = True) -> pb.Encoded:
     return pb.field_message(field, enc(1, xyz))
 
 
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    """Quaternions (w, x, y, z) in protobuf's field order (x, y, z, w)."""
+    return np.roll(wxyz, -1, axis=1)
+
+
 def _quat_wxyz(field: int, wxyz: np.ndarray, double: bool = True) -> pb.Encoded:
     """A quaternion given (w, x, y, z), written in protobuf's (x, y, z, w) field order."""
     enc = pb.fields_double if double else pb.fields_float
-    return pb.field_message(field, enc(1, np.roll(wxyz, -1, axis=1)))
+    return pb.field_message(field, enc(1, _xyzw(wxyz)))
 
 
 def _pose(field: int, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:
-    return pb.field_message(field, pb.concat(_vec(1, pos), _quat_wxyz(2, quat_wxyz)))
+    return _pose_xyzw(field, pos, _xyzw(quat_wxyz))
+
+
+def _pose_xyzw(field: int, pos: np.ndarray, quat_xyzw: np.ndarray) -> pb.Encoded:
+    orientation = pb.field_message(2, pb.fields_double(1, quat_xyzw))
+    return pb.field_message(field, pb.concat(_vec(1, pos), orientation))
 
 
 def encode_imu(
@@ -112,7 +122,8 @@ def encode_trail(
 ) -> pb.Encoded:
     """foxglove.PosesInFrame: message i holds the poses at sample indices ``idx[i]``."""
     n = len(t_ns)
-    poses = [pb.optional(present[:, j], _pose(3, pos[idx[:, j]], quat_wxyz[idx[:, j]]))
+    xyzw = _xyzw(quat_wxyz)  # once, not once a pose of the trail
+    poses = [pb.optional(present[:, j], _pose_xyzw(3, pos[idx[:, j]], xyzw[idx[:, j]]))
              for j in range(idx.shape[1])]
     return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), *poses)
 

@@ -80,3 +80,7 @@ def test_bench_ingest_reports_medians_of_ingest_and_floor() -> None:
     # the ratio is of the unrounded medians; floor_seconds is rounded to 1 ms, floor_s to 0.1 ms
     assert r["ratio"] == pytest.approx(r["ingest_s"] / r["floor_s"], rel=0.02)
     assert r["ingest_spread"] >= 0 and r["peak_rss_mb"] > 0
+    # the process's startup is timed apart, and counted in by the second ratio
+    assert r["startup_s"] > 0
+    assert r["ratio_with_startup"] == pytest.approx(
+        (r["ingest_s"] + r["startup_s"]) / r["floor_s"], rel=0.02)
