@@ -31,9 +31,16 @@ def axis_angle_quat(axis: str, angle: np.ndarray) -> np.ndarray:
 
 
 def coremotion_quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """CoreMotion attitude as a quaternion: R = Rz(yaw) Rx(pitch) Ry(roll) (see OXIOD.md)."""
-    return quat_mul(quat_mul(axis_angle_quat("z", yaw), axis_angle_quat("x", pitch)),
-                    axis_angle_quat("y", roll))
+    """CoreMotion attitude as a quaternion: R = Rz(yaw) Rx(pitch) Ry(roll) (see OXIOD.md).
+
+    The product qz(yaw) qx(pitch) qy(roll) written out: most of its terms are zero, and
+    ingest computes it for every sample."""
+    cz, sz = np.cos(np.asarray(yaw, np.float64) / 2), np.sin(np.asarray(yaw, np.float64) / 2)
+    cx, sx = np.cos(np.asarray(pitch, np.float64) / 2), np.sin(np.asarray(pitch, np.float64) / 2)
+    cy, sy = np.cos(np.asarray(roll, np.float64) / 2), np.sin(np.asarray(roll, np.float64) / 2)
+    w, x, y, z = cz * cx, cz * sx, sz * sx, sz * cx  # qz(yaw) qx(pitch)
+    return np.stack([w * cy - y * sy, x * cy - z * sy, w * sy + y * cy, z * cy + x * sy],
+                    axis=-1)
 
 
 def canonical(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
