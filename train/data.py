@@ -1,4 +1,4 @@
-"""Windows of a split -> tensors: Arrow record batches in, (B, T, k) tensors out.
+"""Windows of a split -> tensors: the samples tables' rows in, (B, T, k) tensors out.
 
 Reading (:func:`read_windows`). For one part of a split (``train``, ``val``, ...), per
 sequence the part names: its windows table ``LAKE/tables/windows/<seq_id>.parquet`` says

@@ -212,6 +212,19 @@ def test_a_window_missing_from_the_table_is_a_one_line_error(lake: Path) -> None
     assert "\n" not in str(e.value)
 
 
+def test_a_window_that_starts_elsewhere_than_the_split_says_is_a_one_line_error(
+        lake: Path) -> None:
+    labels = part_labels(labels_of(lake, "seq"), names.SPLIT_TRAIN)
+    start = labels.column("start").to_numpy().copy()
+    start[3] += 1
+    moved = labels.set_column(2, "start", pa.array(start, labels.schema.field("start").type))
+    moved = moved.append_column("split", pa.array([names.SPLIT_TRAIN] * moved.num_rows))
+    with pytest.raises(RiotlogError, match=r"starts at sample \d+, but the split says \d+; "
+                                           "the lake changed") as e:
+        read_windows(lake, moved, names.SPLIT_TRAIN)
+    assert "\n" not in str(e.value)
+
+
 def test_an_empty_part_reads_as_no_windows(lake: Path) -> None:
     ws = read_windows(lake, labels_of(lake, "seq"), "nothing-labelled-so")
     assert len(ws) == 0
