@@ -11,11 +11,11 @@ has polars imported, and the ingest's process runs :func:`riotlog.ingest.pipelin
 reported apart (``startup_s``, and ``ratio_with_startup`` counting it in): it is the same
 for one sequence as for a thousand. Each round ingests into a new, empty lake (the last
 round's removed before the clock starts): replacing a lake's files would add the kernel's
-work of freeing the old ones (16 ms a 20 MB log here) to what is timed. Ingest and floor are repeated, interleaved (the order alternating from
-round to round); the medians, their spreads and the ratio of the medians are reported. The
-floor takes half a second against ingest's several, so one read of it swings with whatever
-else the machine does in that half second: each round's floor is the median of
-:data:`FLOOR_READS` reads.
+work of freeing the old ones (16 ms a 20 MB log here) to what is timed. Ingest and floor
+are repeated, interleaved (the order alternating from round to round); the medians, their
+spreads and the ratio of the medians are reported. The floor takes half a second against
+ingest's several, so one read of it swings with whatever else the machine does in that half
+second: each round's floor is the median of :data:`FLOOR_READS` reads.
 
 ``logs`` and ``replay``: see :mod:`riotlog.app.benchlogs`.
 """
