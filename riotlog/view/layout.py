@@ -156,13 +156,13 @@ def log_extent(log: Path) -> tuple[Extent, list[str]]:
     """The extent of a log's ground truth and its duration; the estimate versions it holds."""
     from riotlog.lake import logs
 
-    contents = logs.read_all(Path(log))
-    gt = contents.topic(names.TOPIC_GT_POSE)
-    if gt is None or not gt.data:
+    bulk = logs.open_bulk(Path(log))  # columns, no Python loop over the messages
+    got = logs.read_poses(bulk, names.TOPIC_GT_POSE)
+    if got is None or not len(got[0]):
         raise RiotlogError(f"{log}: no ground truth ({names.TOPIC_GT_POSE}) to frame")
-    t, pos, _ = logs.decode_poses(gt)
+    t, pos, _ = got
     return (_extent(pos[:, 0], pos[:, 1], float(t.max() - t.min()) / names.NS_PER_S, str(log)),
-            logs.versions(contents.topics))
+            logs.versions(bulk.topics))
 
 
 def message_path(topic: str, *fields: str) -> str:
