@@ -564,14 +564,21 @@ def _handbag(rng: np.random.Generator, gait: Gait) -> Pose:
     return pose
 
 
+#: rad: how far a trolley phone's top may point off the trolley's way ahead (the real
+#: trolleys share one forward axis within -6 to +4°, ODOMETRY.md)
+TROLLEY_YAW_SPREAD = np.radians(6.0)
+
+
 def _trolley(rng: np.random.Generator) -> Pose:
-    """Flat on a trolley, which is what follows the loop (its pusher walks behind): no
-    step bounce, only a faint rolling vibration (tens of µm at 6-14 Hz) while moving."""
+    """Flat on a trolley, top pointing ahead (within :data:`TROLLEY_YAW_SPREAD`), which is
+    what follows the loop (its pusher walks behind): no step bounce, only a faint rolling
+    vibration (tens of µm at 6-14 Hz) while moving."""
     top = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05),
                     rng.uniform(0.56, 0.62)])[:, None]
     shake = [_Wave.draw(rng, 2e-5, 6.0, 14.0) for _ in range(3)]
     tilt = [_Wave.draw(rng, np.radians(0.05), 6.0, 14.0) for _ in range(2)]
-    q_mount = qmul(qmul(qaxis(2, rng.uniform(-np.pi, np.pi)), qaxis(0, rng.uniform(-0.04, 0.04))),
+    yaw = -0.5 * np.pi + rng.uniform(-TROLLEY_YAW_SPREAD, TROLLEY_YAW_SPREAD)
+    q_mount = qmul(qmul(qaxis(2, yaw), qaxis(0, rng.uniform(-0.04, 0.04))),
                    qaxis(1, rng.uniform(-0.04, 0.04)))
 
     def pose(st: _Stride) -> tuple[np.ndarray, np.ndarray]:

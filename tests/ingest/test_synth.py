@@ -408,6 +408,21 @@ def test_every_walk_starts_at_rest(motion: sm.Motion) -> None:
     assert np.allclose(up, np.array([0.0, 0.0, G])[:, None], atol=1e-6)
 
 
+def test_a_trolley_phone_points_its_top_ahead_as_the_real_ones_do() -> None:
+    """The real trolleys share one forward axis (ODOMETRY.md): the phone's top, turned into
+    the world, points along the trolley's heading, within the drawn spread."""
+    offsets = []
+    for seed in range(8):
+        m = sm.simulate_motion(np.random.default_rng(seed), TROLLEY, WALKING, 30 * SYN_RATE_HZ)
+        top = sm.rotate(m.attitude, np.array([0.0, 1.0, 0.0])[:, None])
+        off = np.arctan2(top[1], top[0]) - m.heading
+        off = (off + np.pi) % (2 * np.pi) - np.pi
+        assert np.ptp(off) < np.radians(1.0)  # fixed on the trolley: only the faint tilts
+        offsets.append(float(np.median(off)))
+    assert max(abs(o) for o in offsets) <= sm.TROLLEY_YAW_SPREAD + np.radians(0.5)
+    assert np.ptp(offsets) > np.radians(1.0)  # drawn per sequence, not one constant
+
+
 def test_chunks_join_without_seams() -> None:
     model = sm.MotionModel.draw(np.random.default_rng(2), HANDBAG, WALKING, 2 * sm.SIM_CHUNK + 100)
     whole = model.chunk(0, model.n)
