@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 from riotlog.app import demo
-from riotlog.lake import tables
+from riotlog.lake import catalog, tables
 from riotlog.train import runs
+
+README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
@@ -17,6 +22,13 @@ def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
     assert {r["version"] for r in runs.list_runs(lake)} == {"demo-gru", "demo-riot"}
     text = capsys.readouterr().out
     assert "open in Foxglove" in text and "riotlog info" in text
+    # the README's questions of the demo lake run on it, and answer
+    queries = re.findall(r'riotlog sql --lake riotlog-demo/lake "\n(.*?)"\n```', README.read_text(),
+                         re.DOTALL)
+    assert len(queries) == 5
+    results = [catalog.run_query(lake, q) for q in queries]
+    assert all(r is not None and r.num_rows > 0 for r in results)
+    assert min(results[4].column("from_s").to_pylist()) == 0  # from each sequence's start
     assert demo.run(out) == 0  # a second demo over the first one
 
 
