@@ -46,7 +46,8 @@ from riotlog.lake import tables
 from riotlog.train import frames
 from riotlog.errors import RiotlogError
 
-#: What each input feature set concatenates, in order: windows-table tensor columns.
+#: What each input feature set concatenates, in order: window values
+#: (:data:`riotlog.lake.tables.WINDOW_VALUES`).
 #: ``imu9``: gyro (rad/s), specific force (m/s^2), magnetometer (uT), the paper's 9D input.
 #: ``imu9+att``: those, then CoreMotion's attitude quaternion (w, x, y, z; arbitrary yaw
 #: reference), 13 values a step.
