@@ -169,7 +169,7 @@ IMU_FIELD_ATTITUDE = "attitude"
 IMU_FIELDS_ALL = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_GRAVITY, IMU_FIELD_USER_ACCEL,
                   IMU_FIELD_MAG, IMU_FIELD_ATTITUDE)
 IMU_FIELDS_ANDROID = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_MAG)
-#: sequences.attitude_source / the windows' att tensor: CoreMotion's, or derived from the
+#: sequences.attitude_source / the windows' att values: CoreMotion's, or derived from the
 #: sensors (riotlog.geometry.derived_attitude) for devices without CoreMotion
 ATTITUDE_COREMOTION = "coremotion"
 ATTITUDE_DERIVED = "derived"

@@ -93,7 +93,8 @@ SEQUENCES = pa.schema([
     _f("imu_fields", pa.string(), doc="the /imu fields the device measured, comma-separated "
        "(riotlog.schemas.names.IMU_FIELD_*)"),
     _f("has_attitude", pa.bool_(), doc="the device gives CoreMotion's attitude and gravity"),
-    _f("attitude_source", pa.string(), doc="of the windows' att tensor: coremotion | derived"),
+    _f("attitude_source", pa.string(),
+       doc="of the attitude training's windows and the estimators get: coremotion | derived"),
     _f("gt_source", pa.string(), doc="vicon (small room) | tango (large scale): ATEs of the "
        "two are not comparable"),
     _f("official_part", pa.string(), doc="train | test from the scene's Train.txt / Test.txt; "

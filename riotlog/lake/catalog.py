@@ -5,7 +5,7 @@ relative to the lake folder:
 
 ``sequences``  ``tables/sequences.parquet``: one row a sequence
 ``samples``    ``tables/samples/*.parquet``: one row a 100 Hz sample (wide)
-``windows``    ``tables/windows/*.parquet``: one row a window, tensors as lists (wide)
+``windows``    ``tables/windows/*.parquet``: one row a window, where it starts (its values: samples rows)
 ``splits``     ``splits/*.parquet``: (name, seq_id, win, start, label), one row a labelled window
 ``runs``       ``runs/*/run.json``: one row a run (version, model, split, hashes, config as
                JSON, epochs, best validation loss, ...)
