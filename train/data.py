@@ -234,16 +234,13 @@ def _window_starts(lake: Path, seq: str, wins: np.ndarray, want_start: np.ndarra
         t = pf.read(columns=["win", "start"])
     win = t.column("win").to_numpy().astype(np.int64)
     start = t.column("start").to_numpy().astype(np.int64)
-    order = np.argsort(win, kind="stable")
-    win, start = win[order], start[order]
-    at = np.searchsorted(win, wins)
-    found = (at < win.size) & (win[np.minimum(at, win.size - 1)] == wins) if win.size else \
-        np.zeros(wins.size, dtype=bool)
+    found = np.isin(wins, win)
     if not found.all():
         lost = int(wins[np.flatnonzero(~found)[0]])
         raise RiotlogError(f"{path}: no window {lost} of sequence {seq!r}, which split "
                            f"part {part!r} names; the lake changed since the split was made")
-    got = start[at]
+    order = np.argsort(win, kind="stable")
+    got = start[order][np.searchsorted(win[order], wins)]
     if not np.array_equal(got, want_start):
         bad = int(np.flatnonzero(got != want_start)[0])
         raise RiotlogError(

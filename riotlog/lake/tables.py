@@ -96,16 +96,6 @@ def window_starts(n: int, window: int, stride: int) -> np.ndarray:
     return np.arange(0, n - window + 1, stride, dtype=np.int64)
 
 
-def window_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-                     attitude: np.ndarray | None) -> np.ndarray:
-    """(n, 4) float32, the windows' ``att``: CoreMotion's, or for a device without it the
-    attitude derived from its sensors (:func:`riotlog.geometry.derived_attitude`), the same
-    that ``riotlog.odometry.infer.read_sequence`` gives an estimator."""
-    if attitude is not None:
-        return np.asarray(attitude, dtype=np.float32)
-    return geometry.derived_attitude(t_ns, gyro, accel).astype(np.float32)
-
-
 def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
     """One row a window: where it starts and how many of its samples are flagged. Its
     values are the samples table's rows ``start .. start + window - 1``
@@ -123,8 +113,9 @@ def windows_table(rec: Recording, window: int, stride: int) -> pa.Table:
 
 
 #: A window's values by name, and the samples table's columns each is made of, in order.
-#: ``att``: CoreMotion's attitude, or where a device has none the derived one
-#: (:func:`window_attitude`).
+#: ``att``: CoreMotion's attitude, or where a device has none the one derived from its
+#: sensors (:func:`riotlog.geometry.derived_attitude`), the same that
+#: ``riotlog.odometry.infer.read_sequence`` gives an estimator.
 WINDOW_VALUES: dict[str, tuple[str, ...]] = {
     "imu": ts.WINDOW_IMU_FEATURES,
     "att": tuple(f"att_{c}" for c in "wxyz"),
@@ -145,8 +136,8 @@ def read_window_values(lake: Path, seq_id: str, which: tuple[str, ...]) -> dict[
     if unknown:
         raise ValueError(f"unknown window values {unknown} (known: {', '.join(WINDOW_VALUES)})")
     cols = [c for w in which for c in WINDOW_VALUES[w]]
-    if "att" in which:
-        cols += ["t_ns", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z"]
+    if "att" in which:  # what a derived attitude is made of, where the device has none
+        cols += ["t_ns", *WINDOW_VALUES["imu"]]
     cols = list(dict.fromkeys(cols))
     with pq.ParquetFile(path) as f:
         missing = [c for c in cols if c not in f.schema_arrow.names]
@@ -155,18 +146,18 @@ def read_window_values(lake: Path, seq_id: str, which: tuple[str, ...]) -> dict[
                                "table)")
         t = f.read(columns=cols)
 
-    def block(names_: tuple[str, ...] | list[str]) -> np.ndarray:
+    def block(names_: tuple[str, ...]) -> np.ndarray:
         return np.column_stack([t.column(c).to_numpy(zero_copy_only=False) for c in names_]
                                ).astype(np.float32, copy=False)
 
     out = {w: block(WINDOW_VALUES[w]) for w in which if w != "att"}
     if "att" in which:
-        att = block(WINDOW_VALUES["att"])
-        absent = t.column("att_w").null_count == t.num_rows
-        out["att"] = window_attitude(t.column("t_ns").to_numpy(),
-                                     block(["gyro_x", "gyro_y", "gyro_z"]),
-                                     block(["acc_x", "acc_y", "acc_z"]),
-                                     None if absent else att)
+        if t.column("att_w").null_count < t.num_rows:
+            out["att"] = block(WINDOW_VALUES["att"])
+        else:
+            imu = out["imu"] if "imu" in out else block(WINDOW_VALUES["imu"])
+            out["att"] = geometry.derived_attitude(t.column("t_ns").to_numpy(), imu[:, 0:3],
+                                                   imu[:, 3:6]).astype(np.float32)
     return out
 
 
