@@ -22,6 +22,19 @@ def spread(xs: list[float]) -> float:
     return (max(xs) - min(xs)) / m if m else 0.0
 
 
+def timed(fn: Callable[[], float | None]) -> float:
+    """Seconds of one call of ``fn``: the time it returns, or (None) its wall time."""
+    t0 = time.perf_counter()
+    got = fn()
+    return got if got is not None else time.perf_counter() - t0
+
+
+def median_of(reads: int, fn: Callable[[], float | None]) -> float:
+    """The median of ``reads`` :func:`timed` calls: for a side so short that one call swings
+    with whatever else the machine does meanwhile."""
+    return statistics.median(timed(fn) for _ in range(reads))
+
+
 def interleaved(sides: dict[str, Callable[[], float | None]], repeats: int
                 ) -> dict[str, list[float]]:
     """Run each side ``repeats`` times, one of each a round, the order alternating from round
@@ -30,9 +43,7 @@ def interleaved(sides: dict[str, Callable[[], float | None]], repeats: int
     out: dict[str, list[float]] = {k: [] for k in names_}
     for r in range(repeats):
         for k in (names_ if r % 2 == 0 else names_[::-1]):
-            t0 = time.perf_counter()
-            got = sides[k]()
-            out[k].append(got if got is not None else time.perf_counter() - t0)
+            out[k].append(timed(sides[k]))
     return out
 
 

@@ -29,7 +29,6 @@ import argparse
 import hashlib
 import math
 import os
-import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -44,6 +43,7 @@ from riotlog.ingest import pipeline, synth
 from riotlog.lake import tables
 from riotlog.mcap import writer
 from riotlog.mcap.crc import crc32
+from riotlog.timing import median_of
 
 
 def _write_all(outputs: list[bytes], folder: Path) -> float:
@@ -81,7 +81,7 @@ def main() -> None:
         sequences = max(1, math.ceil(rows / ROWS_PER_SEQUENCE))
         synth.synthesize(root, seed=1, sequences=sequences, minutes=rows / sequences / 6000.0)
         files = sorted(f for f in root.rglob("*.csv") if f.name.startswith(("imu", "vi")))
-        floor = statistics.median(_floor(files) for _ in range(5))
+        floor = median_of(5, lambda: _floor(files))
         t0, c0 = time.perf_counter(), time.process_time()
         pipeline.ingest(root, lake, jobs=1)
         ingest_s, ingest_cpu = time.perf_counter() - t0, time.process_time() - c0

@@ -84,7 +84,7 @@ def _ingest_once(root: Path, lake: Path) -> tuple[float, float, int]:
 
 
 def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
-    from riotlog.timing import interleaved, summarise
+    from riotlog.timing import interleaved, median_of, summarise
     from riotlog.ingest import synth
 
     sequences = max(1, math.ceil(rows / ROWS_PER_SEQUENCE))
@@ -106,7 +106,7 @@ def bench_ingest(rows: int, repeats: int = DEFAULT_REPEATS) -> dict:
             return seconds
 
         def floor() -> float:
-            return statistics.median(_floor(files) for _ in range(FLOOR_READS))
+            return median_of(FLOOR_READS, lambda: _floor(files))
 
         times = interleaved({"ingest": ingest, "floor": floor}, repeats)
         log_bytes = sum(p.stat().st_size for p in (lake / "logs").glob("*.mcap"))

@@ -30,12 +30,11 @@ Spread: (max - min) / median of the repeats, for each median reported.
 
 from __future__ import annotations
 
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
-from riotlog.timing import DEFAULT_REPEATS, interleaved, summarise
+from riotlog.timing import DEFAULT_REPEATS, interleaved, median_of, summarise
 
 TARGET_READ_SPEEDUP = 10.0
 TARGET_WRITE_RATIO = 1.0
@@ -47,12 +46,6 @@ BENCH_VERSION = "bench-write"
 #: the bulk reader takes a tenth of a second against the mcap reader's two: one read of it
 #: swings with whatever else the machine does then, so each round's is the median of this many
 BULK_READS = 5
-
-
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
 
 
 # --- the logs ------------------------------------------------------------------------------------
@@ -132,8 +125,7 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
         counts = [_read_bulk(p) for p in paths]
         assert counts == [_read_mcap(p) for p in paths], "the two readers disagree on counts"
         def bulk() -> float:
-            return statistics.median(_timed(lambda: [_read_bulk(p) for p in paths])
-                                     for _ in range(BULK_READS))
+            return median_of(BULK_READS, lambda: [_read_bulk(p) for p in paths] and None)
 
         read = interleaved({"bulk": bulk,
                             "mcap": lambda: [_read_mcap(p) for p in paths] and None}, repeats)

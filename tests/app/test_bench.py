@@ -45,6 +45,16 @@ def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
     assert s["pair_ratio_median"] == 2.0 and times == {"a": [2.0] * 4, "b": [1.0] * 4}
 
 
+def test_median_of_takes_a_sides_own_times_or_its_wall_time() -> None:
+    import time
+
+    from riotlog.timing import median_of
+
+    own = iter([3.0, 1.0, 2.0])
+    assert median_of(3, lambda: next(own)) == 2.0
+    assert median_of(3, lambda: time.sleep(0.01)) >= 0.01
+
+
 def test_bench_logs_reads_the_same_messages_both_ways_and_times_both_sides() -> None:
     from riotlog.app.benchlogs import bench_logs, format_logs
 
