@@ -437,17 +437,18 @@ def metrics_table_lines(result: EvalResult) -> list[str]:
         per = {f: _cells(f, [getattr(m, f) for m in ms]) for f, _ in TABLE_METRICS}
         cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
         lines.append(_row(cells))
+    def weighted_row(label: str, ms: list, means: dict[str, dict[str, float]]) -> str:
+        t, d = _totals(ms)
+        per = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in TABLE_METRICS}
+        return _row([label, f"{t:.1f}", f"{d:.1f}",
+                     *(per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS)])
+
     for src, means in result.weighted_by_source.items():
         ids = {s.seq_id for s in result.sequences if s.gt_source == src}
-        t, d = _totals([m for m in result.metrics if m.seq_id in ids])
-        per = {f: _cells(f, [means[v][f] for v in vs]) for f, _ in TABLE_METRICS}
-        cells = [f"**Weighted mean, {_esc(src)}**", f"{t:.1f}", f"{d:.1f}"]
-        lines.append(_row(cells + [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]))
-    per = {f: _cells(f, [result.weighted[v][f] for v in vs]) for f, _ in TABLE_METRICS}
-    total_t, total_d = _totals(result.metrics)
-    cells = ["**Weighted mean** (time, distance: totals)", f"{total_t:.1f}", f"{total_d:.1f}"]
-    cells += [per[f][i] for i in range(len(vs)) for f, _ in TABLE_METRICS]
-    lines.append(_row(cells))
+        lines.append(weighted_row(f"**Weighted mean, {_esc(src)}**",
+                                  [m for m in result.metrics if m.seq_id in ids], means))
+    lines.append(weighted_row("**Weighted mean** (time, distance: totals)", result.metrics,
+                              result.weighted))
     return lines
 
 
