@@ -35,9 +35,8 @@ def coremotion_quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.
 
     The product qz(yaw) qx(pitch) qy(roll) written out: most of its terms are zero, and
     ingest computes it for every sample."""
-    cz, sz = np.cos(np.asarray(yaw, np.float64) / 2), np.sin(np.asarray(yaw, np.float64) / 2)
-    cx, sx = np.cos(np.asarray(pitch, np.float64) / 2), np.sin(np.asarray(pitch, np.float64) / 2)
-    cy, sy = np.cos(np.asarray(roll, np.float64) / 2), np.sin(np.asarray(roll, np.float64) / 2)
+    hz, hx, hy = (np.asarray(a, np.float64) / 2 for a in (yaw, pitch, roll))
+    cz, sz, cx, sx, cy, sy = np.cos(hz), np.sin(hz), np.cos(hx), np.sin(hx), np.cos(hy), np.sin(hy)
     w, x, y, z = cz * cx, cz * sx, sz * sx, sz * cx  # qz(yaw) qx(pitch)
     return np.stack([w * cy - y * sy, x * cy - z * sy, w * sy + y * cy, z * cy + x * sy],
                     axis=-1)
