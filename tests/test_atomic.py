@@ -7,6 +7,8 @@ import subprocess
 import sys
 import threading
 
+import pytest
+
 from riotlog import atomic
 
 
@@ -77,12 +79,10 @@ def test_the_kill_hook_stops_the_process_before_the_rename(tmp_path):
 
 def test_atomic_path_appears_only_when_the_block_succeeds(tmp_path):
     path = tmp_path / "sub" / "t.bin"
-    try:
+    with pytest.raises(RuntimeError, match="writer failed"):
         with atomic.atomic_path(path) as tmp:
             tmp.write_bytes(b"half")
             raise RuntimeError("writer failed")
-    except RuntimeError:
-        pass
     assert not path.exists() and list(path.parent.iterdir()) == []
     with atomic.atomic_path(path) as tmp:
         tmp.write_bytes(b"whole")
