@@ -14,13 +14,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from evo.core import metrics as evo_metrics
+from evo.core import sync
+from evo.core.trajectory import Plane
+from evo.main_rpe import rpe as evo_rpe
+from evo.tools import file_interface
 from riotlog.ingest import pipeline
 from riotlog.schemas import names
 
 from riotlog.app import estimators
 from riotlog.eval import evaluate, export
-
-pytest.importorskip("evo", reason="evo is not installed (the test extra has it)")
 
 SEQ = "handheld-data1-2"
 VERSION = "pdr"
@@ -29,8 +32,6 @@ BIN = Path(sys.executable).parent
 
 def _evo(tool: str, *args: str, tmp: Path) -> float:
     """Run evo's ``tool`` (evo_ape, evo_rpe) on TUM files; returns its RMSE (m)."""
-    from evo.tools import file_interface
-
     exe = BIN / tool
     if not exe.exists():
         exe = Path(shutil.which(tool) or tool)
@@ -76,17 +77,11 @@ def test_evo_ape_and_rpe_equal_our_ate_and_rte(lake: Path, tmp_path: Path) -> No
     gt_q, est_q = tmp_path / "gt-q.tum", tmp_path / "est-q.tum"
     export.export_tum(log, names.EXPORT_GT, gt_q, repaired=True)
     export.export_tum(log, VERSION, est_q)
-    from evo.core import metrics as evo_metrics
-    from evo.core import sync
-    from evo.core.trajectory import Plane
-    from evo.main_rpe import rpe
-    from evo.tools import file_interface
-
     ref, est_traj = sync.associate_trajectories(file_interface.read_tum_trajectory_file(gt_q),
                                                 file_interface.read_tum_trajectory_file(est_q))
-    rpe_q = rpe(ref, est_traj, evo_metrics.PoseRelation.translation_part, delta=100,
-                delta_unit=evo_metrics.Unit.frames, all_pairs=True,
-                project_to_plane=Plane.XY).stats["rmse"]
+    rpe_q = evo_rpe(ref, est_traj, evo_metrics.PoseRelation.translation_part, delta=100,
+                    delta_unit=evo_metrics.Unit.frames, all_pairs=True,
+                    project_to_plane=Plane.XY).stats["rmse"]
     assert abs(rpe_q - m.rte_m) > 0.01 * m.rte_m
 
 

@@ -121,7 +121,7 @@ def test_readme_and_lists_follow_the_sequences(tmp_path: Path) -> None:
 
 
 def test_the_oxiod_reader_finds_what_synthesize_wrote(dataset) -> None:
-    oxiod = pytest.importorskip("riotlog.ingest.oxiod")
+    from riotlog.ingest import oxiod
     out, sequences = dataset
     found = {(s.rel_dir, s.index): s for s in oxiod.discover(out / synth.OXIOD_ROOT).sequences}
     assert len(found) == len(sequences)
