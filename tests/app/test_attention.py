@@ -24,7 +24,7 @@ from riotlog.app.cli import main
 from riotlog.errors import RiotlogError
 from riotlog.lake import logs
 from riotlog.view import layout
-from tests.train.test_trainer import STRIDE, WINDOW, make_lake, tiny
+from tests.helpers.training import STRIDE, WINDOW, make_lake, tiny
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

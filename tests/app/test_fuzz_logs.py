@@ -22,7 +22,7 @@ from riotlog.errors import RiotlogError
 from riotlog.lake import logs
 from riotlog.schemas import names
 from riotlog.view import replay
-from tests.eval.test_evaluate import make_lake, seq_ids
+from tests.helpers.lakes import make_lake, seq_ids
 
 
 @pytest.fixture(scope="module")

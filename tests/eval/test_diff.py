@@ -15,7 +15,7 @@ from riotlog.eval import metrics
 from riotlog.eval.results import HEADING_METRICS, TABLE_METRICS
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
-from tests.eval.test_evaluate import make_lake, samples, seq_ids, write_version
+from tests.helpers.lakes import make_lake, samples, seq_ids, write_version
 
 
 @pytest.fixture(scope="module")

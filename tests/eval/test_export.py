@@ -13,7 +13,7 @@ from riotlog.lake import logs
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 N = 1200
 LINE = re.compile(r"^\d+\.\d{9}( \S+){7}$")

@@ -17,7 +17,7 @@ from riotlog import geometry
 from riotlog.ingest import carried, oxiod, pipeline
 from riotlog.lake import logs, splits, tables
 from riotlog.schemas import names
-from tests.conftest import ROOT_ENV, env_folder
+from tests.helpers.raw import ROOT_ENV, env_folder
 
 
 #: seq_id -> (applied lag, 2D distance m), docs/oxiod.md

@@ -17,7 +17,7 @@ from riotlog import atomic
 from riotlog.ingest import pipeline
 from riotlog.lake import logs, tables
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 N_ROWS = 120
 SEQ = "handheld-data1-1"

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from riotlog.errors import InputError
 from riotlog.ingest import oxiod
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 
 def test_discovery_ids_metadata_and_skips(tmp_path):

@@ -21,7 +21,7 @@ from riotlog.ingest import format as fmt
 from riotlog.ingest import oxiod, pipeline
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
-from tests.conftest import imu_rows, write_pair, write_rows
+from tests.helpers.raw import imu_rows, write_pair, write_rows
 
 
 def _riotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:

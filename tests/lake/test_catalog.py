@@ -26,7 +26,7 @@ from riotlog.eval import evaluate
 from riotlog.lake import catalog, splits, tables
 from riotlog.odometry import baselines
 from riotlog.odometry import infer as odometry_infer
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 SPECS = [("handheld/data1", 1, 600), ("pocket/data1", 1, 500), ("trolley/data1", 1, 450)]
 

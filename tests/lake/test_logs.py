@@ -11,7 +11,7 @@ from riotlog.ingest import pipeline
 from riotlog.lake import channels as enc
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ from riotlog.lake import tables
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 TRAIN, VAL, TEST = names.SPLIT_TRAIN, names.SPLIT_VAL, names.SPLIT_TEST
 

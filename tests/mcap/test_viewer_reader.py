@@ -13,7 +13,7 @@ import pytest
 from riotlog.ingest import pipeline
 from riotlog.lake import logs
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 NODE_DIR = Path(__file__).parent.parent / "node"
 

@@ -13,7 +13,7 @@ from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.odometry import heading as H
 from riotlog.schemas import names
-from tests.odometry.test_baselines import HANDHELD, POCKET, WALKING, simulate
+from tests.helpers.motion import HANDHELD, POCKET, WALKING, simulate
 
 FIELD_WORLD = np.array([15.0, -8.0, -38.0])  #: µT, world frame (x, y horizontal, z up)
 

@@ -19,7 +19,7 @@ from riotlog import atomic
 from riotlog.app import estimators
 from riotlog.lake import estimates, lock, logs, tables
 from riotlog.schemas import names
-from tests.eval.test_evaluate import make_lake
+from tests.helpers.lakes import make_lake
 
 
 @pytest.fixture(scope="module")

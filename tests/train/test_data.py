@@ -27,7 +27,7 @@ from riotlog.train.data import (
 from riotlog.lake import splits
 from riotlog.lake import tables
 from riotlog.errors import RiotlogError
-from tests.conftest import imu_rows, vicon_rows, write_pair, write_rows
+from tests.helpers.raw import imu_rows, vicon_rows, write_pair, write_rows
 
 WINDOW, STRIDE = 20, 10
 SCALED_SEQ = "handheld-data1-6"  #: its IMU is 10 x the others', and it is the only val sequence

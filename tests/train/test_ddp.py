@@ -18,7 +18,7 @@ from riotlog.train.config import RunConfig, builtin_config
 from riotlog.train.models import build_model
 
 from riotlog.lake import splits
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 WINDOW = 20
 

@@ -19,7 +19,7 @@ from riotlog.lake import estimates
 from riotlog.odometry import infer as odometry_infer
 from riotlog.train import estimator as run_estimator
 from riotlog.train import trainer
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 TINY = {"model": {"kind": "gru", "gru_hidden": 16, "gru_layers": 1},
         "train": {"epochs_cycle1": 1, "epochs_cycle2": 1, "batch_size": 32}}

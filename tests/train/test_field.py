@@ -16,7 +16,7 @@ from riotlog.lake import tables
 from riotlog.odometry import heading
 from riotlog.schemas import names
 from riotlog.train import field as run_field
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 
 @pytest.fixture(scope="module")

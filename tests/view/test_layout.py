@@ -185,7 +185,7 @@ def test_the_shipped_layout_loads_and_is_the_layout_without_versions():
 def lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from riotlog.ingest import pipeline
     from riotlog.lake import logs
-    from tests.conftest import write_pair
+    from tests.helpers.raw import write_pair
 
     base = tmp_path_factory.mktemp("layout")
     write_pair(base / "root", "handheld/data1", 1, n=2000, seed=1)

@@ -25,7 +25,7 @@ from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
-from tests.conftest import write_pair
+from tests.helpers.raw import write_pair
 
 T0 = 1_495_500_000 * 10**9  # unix time of the handheld log's first sample (1.4955e+11 x 10 ms)
 T0_B = 1_501_100_000 * 10**9  # the pocket log's (1.5011e+11 x 10 ms)
