@@ -4,6 +4,8 @@ written into the logs; mismatches are one-line errors that leave every log uncha
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from riotlog.lake import splits
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline
 from riotlog.lake import channels as enc
+from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from riotlog.app import estimators
 from riotlog.lake import estimates
@@ -60,30 +63,71 @@ def _estimates(lake, version, log):
     return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1]
 
 
-def _corrupt_ground_truth_after_t0(log):
-    """Replace every ground-truth pose but the first with nonsense."""
+def _estimated_poses(version, log):
+    """(pos, quat) of the estimate ``version`` in the log."""
+    return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1:]
+
+
+def _ground_truth(log):
+    """(t_ns, pos, quat) of the log's ground-truth poses."""
+    return logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))
+
+
+def _errors(log, version):
+    """The ``error_m`` of each message of version's error channel (m)."""
+    err = logs.read_all(log).topic(names.topic_est_error(version))
+    assert err is not None, f"{log}: no error channel for {version}"
+    decode = ch.decoder(err.schema.name, err.schema.data)
+    return np.array([decode(m).error_m for m in err.data])
+
+
+def _corrupt_ground_truth_after_t0(log, seed):
+    """Replace every ground-truth pose but the first with nonsense drawn from ``seed``:
+    positions tens of metres off, attitudes at random."""
     contents = logs.read_all(log)
     gt = contents.topic(names.TOPIC_GT_POSE)
     t, pos, quat = logs.decode_poses(gt)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     pos[1:] = rng.normal(0, 50, pos[1:].shape)
+    q = rng.normal(size=quat[1:].shape)
+    quat[1:] = q / np.linalg.norm(q, axis=1, keepdims=True)
     gt.data = enc.encode_pose_in_frame(t, pos, quat).messages()
     logs.rewrite(contents)
 
 
-@pytest.mark.parametrize("version", ["tiny", "tiny-level", "tiny-walk", "tiny-hint", "stationary",
-                                     "pdr", "strapdown"])
-def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(lake, version):
-    log = lake / "logs" / "handheld-data1-1.mcap"
-    estimators.infer(version, lake, log_paths=[log], log=None)
-    before = _estimates(lake, version, log)
-    _corrupt_ground_truth_after_t0(log)
-    estimators.infer(version, lake, log_paths=[log], log=None)
-    after = _estimates(lake, version, log)
-    assert np.array_equal(before, after)
+@pytest.fixture
+def own_lake(lake, tmp_path):
+    """A copy of the module's lake for one test: its trained runs, logs nobody else changed."""
+    return Path(shutil.copytree(lake, tmp_path / "lake"))
+
+
+HONEST = ["tiny", "tiny-level", "tiny-walk", "tiny-hint", "stationary", "pdr", "strapdown"]
+
+
+@pytest.mark.parametrize(("version", "seed"), [(v, k) for k, v in enumerate(HONEST, start=1)],
+                         ids=HONEST)
+def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(own_lake, version, seed):
+    """Each case corrupts a log of its own lake copy with its own draw, and checks that the
+    corruption did change the log before it checks that the estimate did not."""
+    log = own_lake / "logs" / "handheld-data1-1.mcap"
+    estimators.infer(version, own_lake, log_paths=[log], log=None)
+    (pos_before, quat_before), err_before = _estimated_poses(version, log), _errors(log, version)
+    t, pos, quat = _ground_truth(log)
+    _corrupt_ground_truth_after_t0(log, seed)
+    # the log's ground truth did change: every pose after t0, and none but those
+    t2, pos2, quat2 = _ground_truth(log)
+    assert np.array_equal(t2, t)
+    assert np.array_equal(pos2[0], pos[0]) and np.array_equal(quat2[0], quat[0])
+    assert (pos2[1:] != pos[1:]).any(axis=1).all() and (quat2[1:] != quat[1:]).any(axis=1).all()
+    estimators.infer(version, own_lake, log_paths=[log], log=None)
+    pos_after, quat_after = _estimated_poses(version, log)
+    assert np.array_equal(pos_before, pos_after) and np.array_equal(quat_before, quat_after)
     # the error channel does see the corrupted truth: it is computed after estimation
-    err = logs.read_all(log).topic(names.topic_est_error(version))
-    assert err is not None and len(err.data) == before.shape[0]
+    err_after = _errors(log, version)
+    assert err_after.shape == err_before.shape == (pos_after.shape[0],)
+    np.testing.assert_allclose(err_after, np.hypot(*(pos_after[:, :2] - pos2[:, :2]).T),
+                               rtol=1e-12)
+    assert err_after[0] == err_before[0] and (err_after[1:] != err_before[1:]).all()
 
 
 def test_batched_inference_equals_one_sequence_at_a_time(lake):
@@ -210,7 +254,7 @@ def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):
             if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version]
     assert meta[0]["priors"] == "truth" and meta[0]["ground_truth_after_t0"].startswith("yes")
     before = _estimates(lake, version, log)
-    _corrupt_ground_truth_after_t0(log)
+    _corrupt_ground_truth_after_t0(log, seed=0)
     estimators.infer("tiny", lake, log_paths=[log], priors="truth", log=None)
     assert not np.allclose(before, _estimates(lake, version, log))
     with pytest.raises(RiotlogError, match="for trained runs"):
