@@ -78,19 +78,24 @@ class Replay:
         self.ready: list[replay.Ready] = []
         self.stop_event = threading.Event()
         self.error: BaseException | None = None
+        started = threading.Event()  # the server listens, or serve has returned
+
+        def on_ready(ready: replay.Ready) -> None:
+            self.ready.append(ready)
+            started.set()
 
         def run() -> None:
             try:
-                replay.serve(paths, port=0, on_ready=self.ready.append,
-                             stop_event=self.stop_event, **kwargs)
+                replay.serve(paths, port=0, on_ready=on_ready, stop_event=self.stop_event,
+                             **kwargs)
             except BaseException as e:  # reported by the test, not lost in the thread
                 self.error = e
+            finally:
+                started.set()
 
         self.thread = threading.Thread(target=run, daemon=True)
         self.thread.start()
-        deadline = time.monotonic() + TIMEOUT_S
-        while not self.ready and self.thread.is_alive() and time.monotonic() < deadline:
-            time.sleep(0.01)
+        started.wait(TIMEOUT_S)
         if self.error is not None:
             raise self.error
         assert self.ready, "the server did not start"
@@ -178,13 +183,9 @@ class Client:
             except TimeoutError:
                 pass
 
-    def read_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while (left := deadline - time.monotonic()) > 0:
-            try:
-                self._take(self.ws.recv(timeout=left))
-            except TimeoutError:
-                return
+    def answer(self, request_id: str) -> tuple[int, int, float, bool, str] | None:
+        """The playback state that answered the request ``request_id``, once it came."""
+        return next((s for s in self.states if s[4] == request_id), None)
 
     def _take(self, frame: bytes | str) -> None:
         if isinstance(frame, str):
@@ -220,6 +221,33 @@ def _counts(path: Path) -> dict[str, int]:
     return {c.topic: c.messages for c in logs.info(path).channels}
 
 
+class Steps:
+    """Counts the steps of the replay loop (``_Player.step``), so that a test can wait for
+    the loop to have run rather than for a time."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.n = 0
+        self.changed = threading.Condition()
+        step = replay._Player.step
+
+        def counted(player) -> float:
+            try:
+                return step(player)
+            finally:
+                with self.changed:
+                    self.n += 1
+                    self.changed.notify_all()
+
+        monkeypatch.setattr(replay._Player, "step", counted)
+
+    def wait(self, k: int) -> None:
+        """Until ``k`` more steps have ended (``k`` = 2: a whole step ran after the call);
+        fails after TIMEOUT_S."""
+        with self.changed:
+            target = self.n + k
+            assert self.changed.wait_for(lambda: self.n >= target, TIMEOUT_S), "no step"
+
+
 # --- one log ---------------------------------------------------------------------------------
 def test_a_client_gets_every_pose_in_log_time_order_with_the_advertised_schema(log_a):
     want_t, want_pos, want_quat = logs.decode_poses(logs.read_all(log_a).topic(names.TOPIC_GT_POSE))
@@ -253,38 +281,47 @@ def test_a_client_gets_every_pose_in_log_time_order_with_the_advertised_schema(l
             assert c.times and c.times == sorted(c.times)
             assert T0 <= c.times[0] and c.times[-1] == ready.end_ns
             # a client that never asked for playback control gets no playback state unasked
-            # (opcode 5, which Lichtblick does not know)
-            c.read_for(0.2)
-            assert c.states == []
+            # (opcode 5, which Lichtblick does not know): the answer to its first request is
+            # the first state it gets (states and the clock share one queue to the client,
+            # so a state sent at the start or the end would have come before the answer)
+            c.control(PAUSE, FAST, None, "first")
+            c.read(lambda c: c.answer("first"))
+            assert c.states[0][4] == "first", c.states
     assert _released(r.port)
 
 
-def test_pause_seek_speed_and_play_after_the_end(log_a):
+def test_pause_seek_speed_and_play_after_the_end(log_a, monkeypatch):
+    steps = Steps(monkeypatch)
     with Replay([log_a], speed=1.0) as r, client(r.url, len(_topics(log_a))) as c:
         c.subscribe([names.TOPIC_GT_POSE])
         c.read(lambda c: len(c.messages) >= 5)  # it starts once a viewer subscribes
 
         c.control(PAUSE, 1.0, None, "pause-1")
-        c.read(lambda c: any(s[4] == "pause-1" for s in c.states))
-        status, at, speed, did_seek, _ = c.states[-1]
+        c.read(lambda c: c.answer("pause-1"))
+        status, at, speed, did_seek, _ = c.answer("pause-1")
         assert (status, speed, did_seek) == (PAUSED, 1.0, False)
-        c.read_for(0.2)  # messages already on their way
-        n = len(c.messages)
-        c.read_for(0.5)
-        assert len(c.messages) == n, "messages arrived while paused"
-        assert c.messages[-1][1] <= at + 0.1 * names.NS_PER_S
+        steps.wait(2)  # paused for a whole step of the replay loop, or more
+        # paused, the playhead stands still: a later request finds it where the pause left it
+        c.control(PAUSE, 1.0, None, "pause-2")
+        c.read(lambda c: c.answer("pause-2"))
+        assert c.answer("pause-2")[:4] == (PAUSED, at, 1.0, False)
 
         seek = T0 + 2 * names.NS_PER_S
         c.control(PLAY, 20.0, seek, "seek-1")
-        c.read(lambda c: any(s[4] == "seek-1" for s in c.states))
-        assert c.states[-1][:4] == (PLAYING, seek, 20.0, True)
-        c.read(lambda c: len(c.messages) > n)
+        c.read(lambda c: c.answer("seek-1"))
+        assert c.answer("seek-1")[:4] == (PLAYING, seek, 20.0, True)
+        # the messages come in the order they were sent: every one before the seek's first
+        # was sent before the pause (its log time is not past the paused playhead)
+        c.read(lambda c: any(t >= seek for _, t, _ in c.messages))
+        n = next(i for i, (_, t, _) in enumerate(c.messages) if t >= seek)
+        assert max(t for _, t, _ in c.messages[:n]) <= at, "messages were sent while paused"
+        c.read(lambda c: len(c.messages) > n + 10)
         after = [t for _, t, _ in c.messages[n:]]
         assert after[0] == seek and after == sorted(after)
 
         # 4 s of log at 20x: the end comes within a second; Play then starts over
         end = r.ready[0].end_ns
-        c.read(lambda c: c.states[-1][0] == ENDED and c.messages[-1][1] == end, timeout=5)
+        c.read(lambda c: c.states[-1][0] == ENDED and c.messages[-1][1] == end)
         n = len(c.messages)
         c.control(PLAY, FAST, None, "again")
         c.read(lambda c: any(s[4] == "again" for s in c.states) and len(c.messages) > n)
@@ -292,14 +329,21 @@ def test_pause_seek_speed_and_play_after_the_end(log_a):
         assert c.messages[n][1] == T0
 
 
-def test_loop_starts_again_from_the_beginning(log_a):
+def test_loop_starts_again_from_the_beginning(log_a, monkeypatch):
+    # playback would start at once after a subscription, at the replay loop's next step
+    monkeypatch.setattr(replay, "SUBSCRIBE_SETTLE_S", 0.0)
+    steps = Steps(monkeypatch)
     with Replay([log_a], speed=FAST, loop=True) as r, client(r.url, len(_topics(log_a))) as c:
         c.control(PAUSE, FAST, None, "hold")  # so that the server announces the loop
-        c.read(lambda c: len(c.states) == 1)
+        c.read(lambda c: c.answer("hold"))
         c.subscribe([names.TOPIC_GT_POSE])
-        c.read_for(0.2)
-        assert c.messages == []  # a viewer's command overrides the start on subscription
+        c.control(PAUSE, FAST, None, "subscribed")  # answered once the subscription is in
+        c.read(lambda c: c.answer("subscribed"))
+        steps.wait(2)  # a whole step of the replay loop after the subscription
+        # a viewer's command overrides the start on subscription: it did not play
         c.control(PLAY, FAST, None, "play")
+        c.read(lambda c: c.answer("play"))
+        assert [s[4] for s in c.states] == ["hold", "subscribed", "play"], c.states
         c.read(lambda c: len(c.messages) >= 2 * N + 10)
         t = [t for _, t, _ in c.messages]
         assert t[N:2 * N] == t[:N] and t[0] == T0
@@ -371,15 +415,20 @@ def test_ctrl_c_stops_the_server_cleanly(log_a):
     if threading.current_thread() is not threading.main_thread():
         pytest.skip("Ctrl-C interrupts the main thread, and this test does not run in it")
     ready: list[replay.Ready] = []
+    listening = threading.Event()
+
+    def on_ready(r: replay.Ready) -> None:
+        ready.append(r)
+        listening.set()
 
     def interrupt() -> None:
-        while not ready:
-            time.sleep(0.01)
-        time.sleep(0.2)
-        _thread.interrupt_main()  # what Ctrl-C does to the main thread
+        # not before the server listens (the interrupt would land outside serve): if it never
+        # does, serve has failed and the test with it
+        if listening.wait(TIMEOUT_S):
+            _thread.interrupt_main()  # what Ctrl-C does to the main thread
 
     threading.Thread(target=interrupt, daemon=True).start()
-    replay.serve([log_a], speed=FAST, port=0, on_ready=ready.append)  # returns, no exception
+    replay.serve([log_a], speed=FAST, port=0, on_ready=on_ready)  # returns, no exception
     assert _released(int(ready[0].url.rsplit(":", 1)[1]))
 
 
