@@ -25,6 +25,11 @@ with lock.locked(Path(sys.argv[1]), "riotlog test-holder"):
 """
 
 
+#: Takes the lock in another process without waiting: exit status 1 and the error if held.
+TRY_LOCK = ("import sys; from pathlib import Path; from riotlog.lake import lock; "
+            "lock.locked(Path(sys.argv[1]), 'x', wait=False).__enter__()")
+
+
 def hold(path: Path) -> subprocess.Popen:
     """Another process holding ``path``'s lock until its stdin is closed."""
     p = subprocess.Popen([sys.executable, "-c", HOLD, str(path)], stdin=subprocess.PIPE,
@@ -78,22 +83,32 @@ def test_a_killed_holder_leaves_the_lock_free(tmp_path):
     holder = hold(path)
     holder.send_signal(signal.SIGKILL)
     holder.wait()
-    with lock.locked(path, "after", wait=False):
-        pass
+    assert holder.returncode == -signal.SIGKILL
+    assert path.read_text() == f"pid {holder.pid} (riotlog test-holder)\n"  # its line is left
+    with lock.locked(path, "after", wait=False):  # would raise "held by" were it still held
+        assert path.read_text() == f"pid {os.getpid()} (after)\n"
+        other = subprocess.run([sys.executable, "-c", TRY_LOCK, str(path)], capture_output=True,
+                               text=True, timeout=60)
+        assert other.returncode == 1 and f"held by pid {os.getpid()} (after)" in other.stderr
 
 
 def test_re_entrant_in_a_process_and_no_lake_no_lock(tmp_path):
     path = lock.lake_lock_path(tmp_path)
     with lock.locked(path, "outer", wait=False):
+        entered = False
         with lock.lake_locked(tmp_path, "inner", wait=False):  # demo: ingest inside demo
-            pass
-        other = subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; "
-                                "from riotlog.lake import lock; "
-                                "lock.locked(Path(sys.argv[1]), 'x', wait=False).__enter__()",
-                                str(path)], capture_output=True, text=True)
+            entered = True  # no wait for itself, and the file still names the outer holder
+            assert path.read_text() == f"pid {os.getpid()} (outer)\n"
+        assert entered
+        other = subprocess.run([sys.executable, "-c", TRY_LOCK, str(path)], capture_output=True,
+                               text=True, timeout=60)
         assert other.returncode == 1  # the outer lock is still held, for other processes
         assert f"held by pid {os.getpid()} (outer)" in other.stderr
+    other = subprocess.run([sys.executable, "-c", TRY_LOCK, str(path)], capture_output=True,
+                           text=True, timeout=60)
+    assert other.returncode == 0, other.stderr  # and free once the outer block is left
     missing = tmp_path / "nowhere"
+    entered = False
     with lock.lake_locked(missing, "x", wait=False):
-        pass
-    assert not missing.exists()
+        entered = True
+    assert entered and not missing.exists()
