@@ -96,10 +96,12 @@ def test_gru_and_bad_times_are_refused_in_one_line(lake, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "GRU" in err and "no attention" in err
     assert not out.exists()
-    with pytest.raises(RiotlogError, match="outside the sequence"):
+    with pytest.raises(RiotlogError, match="outside the sequence") as e:
         app_attention.run("riot", log, lake=lake, at=[9999.0], out=out)
-    with pytest.raises(RiotlogError, match="no such log"):
+    assert "\n" not in str(e.value) and "9999" in str(e.value)
+    with pytest.raises(RiotlogError, match="no such log") as e:
         app_attention.run("riot", tmp_path / "none.mcap", lake=lake)
+    assert "\n" not in str(e.value) and str(tmp_path / "none.mcap") in str(e.value)
 
 
 def test_pngs_and_the_image_channel_in_the_log(lake, tmp_path, capsys):

@@ -53,7 +53,8 @@ def test_errors_are_one_line_with_exit_status_2(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr
     r = _run("ingest", str(tmp_path / "nowhere"), "--lake", str(tmp_path / "lake"))
-    assert r.returncode == 2 and "not a folder" in r.stderr
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith(f"riotlog: error: {tmp_path / 'nowhere'}") and "not a folder" in r.stderr
     assert not (tmp_path / "lake").exists()
 
 

@@ -119,17 +119,19 @@ def test_a_second_run_skips_everything_and_a_lost_output_redoes_its_stage(done, 
 
 
 def test_bad_input_is_one_line(tree, tmp_path, capsys):
-    with pytest.raises(RiotlogError, match="not a folder"):
+    with pytest.raises(RiotlogError, match="not a folder") as e:
         reproduce.reproduce(tmp_path / "none", tmp_path / "o", dry_run=True)
+    assert str(tmp_path / "none") in str(e.value) and "\n" not in str(e.value)
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "x").write_text("mine")
     assert main(["reproduce", str(tree), "--out", str(busy), "--dry-run"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "not a reproduction folder" in err
+    assert err.count("\n") == 1 and "not a reproduction folder" in err and str(busy) in err
     assert main(["reproduce", str(tree), "--out", str(tmp_path / "o"), "--models", "riot,lstm",
                  "--dry-run"]) == 2
-    assert "--models" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--models" in err and "lstm" in err, err
 
 
 def test_the_cli_prints_the_plan(tree, tmp_path, capsys):

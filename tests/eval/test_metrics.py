@@ -112,12 +112,15 @@ def test_the_paper_sign_typo_is_not_what_is_computed() -> None:
 
 
 def test_shape_errors_are_one_line() -> None:
-    with pytest.raises(RiotlogError, match="same clock"):
+    with pytest.raises(RiotlogError, match="same clock") as e:
         M.ate(np.zeros((5, 3)), np.zeros((6, 3)))
-    with pytest.raises(RiotlogError, match=r"\(n, 2\) or \(n, 3\)"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match=r"\(n, 2\) or \(n, 3\)") as e:
         M.ate(np.zeros(5), np.zeros(5))
-    with pytest.raises(RiotlogError, match="flags"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="flags") as e:
         M.repair_jumps(np.zeros((5, 3)), np.zeros(4, np.uint16))
+    assert "\n" not in str(e.value)
 
 
 # --- against an independent implementation ----------------------------------------------------

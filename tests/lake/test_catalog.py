@@ -120,11 +120,18 @@ def test_bad_sql_is_one_line_and_exit_2(lake, capsys, sql):
 
 
 def test_bad_input_is_one_line_and_exit_2(lake, tmp_path, capsys):
+    def one_line() -> str:
+        err = capsys.readouterr().err
+        assert err.startswith("riotlog: error: ") and err.count("\n") == 1, err
+        return err
+
     assert main(["sql", "--lake", str(tmp_path), "select 1"]) == 2
-    assert "not a lake" in capsys.readouterr().err
+    err = one_line()
+    assert str(tmp_path) in err and "not a lake" in err
     assert main(["sql", "--lake", str(lake), "-f", str(tmp_path / "none.sql")]) == 2
-    assert "none.sql: cannot read" in capsys.readouterr().err
+    assert f"{tmp_path / 'none.sql'}: cannot read" in one_line()
     assert main(["sql", "--lake", str(lake), "select 1", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "x.csv" in one_line()
     assert not (tmp_path / "x.csv").exists()
 
 

@@ -182,8 +182,9 @@ def test_a_flipped_chunk_byte_is_a_one_line_crc_error(small_log, tmp_path):
 def test_a_truncated_log_is_a_one_line_error(small_log, tmp_path):
     bad = tmp_path / "cut.mcap"
     bad.write_bytes(small_log.read_bytes()[:small_log.stat().st_size // 2])
-    with pytest.raises(RiotlogError, match="cut.mcap: not a valid MCAP file"):
+    with pytest.raises(RiotlogError, match="cut.mcap: not a valid MCAP file") as e:
         br.open_bulk(bad)
+    assert str(e.value).startswith(f"{bad}: ") and "\n" not in str(e.value)
 
 
 def test_a_malformed_message_names_its_row():

@@ -120,14 +120,17 @@ def test_the_first_pose_places_the_estimate(name: str, walk: Walk) -> None:
 def test_bad_input_is_a_one_line_error(walk: Walk) -> None:
     t, gyro, accel, mag, att = walk.imu()
     for fn in B.BASELINES.values():
-        with pytest.raises(RiotlogError, match="accel"):
+        with pytest.raises(RiotlogError, match="accel") as e:
             fn(t, gyro, accel[:-1], mag, att, walk.pos[0], walk.quat[0])
-        with pytest.raises(RiotlogError, match="pos0"):
+        assert "\n" not in str(e.value)
+        with pytest.raises(RiotlogError, match="pos0") as e:
             fn(t, gyro, accel, mag, att, walk.pos[:2], walk.quat[0])
+        assert "\n" not in str(e.value)
         back = t.copy()
         back[50] = back[48]  # time going back: refused, naming the sample
-        with pytest.raises(RiotlogError, match="must not decrease .sample 50"):
+        with pytest.raises(RiotlogError, match="must not decrease .sample 50") as e:
             fn(back, gyro, accel, mag, att, walk.pos[0], walk.quat[0])
+        assert "\n" not in str(e.value)
 
 
 def test_repeated_time_stamps_are_estimated(walk: Walk) -> None:

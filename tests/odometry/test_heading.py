@@ -161,8 +161,9 @@ def test_the_sources_see_the_first_pose_only(moving: dict) -> None:
 
 
 def test_unknown_source_is_a_one_line_error(moving: dict) -> None:
-    with pytest.raises(RiotlogError, match="unknown heading source 'vicon'"):
+    with pytest.raises(RiotlogError, match="unknown heading source 'vicon'") as e:
         run(moving, "vicon")
+    assert "\n" not in str(e.value)
 
 
 def test_auto_trusts_a_steady_magnetometer_and_falls_back_to_the_gyro_in_a_disturbed_one() -> None:

@@ -409,12 +409,15 @@ def test_config_errors_name_the_file_and_the_key(tmp_path: Path, content: object
 def test_config_file_problems_are_one_line_errors(tmp_path: Path) -> None:
     broken = tmp_path / "broken.json"
     broken.write_text('{"model": {\n  "d_model": ,\n}}')
-    with pytest.raises(RiotlogError, match=r"broken\.json:2: invalid JSON"):
+    with pytest.raises(RiotlogError, match=r"broken\.json:2: invalid JSON") as e:
         load_config(broken)
-    with pytest.raises(RiotlogError, match="cannot read config"):
+    assert str(e.value).startswith(f"{broken}:2: ") and "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="cannot read config") as e:
         load_config(tmp_path / "missing.json")
-    with pytest.raises(RiotlogError, match=r"no built-in config named 'riot-huge'.*riot-small"):
+    assert str(tmp_path / "missing.json") in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match=r"no built-in config named 'riot-huge'.*riot-small") as e:
         builtin_config("riot-huge")
+    assert "\n" not in str(e.value)
 
 
 def test_direct_construction_is_checked_and_configs_are_frozen() -> None:

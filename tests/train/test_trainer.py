@@ -183,11 +183,13 @@ def no_run(lake: Path, version: str) -> bool:
 
 
 def test_missing_lake_or_split(tmp_path: Path, lake: Path) -> None:
-    with pytest.raises(RiotlogError, match="no such lake"):
+    with pytest.raises(RiotlogError, match="no such lake") as e:
         train_run(tmp_path / "nowhere", "seq", "riot", config=tiny(), log=None)
+    assert "\n" not in str(e.value)
     assert not (tmp_path / "nowhere").exists()
-    with pytest.raises(RiotlogError, match="no split nosuch"):
+    with pytest.raises(RiotlogError, match="no split nosuch") as e:
         train_run(lake, "nosuch", "riot", config=tiny(), log=None)
+    assert "\n" not in str(e.value)
     assert no_run(lake, "riot-nosuch")
 
 
@@ -203,42 +205,52 @@ def test_changed_tables_are_refused(tmp_path: Path) -> None:
 def test_existing_run_and_bad_resumes(lake: Path) -> None:
     train_run(lake, "seq", "riot", config=tiny(epochs_cycle2=0), name="taken", log=None)
     before = (runs.run_dir(lake, "taken") / names.RUN_CHECKPOINT).read_bytes()
-    with pytest.raises(RiotlogError, match="run taken exists .*use --resume or another --name"):
+    with pytest.raises(RiotlogError, match="run taken exists .*use --resume or another --name") as e:
         train_run(lake, "seq", "riot", config=tiny(), name="taken", log=None)
-    with pytest.raises(RiotlogError, match="is a 'riot' model, not 'gru'"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="is a 'riot' model, not 'gru'") as e:
         train_run(lake, "seq", "gru", config=tiny("gru"), name="taken", resume=True, log=None)
+    assert "\n" not in str(e.value)
     bad_lr = dataclasses.replace(tiny(), train=dataclasses.replace(tiny().train, lr=0.5))
-    with pytest.raises(RiotlogError, match="train.lr is 0.5"):
+    with pytest.raises(RiotlogError, match="train.lr is 0.5") as e:
         train_run(lake, "seq", "riot", config=bad_lr, name="taken", resume=True, log=None)
+    assert "\n" not in str(e.value)
     wider = dataclasses.replace(tiny(), model=dataclasses.replace(tiny().model, d_model=32))
-    with pytest.raises(RiotlogError, match="model.d_model is 32"):
+    with pytest.raises(RiotlogError, match="model.d_model is 32") as e:
         train_run(lake, "seq", "riot", config=wider, name="taken", resume=True, log=None)
-    with pytest.raises(RiotlogError, match="no run fresh to resume"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="no run fresh to resume") as e:
         train_run(lake, "seq", "riot", config=tiny(), name="fresh", resume=True, log=None)
-    with pytest.raises(RiotlogError, match="a config for model 'gru', not 'riot'"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="a config for model 'gru', not 'riot'") as e:
         train_run(lake, "seq", "riot", config=tiny("gru"), name="kinds", log=None)
+    assert "\n" not in str(e.value)
     assert (runs.run_dir(lake, "taken") / names.RUN_CHECKPOINT).read_bytes() == before
     assert no_run(lake, "fresh") and no_run(lake, "kinds")
 
 
 def test_empty_val_part_and_mismatched_window(lake: Path) -> None:
     splits.make_split(lake, "all-train", sql="SELECT seq_id, 'train' AS split FROM sequences")
-    with pytest.raises(RiotlogError, match="no window is labelled 'val'"):
+    with pytest.raises(RiotlogError, match="no window is labelled 'val'") as e:
         train_run(lake, "all-train", "riot", config=tiny(), log=None)
+    assert "\n" not in str(e.value)
     assert no_run(lake, "riot-all-train")
     long = dataclasses.replace(tiny(), model=dataclasses.replace(tiny().model, window=100))
-    with pytest.raises(RiotlogError, match="windows of split seq are 20 samples long"):
+    with pytest.raises(RiotlogError, match="windows of split seq are 20 samples long") as e:
         train_run(lake, "seq", "riot", config=long, name="long", log=None)
+    assert "\n" not in str(e.value)
     assert no_run(lake, "long")
 
 
 def test_a_copied_checkpoint_of_another_kind_is_refused(lake: Path, tmp_path: Path) -> None:
     train_run(lake, "seq", "gru", config=tiny("gru", epochs_cycle2=0), name="gru-src", log=None)
     shutil.copytree(runs.run_dir(lake, "gru-src"), runs.run_dir(lake, "looks-riot"))
-    with pytest.raises(RiotlogError, match="is a 'gru' model, not 'riot'"):
+    with pytest.raises(RiotlogError, match="is a 'gru' model, not 'riot'") as e:
         train_run(lake, "seq", "riot", name="looks-riot", resume=True, log=None)
-    with pytest.raises(RiotlogError, match="no run 'nothing-here'"):
+    assert "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="no run 'nothing-here'") as e:
         runs.load_run(lake, "nothing-here")
+    assert "\n" not in str(e.value)
 
 
 def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: Path) -> None:
@@ -270,8 +282,9 @@ def test_level_frame_with_augmentation_and_prior_dropout_is_deterministic(lake: 
 def test_bad_frame_options_are_one_line_errors(key: str, value, message: str) -> None:
     cfg = builtin_config("riot-small-body").to_dict()
     cfg["train"][key] = value
-    with pytest.raises(RiotlogError, match=message):
+    with pytest.raises(RiotlogError, match=message) as e:
         RunConfig.from_dict(cfg)
+    assert key in str(e.value) and "\n" not in str(e.value)
 
 
 def test_hard_iron_needs_the_magnetometer() -> None:

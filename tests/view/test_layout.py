@@ -223,10 +223,12 @@ def test_a_layout_for_a_log_frames_its_ground_truth_and_preloads_all_its_transfo
 
 
 def test_framing_a_lake_or_a_log_that_is_not_there_is_one_line(tmp_path):
-    with pytest.raises(RiotlogError, match="not a lake"):
+    with pytest.raises(RiotlogError, match="not a lake") as e:
         layout.write_layout(tmp_path / "l.json", [], lake=tmp_path)
-    with pytest.raises(RiotlogError, match="not both"):
+    assert str(tmp_path) in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(RiotlogError, match="not both") as e:
         layout.write_layout(tmp_path / "l.json", [], lake=tmp_path, log=tmp_path / "x.mcap")
+    assert "\n" not in str(e.value)
     assert not (tmp_path / "l.json").exists()
 
 
