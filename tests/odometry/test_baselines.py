@@ -133,9 +133,15 @@ def test_bad_input_is_a_one_line_error(walk: Walk) -> None:
         assert "\n" not in str(e.value)
 
 
-def test_repeated_time_stamps_are_estimated(walk: Walk) -> None:
+def test_repeated_time_stamps_are_estimated_and_change_the_estimate_little(walk: Walk) -> None:
     """Large-scale IMU files repeat a time stamp now and then (3 in floor1's imu1.csv): every
-    baseline estimates such a stream, and a repeat changes its estimate only locally."""
+    baseline estimates such a stream. Under a constant acceleration a repeat changes
+    strapdown's estimate only locally: the repeated sample alone moves, to the closed-form
+    position of the time it is stamped with. On a walk, stationary's estimate is unchanged
+    bit for bit and strapdown's before the repeat; after it, strapdown's velocity keeps the
+    one stamp's error as a constant (the position difference grows linearly, millimetres
+    in 40 s) and PDR's (a zero-phase filter and one walking direction a sequence, so not
+    local) moves by micrometres."""
     t, gyro, accel, mag, att = walk.imu()
     rep = t.copy()
     rep[100] = rep[99]
@@ -143,6 +149,29 @@ def test_repeated_time_stamps_are_estimated(walk: Walk) -> None:
         pos, quat = fn(rep, gyro, accel, mag, att, walk.pos[0], walk.quat[0])[:2]
         assert np.isfinite(pos).all() and np.isfinite(quat).all(), name
         assert pos.shape == (t.shape[0], 3), name
+        before, quat_before = run(name, walk)
+        dp = pos - before
+        if name == "stationary":
+            assert np.array_equal(pos, before) and np.array_equal(quat, quat_before)
+        elif name == "strapdown":
+            assert np.array_equal(pos[:100], before[:100])
+            assert np.array_equal(quat, quat_before)  # CoreMotion's attitude, no time in it
+            assert np.allclose(np.diff(dp[101:], n=2, axis=0), 0.0, rtol=0, atol=1e-12)
+            assert 0 < np.abs(dp).max() < 0.01
+        else:
+            assert np.abs(dp).max() < 1e-4 and np.abs(quat - quat_before).max() < 1e-3
+    # the known motion: constant acceleration from rest, p(t) = p0 + a t^2 / 2
+    n = 400
+    seconds = np.arange(n) / names.SYN_RATE_HZ
+    a = np.array([0.3, -0.2, 0.05])
+    _, gyro, accel, mag, att, quat0 = strapdown_case(
+        n, np.tile(geometry.coremotion_quat(0.1, 0.3, 1.0), (n, 1)), np.tile(a, (n, 1)), 0.7)
+    rep = np.arange(n, dtype=np.int64) * names.SYN_PERIOD_NS
+    rep[100] = rep[99]
+    pos = B.strapdown(rep, gyro, accel, mag, att, np.zeros(3), quat0)[0]
+    exact = 0.5 * a * seconds[:, None] ** 2
+    exact[100] = exact[99]  # the repeated sample is where its stamp says
+    assert np.allclose(pos, exact, rtol=0, atol=1e-9)
 
 
 # --- alignment and stationary -----------------------------------------------------------------
@@ -278,6 +307,10 @@ def test_stationary_on_the_real_sample(real: list[Recording]) -> None:
 
 
 def test_pdr_and_strapdown_on_the_real_sample(real: list[Recording]) -> None:
+    """PDR walks about the true path length. Strapdown starts on the ground truth and
+    leaves it as it should, quadratically, with CoreMotion's attitude: aligned at t0 within
+    the phone's tilt (a few degrees) and within 5° over the first 10 s; through the real
+    attitudes, an IMU made from a known motion gives back its closed form."""
     for rec in real:
         m, path = evaluate(rec, "pdr")
         assert np.isfinite(m.rte_m) and np.isfinite(m.ate_m), rec.seq_id
@@ -285,3 +318,17 @@ def test_pdr_and_strapdown_on_the_real_sample(real: list[Recording]) -> None:
             assert m.distance_m / 2 < path < 2 * m.distance_m, rec.seq_id
         m, _ = evaluate(rec, "strapdown")
         assert np.isfinite(m.rte_m) and np.isfinite(m.ate_m), rec.seq_id
+        pos, quat = B.strapdown(rec.t_ns, rec.gyro, rec.accel, rec.mag, rec.attitude,
+                                rec.pos[0], rec.quat[0])
+        error = np.linalg.norm(pos - rec.pos, axis=1)
+        assert error[0] == 0 and error[names.SYN_RATE_HZ] < 0.1, rec.seq_id  # 1 s from rest
+        assert m.ate_m > 10.0, rec.seq_id  # bias and attitude error, never corrected
+        angle = np.degrees(2 * np.arccos(np.abs(np.sum(quat * rec.quat, axis=1)).clip(0, 1)))
+        assert angle[0] < 4.0 and np.median(angle[:10 * names.SYN_RATE_HZ]) < 5.0, rec.seq_id
+        n = len(rec.t_ns)
+        seconds = (rec.t_ns - rec.t_ns[0]) / names.NS_PER_S
+        a = np.array([0.3, -0.2, 0.05])
+        _, gyro, accel, mag, att, quat0 = strapdown_case(n, rec.attitude, np.tile(a, (n, 1)), 2.0)
+        known = B.strapdown(rec.t_ns, gyro, accel, mag, att, rec.pos[0], quat0)[0]
+        assert np.allclose(known, rec.pos[0] + 0.5 * a * seconds[:, None] ** 2, rtol=1e-8,
+                           atol=1e-6), rec.seq_id
