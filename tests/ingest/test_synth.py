@@ -12,7 +12,7 @@ import pytest
 from riotlog.errors import RiotlogError
 from riotlog.ingest import synth
 from riotlog.ingest import synth_motion as sm
-from riotlog.ingest.synth import SynthSequence, quirk_ranges, synthesize
+from riotlog.ingest.synth import SynthSequence, synthesize
 from riotlog.schemas.names import (ACTIVITIES, ATTACHMENTS, DEFAULT_DEVICE, DEFAULT_USER, G,
                                    SYN_RATE_HZ, VICON_JUMP_M)
 
@@ -235,25 +235,53 @@ def test_specific_force_points_up_at_rest(pairs) -> None:
         assert np.ptp(vi[rest, 2:5][still], axis=0).max() < 0.005
 
 
-def test_quirk_counts_are_those_of_real_files(pairs) -> None:
-    ranges = quirk_ranges(N_ROWS)
-    assert ranges["imu_duplicates"] == (11, 30)
-    assert ranges["vicon_jumps"] == (0, 10)  # real files: 0-11
-    assert ranges["quat_flips"] == (9, 297)
-    scale = N_ROWS / synth.REF_ROWS  # real files: 25-194 in about 3 minutes
-    assert ranges["vicon_repeats"] == (round(25 * scale), round(194 * scale))
+#: OXIOD.md's counts of each quirk in a real file ("Quirks seen in the real files"), not
+#: synth's own: duplicated IMU rows, repeated Vicon positions, Vicon jumps over VICON_JUMP_M
+#: and quaternion sign flips.
+REAL_QUIRKS_PER_FILE = {"imu_duplicates": (11, 30), "vicon_repeats": (25, 194),
+                        "vicon_jumps": (0, 11), "quat_flips": (9, 297)}
+#: The real files' lengths, rows (the sample's 4 files, OXIOD.md: 15,616-23,446): a count
+#: that grows with the file (repeats) is compared as a rate over these lengths.
+REAL_ROWS = (15_616, 23_446)
+
+
+def quirk_counts(imu: np.ndarray, vi: np.ndarray) -> dict[str, int]:
+    """Each quirk of REAL_QUIRKS_PER_FILE counted in a file's rows, as OXIOD.md counts it."""
+    return {
+        "imu_duplicates": int((np.diff(imu[:, 1:], axis=0) == 0).all(axis=1).sum()),
+        "vicon_repeats": int((np.diff(vi[:, 2:5], axis=0) == 0).all(axis=1).sum()),
+        "vicon_jumps": int((np.linalg.norm(np.diff(vi[:, 2:5], axis=0), axis=1)
+                            > VICON_JUMP_M).sum()),
+        "quat_flips": int(((vi[1:, 5:9] * vi[:-1, 5:9]).sum(axis=1) < 0).sum()),
+    }
+
+
+def test_quirk_counts_are_within_those_oxiod_md_gives_for_real_files(pairs) -> None:
+    """Each synthetic file holds as many of each quirk as OXIOD.md says a real file does;
+    repeated positions, which come with the file's length, at a real file's rate."""
     for s, imu, vi in pairs:
-        duplicates = int((np.diff(imu[:, 1:], axis=0) == 0).all(axis=1).sum())
-        repeats = int((np.diff(vi[:, 2:5], axis=0) == 0).all(axis=1).sum())
-        jumps = int((np.linalg.norm(np.diff(vi[:, 2:5], axis=0), axis=1) > VICON_JUMP_M).sum())
-        flips = int(((vi[1:, 5:9] * vi[:-1, 5:9]).sum(axis=1) < 0).sum())
-        counts = {"imu_duplicates": duplicates, "vicon_repeats": repeats, "vicon_jumps": jumps,
-                  "quat_flips": flips}
-        for name, count in counts.items():
-            lo, hi = ranges[name]
-            assert lo <= count <= hi, f"{s.folder}: {count} {name}, expected {lo}-{hi}"
-        assert 2 * outlier_rows(vi).sum() == jumps  # every jump is a single-frame outlier
+        for name, count in quirk_counts(imu, vi).items():
+            lo, hi = REAL_QUIRKS_PER_FILE[name]
+            if name == "vicon_repeats":
+                lo, hi = lo * len(vi) / REAL_ROWS[1], hi * len(vi) / REAL_ROWS[0]
+            assert lo <= count <= hi, f"{s.folder}: {count} {name}, expected {lo:g}-{hi:g}"
+        assert 2 * outlier_rows(vi).sum() == quirk_counts(imu, vi)["vicon_jumps"]  # one frame each
         assert np.abs(np.linalg.norm(vi[:, 5:9], axis=1) - 1.0).max() < 1e-4
+
+
+def test_the_quirks_are_counted_as_in_the_real_sample(oxiod_sample: Path) -> None:
+    """The counting above gives OXIOD.md's figures on the real files, so that the synthetic
+    files are held to what real ones hold, counted the same way."""
+    files = sorted(oxiod_sample.rglob("imu*.csv"))
+    assert files
+    for imu_path in files:
+        vi_path = imu_path.with_name(imu_path.name.replace("imu", "vi"))
+        imu = read_numbers(imu_path, synth.IMU_COLUMNS)
+        vi = read_numbers(vi_path, synth.VICON_COLUMNS)
+        assert REAL_ROWS[0] <= len(vi) <= REAL_ROWS[1], imu_path
+        for name, count in quirk_counts(imu, vi).items():
+            lo, hi = REAL_QUIRKS_PER_FILE[name]
+            assert lo <= count <= hi, f"{imu_path}: {count} {name}, expected {lo}-{hi}"
 
 
 def test_walks_stay_in_the_room(pairs) -> None:
@@ -340,18 +368,39 @@ def test_coremotion_yaw_under_reports_turning(pairs) -> None:
         assert 0.7 <= slope <= 0.97, (s.folder, slope)
 
 
-def test_against_the_real_sample(oxiod_sample: Path, pairs) -> None:
-    """The synthetic handheld and trolley files look like the real ones column by column."""
+#: IMU columns where the synthetic trolley is steadier than the real ones (by 4-15x in
+#: spread): roll, pitch and the gravity they give, vertical user acceleration, magnetometer
+#: z. The generator's trolley has a faint vibration and no slow sway or lean.
+TROLLEY_STEADIER = (1, 2, 7, 8, 9, 12, 15)
+
+
+def test_against_the_real_sample_column_by_column(oxiod_sample: Path, pairs) -> None:
+    """The synthetic handheld and trolley files look like the real ones column by column:
+    column 0 one constant; each other column's spread (standard deviation) within a factor
+    of 2 of the real files' (the trolley's steadier columns, TROLLEY_STEADIER, no more than
+    the real ones'); the tilt (roll, pitch, gravity) within 0.1 of the real median, and the
+    magnetic field's strength within 25%."""
     for attachment in (HANDHELD, TROLLEY):
-        real_path = next((oxiod_sample / attachment).rglob("imu*.csv"))
-        real = read_numbers(real_path, synth.IMU_COLUMNS)
+        reals = [read_numbers(p, synth.IMU_COLUMNS)
+                 for p in sorted((oxiod_sample / attachment).rglob("imu*.csv"))]
+        assert reals, attachment
         _, fake, _ = next(p for p in pairs
                           if p[0].attachment == attachment and p[0].activity == WALKING)
-        real_mag = np.median(np.linalg.norm(real[:, 13:16], axis=1))
+        assert np.ptp(fake[:, 0]) == 0 and all(np.ptp(r[:, 0]) == 0 for r in reals)
+        real_std = np.array([np.std(r, axis=0) for r in reals])
+        fake_std = np.std(fake, axis=0)
+        for col in range(1, synth.IMU_COLUMNS):
+            lo, hi = real_std[:, col].min(), real_std[:, col].max()
+            if attachment == TROLLEY and col in TROLLEY_STEADIER:
+                assert fake_std[col] <= hi, (attachment, col, fake_std[col], lo, hi)
+            else:
+                assert lo / 2 <= fake_std[col] <= 2 * hi, (attachment, col, fake_std[col], lo, hi)
+        for col in (1, 2, 7, 8, 9):
+            real_median = np.median([np.median(r[:, col]) for r in reals])
+            assert abs(np.median(fake[:, col]) - real_median) < 0.1, (attachment, col)
+        real_mag = np.median([np.median(np.linalg.norm(r[:, 13:16], axis=1)) for r in reals])
         fake_mag = np.median(np.linalg.norm(fake[:, 13:16], axis=1))
-        assert abs(fake_mag - real_mag) < 0.25 * real_mag
-        ratio = np.std(fake[:, 6]) / np.std(real[:, 6])  # yaw rate
-        assert 0.4 < ratio < 2.5, (attachment, ratio)
+        assert abs(fake_mag - real_mag) < 0.25 * real_mag, attachment
 
 
 # --- physics of the simulation, noise free ----------------------------------------------------
