@@ -108,6 +108,22 @@ def table_rows(md: str) -> list[list[str]]:
     return block
 
 
+def loop_weighted_means(report: Path, field: str, seq_ids: list[str] | None = None
+                        ) -> dict[str, float]:
+    """Each version's mean of ``field`` over the report's per-sequence rows (metrics.parquet)
+    weighted by their n_samples, NaN rows left out, ``seq_ids``' rows only if given: a plain
+    loop over the file's rows, beside metrics.weighted_mean over the objects. (Not DuckDB:
+    from pyarrow's min/max statistics, which leave NaN out, it folds isnan() to false.)"""
+    sums: dict[str, list[float]] = {}
+    for row in pq.read_table(report / names.REPORT_METRICS).to_pylist():
+        if math.isnan(row[field]) or (seq_ids is not None and row["seq_id"] not in seq_ids):
+            continue
+        total = sums.setdefault(row["version"], [0.0, 0.0])
+        total[0] += row[field] * row["n_samples"]
+        total[1] += row["n_samples"]
+    return {v: value / weight for v, (value, weight) in sums.items()}
+
+
 # --- the tests -----------------------------------------------------------------------------------------
 def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake, tmp_path):
     import matplotlib.image as mpimg
@@ -121,10 +137,11 @@ def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake,
     for seq_id in ids:
         for v in VERSIONS:
             assert same(by[(seq_id, v)], expected(lake, seq_id, v)), (seq_id, v)
-    for v in VERSIONS:
-        for f in evaluate.WEIGHTED_FIELDS:
-            want = metrics.weighted_mean([m for m in r.metrics if m.version == v], f)
-            assert r.weighted[v][f] == pytest.approx(want, rel=1e-12)
+    for f in evaluate.WEIGHTED_FIELDS:
+        want = loop_weighted_means(out, f)
+        assert set(want) == set(VERSIONS), f
+        for v in VERSIONS:
+            assert r.weighted[v][f] == pytest.approx(want[v], rel=1e-12), (v, f)
 
     table = pq.read_table(out / names.REPORT_METRICS)
     assert table.schema.equals(evaluate.EVAL_SCHEMA)
@@ -206,10 +223,10 @@ def test_a_log_without_ground_truth_has_nan_rows_and_a_note(lake_copy, tmp_path)
     assert len(rows) == len(VERSIONS)
     assert all(math.isnan(m.ate_m) and math.isnan(m.rte_m) and math.isnan(m.drift) for m in rows)
     assert any("no ground truth" in n for n in r.notes[bare])
-    others = [m for m in r.metrics if m.seq_id != bare]
+    want = loop_weighted_means(out, "ate_m")  # the NaN rows of ``bare`` left out
+    assert want == loop_weighted_means(out, "ate_m", [s for s in ids if s != bare])
     for v in VERSIONS:
-        want = metrics.weighted_mean([m for m in others if m.version == v], "ate_m")
-        assert r.weighted[v]["ate_m"] == pytest.approx(want)
+        assert r.weighted[v]["ate_m"] == pytest.approx(want[v], rel=1e-12)
     notes = pq.read_table(out / names.REPORT_METRICS).to_pylist()
     assert {row["note"] for row in notes if row["seq_id"] == bare} == {"no ground truth"}
     md = r.report.read_text()
@@ -328,9 +345,10 @@ def test_each_ground_truth_source_gets_its_own_weighted_means(tmp_path):
     assert sorted(set(source.values())) == [names.GT_TANGO, names.GT_VICON]
     assert set(result.weighted_by_source) == {names.GT_TANGO, names.GT_VICON}
     for src, means in result.weighted_by_source.items():
+        want = loop_weighted_means(tmp_path / "report", "ate_m",
+                                  [s for s, of in source.items() if of == src])
         for v in VERSIONS:
-            mine = [m for m in result.metrics if m.version == v and source[m.seq_id] == src]
-            assert means[v]["ate_m"] == pytest.approx(metrics.weighted_mean(mine, "ate_m"))
+            assert means[v]["ate_m"] == pytest.approx(want[v], rel=1e-12), (src, v)
     assert result.weighted_by_source[names.GT_VICON]["stationary"]["ate_m"] != \
         pytest.approx(result.weighted["stationary"]["ate_m"])
     md = result.report.read_text()
