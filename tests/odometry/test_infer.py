@@ -99,22 +99,68 @@ def test_two_infers_at_once_keep_both_versions_in_every_log_and_table(lake):
     assert "strapdown" not in logs.log_versions(log)
 
 
-def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake):
+def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake, tmp_path,
+                                                                           monkeypatch):
     """``pdr`` into a lake holding ``stationary``; per sequence infer writes a journal entry,
-    the log, then the table. Killed before the first table is renamed into place (write 3),
-    then, in a run that starts by repairing that table (write 1), before the second log is
-    (write 6): every log reads back, ``stationary`` untouched, ``pdr`` whole or absent, and
-    each run that repairs says so; the last run leaves logs and tables consistent."""
+    the log, then the table. Killed (SIGKILL) at every write such a run makes (counted by a
+    run in this process; a kill point past the last is never reached), each on a copy of the
+    lake: every log reads back, ``stationary`` untouched, ``pdr`` whole or absent, no table
+    without its log's ``pdr`` or different from it; the next run says it repaired a table
+    exactly when one was behind its log, and leaves logs and tables consistent. Then killed
+    before the first table is renamed into place (write 3) and, in a run that starts by
+    repairing that table (write 1), before the second log is (write 6)."""
+    import shutil
+
     estimators.infer("stationary", lake, log_paths=logs_of(lake), log=None)
     before = {s: logs.read_all(logs.log_path(lake, s)).topic(names.topic_est_pose("stationary")).data
               for s in seq_ids(lake)}
 
-    def check() -> None:
-        for s in seq_ids(lake):
-            contents = logs.read_all(logs.log_path(lake, s))  # CRCs checked
+    def check(at: Path) -> bool:
+        """The invariants after a kill; whether a table is behind its log's ``pdr``."""
+        behind = False
+        for s in seq_ids(at):
+            contents = logs.read_all(logs.log_path(at, s))  # CRCs checked
             assert contents.topic(names.topic_est_pose("stationary")).data == before[s]
             pdr = contents.topic(names.topic_est_pose("pdr"))
             assert pdr is None or len(pdr.data) == len(before[s])
+            table = estimates.estimates_path(at, "pdr", s)
+            if pdr is None:
+                assert not table.exists(), s
+            elif not table_matches_log(at, s, "pdr"):
+                assert not table.exists(), s
+                behind = True
+        return behind
+
+    def consistent(at: Path) -> None:
+        for s in seq_ids(at):
+            assert logs.log_versions(logs.log_path(at, s)) == ["pdr", "stationary"]
+            for v in ("pdr", "stationary"):
+                assert table_matches_log(at, s, v)
+        assert not list((at / names.LAKE_JOURNAL).iterdir())
+        assert not list(at.rglob(f"*{atomic.TMP_MARK}*"))
+
+    counted = Path(shutil.copytree(lake, tmp_path / "counted"))
+    writes: list[int] = []
+    with monkeypatch.context() as m:
+        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
+        estimators.infer("pdr", counted, log_paths=logs_of(counted), log=None)
+    assert len(writes) == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
+    for at in range(1, len(writes) + 2):
+        copy = Path(shutil.copytree(lake, tmp_path / f"at-{at}"))
+        p = infer(copy, "pdr", env={atomic.KILL_AT_ENV: str(at)})
+        out, err = p.communicate(timeout=300)
+        if at > len(writes):
+            assert p.returncode == 0, err  # no write left to be killed at
+            consistent(copy)
+            continue
+        assert p.returncode == -9, (at, err)
+        behind = check(copy)
+        said: list[str] = []
+        estimators.infer("pdr", copy, log_paths=logs_of(copy), log=said.append)
+        assert any("removed" in line and "temporary files" in line for line in said), at
+        assert any("repaired" in line for line in said) is behind, (at, said)
+        consistent(copy)
+        shutil.rmtree(copy)
 
     first = seq_ids(lake)[0]
     for at, says_repaired in ((3, False), (6, True)):
@@ -122,18 +168,13 @@ def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake)
         out, err = p.communicate(timeout=300)
         assert p.returncode == -9, err
         assert ("repaired" in out) is says_repaired, out
-        check()
+        assert check(lake) is (at == 3)  # at 6: the first two sequences whole, the third absent
         if at == 3:  # the first log has pdr, its table does not: the journal says so
             assert "pdr" in logs.log_versions(logs.log_path(lake, first))
             assert not estimates.estimates_path(lake, "pdr", first).exists()
             assert len(list((lake / names.LAKE_JOURNAL).glob("*.json"))) == 1
-    said: list[str] = []
+    said = []
     estimators.infer("pdr", lake, log_paths=logs_of(lake), log=said.append)
     assert any("removed" in line and "temporary files" in line for line in said)  # kills' temps
-    check()
-    for s in seq_ids(lake):
-        assert logs.log_versions(logs.log_path(lake, s)) == ["pdr", "stationary"]
-        for v in ("pdr", "stationary"):
-            assert table_matches_log(lake, s, v)
-    assert not list((lake / names.LAKE_JOURNAL).iterdir())
-    assert not list(lake.rglob(f"*{atomic.TMP_MARK}*"))
+    check(lake)
+    consistent(lake)
