@@ -300,10 +300,14 @@ def test_hard_iron_needs_the_magnetometer() -> None:
 # -- killed runs ---------------------------------------------------------------------------------
 
 
-def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(lake: Path,
-                                                                           tmp_path: Path) -> None:
-    """``riotlog train`` killed (SIGKILL) at its first write, then at a write of its second
-    epoch: what the run folder shows loads, and ``--resume`` ends with a straight run's weights."""
+def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(
+        lake: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``riotlog train`` killed (SIGKILL) at a write, each kill a run of its own: what the run
+    folder shows loads, and ``--resume`` ends with a straight run's weights and history. The
+    writes are counted on the straight run (4 an epoch: best, checkpoint, history, run.json;
+    3 epochs); the kill points are every third write with the first and the last (1, 4, 7,
+    10, 12 of 12: each file once, each epoch), a process with torch to start for each. Then
+    a chain: killed at its first write, then, resumed, at a write of its second epoch."""
     import os
     import subprocess
     import sys
@@ -311,21 +315,26 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(lake
     from riotlog import atomic
 
     cfg = tiny("gru", epochs_cycle2=2)
-    train_run(lake, "seq", "gru", config=cfg, name="kill-straight", log=None)
+    writes: list[int] = []
+    with monkeypatch.context() as m:
+        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
+        train_run(lake, "seq", "gru", config=cfg, name="kill-straight", log=None)
+    epochs = cfg.train.epochs_cycle1 + cfg.train.epochs_cycle2
+    assert len(writes) == 4 * epochs
+    straight = weights(lake, "kill-straight")
     config = tmp_path / "cfg.json"
     config.write_text(json.dumps(cfg.to_dict()))
-    rdir = runs.run_dir(lake, "killed")
 
-    def train(*extra: str, kill_at: int | None = None) -> subprocess.CompletedProcess:
+    def train(name: str, *extra: str, kill_at: int | None = None) -> subprocess.CompletedProcess:
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         if kill_at is not None:
             env[atomic.KILL_AT_ENV] = str(kill_at)
         return subprocess.run([sys.executable, "-m", "riotlog", "train", "--lake", str(lake),
                                "--split", "seq", "--model", "gru", "--config", str(config),
-                               "--name", "killed", *extra], capture_output=True, text=True,
+                               "--name", name, *extra], capture_output=True, text=True,
                               env=env, timeout=300)
 
-    def visible_files_load() -> None:
+    def visible_files_load(rdir: Path) -> None:
         for p in rdir.iterdir():
             if atomic.TMP_MARK in p.name:
                 continue
@@ -336,18 +345,41 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(lake
             else:
                 json.loads(p.read_text())
 
-    r = train(kill_at=1)  # before anything is in place: a folder with no checkpoint
+    def resumes_to_the_straight_run(name: str) -> None:
+        rdir = runs.run_dir(lake, name)
+        ckpt = rdir / names.RUN_CHECKPOINT
+        done = runs.read_pt(ckpt)["epoch"] if ckpt.exists() else 0
+        saved = (rdir / names.RUN_INFO).exists()  # its own config once run.json is in place
+        s = train_run(lake, "seq", "gru", config=None if saved else cfg, name=name, resume=True,
+                      log=None)
+        assert s.resumed_from == done and s.epochs == epochs, name
+        assert_same_weights(straight, weights(lake, name))
+        hist = pq.read_table(rdir / names.RUN_HISTORY)
+        assert hist.column("epoch").to_pylist() == list(range(1, epochs + 1))
+        assert not list(rdir.glob(f"*{atomic.TMP_MARK}*"))
+
+    points = sorted({*range(1, len(writes) + 1, 3), len(writes)})
+    assert points == [1, 4, 7, 10, 12]
+    for at in points:
+        name = f"killed-{at}"
+        r = train(name, kill_at=at)
+        assert r.returncode == -9, (at, r.stderr)
+        rdir = runs.run_dir(lake, name)
+        visible_files_load(rdir)
+        if at <= 2:  # best.pt, then checkpoint.pt: none in place before the second write
+            assert not (rdir / names.RUN_CHECKPOINT).exists(), at
+        else:
+            assert 1 <= runs.read_pt(rdir / names.RUN_CHECKPOINT)["epoch"] <= (at - 1) // 4 + 1
+        resumes_to_the_straight_run(name)
+
+    rdir = runs.run_dir(lake, "killed")
+    r = train("killed", kill_at=1)  # before anything is in place: a folder with no checkpoint
     assert r.returncode == -9, r.stderr
-    visible_files_load()
+    visible_files_load(rdir)
     assert not (rdir / names.RUN_CHECKPOINT).exists()
-    r = train("--resume", kill_at=6)  # epoch 1 written (4 files), killed within epoch 2
+    r = train("killed", "--resume", kill_at=6)  # epoch 1 written (4 files), killed within epoch 2
     assert r.returncode == -9, r.stderr
     assert "stopped before its first checkpoint" in r.stdout
-    visible_files_load()
+    visible_files_load(rdir)
     assert 1 <= runs.read_pt(rdir / names.RUN_CHECKPOINT)["epoch"] < 3
-    s = train_run(lake, "seq", "gru", name="killed", resume=True, log=None)  # its own config
-    assert s.resumed_from >= 1 and s.epochs == 3
-    assert_same_weights(weights(lake, "kill-straight"), weights(lake, "killed"))
-    hist = pq.read_table(rdir / names.RUN_HISTORY)
-    assert hist.column("epoch").to_pylist() == [1, 2, 3]
-    assert not list(rdir.glob(f"*{atomic.TMP_MARK}*"))
+    resumes_to_the_straight_run("killed")
