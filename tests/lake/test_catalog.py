@@ -16,6 +16,7 @@ from pathlib import Path
 
 import duckdb
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from riotlog.ingest import pipeline
@@ -56,10 +57,25 @@ def _q(lake: Path, sql: str) -> list[tuple]:
 
 
 def test_every_view_holds_what_its_files_hold(lake):
+    """Each view but ``errors`` (its own test below) against the files it reads: the tables'
+    views row for row and value for value, the others by the columns they add."""
+    assert set(catalog.VIEW_NAMES) == {names.TABLE_SEQUENCES, names.TABLE_SAMPLES,
+                                       names.TABLE_WINDOWS, names.VIEW_SPLITS, names.VIEW_RUNS,
+                                       names.TABLE_ESTIMATES, names.VIEW_METRICS,
+                                       names.VIEW_ERRORS}
     seqs = tables.read_sequences(lake)
-    assert _q(lake, "select count(*) from sequences") == [(seqs.num_rows,)]
     assert _q(lake, "select count(*) from samples") == [(int(sum(seqs["n_samples"].to_pylist())),)]
     assert _q(lake, "select count(*) from windows") == [(int(sum(seqs["n_windows"].to_pylist())),)]
+    for view, files, keys in (
+            (names.TABLE_SEQUENCES, [tables.sequences_path(lake)], ["seq_id"]),
+            (names.TABLE_SAMPLES, tables.tables_dir(lake) / names.TABLE_SAMPLES, ["seq_id", "sample"]),
+            (names.TABLE_WINDOWS, tables.tables_dir(lake) / names.TABLE_WINDOWS, ["seq_id", "win"])):
+        paths = files if isinstance(files, list) else sorted(files.glob("*.parquet"))
+        want = pa.concat_tables([pq.read_table(p) for p in paths])
+        want = want.sort_by([(k, "ascending") for k in keys])
+        got = catalog.run_query(lake, f"select * from {view}").sort_by([(k, "ascending") for k in keys])
+        assert got.schema.names == want.schema.names, view
+        assert got.cast(want.schema).equals(want), view
     split = pq.read_table(splits.split_path(lake, "by-sequence"))
     got = _q(lake, "select name, seq_id, win, label from splits order by seq_id, win")
     assert got == [("by-sequence", s, w, lab) for s, w, lab in
