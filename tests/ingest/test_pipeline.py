@@ -93,7 +93,7 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
                                for c, k in summary.statistics.channel_message_counts.items()}
             assert counts_by_topic[names.TOPIC_IMU] == n
         w = pq.read_table(tables.windows_path(lake, src.seq_id))
-        starts = tables.window_starts(n, 100, 50)
+        starts = np.array([s for s in range(0, n, 50) if s + 100 <= n], dtype=np.int64)  # full
         assert w.num_rows == len(starts) == seqs[src.seq_id]["n_windows"]
         assert w.column("start").to_pylist() == starts.tolist()
         if len(starts):  # a window's values are the samples table's rows from its start
@@ -139,7 +139,7 @@ def test_window_and_stride_are_parameters(tiny_tree, tmp_path):
     lake = tmp_path / "lake"
     pipeline.ingest(tiny_tree, lake, window=50, stride=25)
     w = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
-    assert w.num_rows == len(tables.window_starts(300, 50, 25)) == 11
+    assert w.num_rows == 11  # starts 0, 25, ..., 250: each a full 50 of the 300 samples
     assert w.schema.metadata[b"window"] == b"50"
 
 

@@ -61,10 +61,14 @@ def test_every_imu_row_is_a_sample_and_sources_are_attached(tree, lake):
     rows = _rows(lake)
     assert set(rows) == {"handheld-data1-1", NEXUS, LARGE, "large_scale-floor1-2"}
     root = tree / synth.OXIOD_ROOT
-    for seq_id, folder, k, gt in ((NEXUS, synth.NEXUS5_FOLDER, 1, "vi1.csv"),
-                                  (LARGE, synth.LARGE_SCALE_FOLDER, 1, "tango1.csv")):
+    for seq_id, folder, k, gt in (("handheld-data1-1", "handheld/data1", 1, "vi1.csv"),
+                                  (NEXUS, synth.NEXUS5_FOLDER, 1, "vi1.csv"),
+                                  (LARGE, synth.LARGE_SCALE_FOLDER, 1, "tango1.csv"),
+                                  ("large_scale-floor1-2", synth.LARGE_SCALE_FOLDER, 2,
+                                   "tango2.csv")):
         imu = root / folder / "syn" / f"imu{k}.csv"
         assert rows[seq_id]["n_samples"] == _lines(imu)
+        assert pq.read_metadata(tables.samples_path(lake, seq_id)).num_rows == _lines(imu)
         contents = logs.read_all(lake / rows[seq_id]["log_path"])
         attached = {a.name: a.data for a in contents.attachments}
         assert attached == {imu.name: imu.read_bytes(), gt: (imu.parent / gt).read_bytes()}

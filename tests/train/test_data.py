@@ -73,7 +73,7 @@ def test_windows_table_says_where_each_window_starts(lake: Path) -> None:
     w = pq.read_table(tables.windows_path(lake, "handheld-data1-1"))
     assert w.column_names == ["seq_id", "win", "start", "t0_ns", "n_flagged"]
     assert w.schema.metadata[b"window"] == str(WINDOW).encode()
-    assert w.column("start").to_pylist() == tables.window_starts(400, WINDOW, STRIDE).tolist()
+    assert w.column("start").to_pylist() == list(range(0, 400 - WINDOW + 1, STRIDE))  # full ones
     t = pq.read_table(tables.samples_path(lake, "handheld-data1-1"), columns=["t_ns"])
     assert w.column("t0_ns").to_pylist() == [t.column("t_ns")[i].as_py()
                                               for i in w.column("start").to_pylist()]

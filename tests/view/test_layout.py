@@ -254,3 +254,4 @@ def test_every_frame_has_its_transform_first_at_the_log_start(lake):
                 assert owner in seen_tf, f"{channel.topic} at t0 before {owner}"
                 first.setdefault(owner, channel.topic)
     assert seen_tf == {names.TOPIC_TF, names.topic_est_tf("model-1"), names.topic_est_tf("model-2")}
+    assert set(first) == seen_tf  # and each of those frames has its poses at t0, after it
