@@ -177,6 +177,9 @@ def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_pa
     assert r.returncode == 1, r.stderr
     errors = [line for line in r.stderr.splitlines() if line.startswith("riotlog: error:")]
     assert len(errors) == 1 and expected in errors[0], r.stderr
+    syn = tiny_tree / "handheld/data1/syn"
+    assert errors[0].startswith((f"riotlog: error: {syn / 'imu1.csv'}",
+                                 f"riotlog: error: {syn / 'vi1.csv'}")), errors[0]  # the file
     assert "Traceback" not in r.stderr
     assert "2 ingested, 0 unchanged, 1 failed" in r.stdout
     assert sorted(p.name for p in (lake / "logs").iterdir()) == [
