@@ -6,7 +6,8 @@ import re
 from pathlib import Path
 
 from riotlog.app import demo
-from riotlog.lake import catalog, tables
+from riotlog.lake import catalog, logs, splits, tables
+from riotlog.schemas import names
 from riotlog.train import runs
 
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -18,8 +19,16 @@ def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
     out = tmp_path / "demo"
     assert demo.run(out) == 0
     lake = out / "lake"
-    assert len(tables.read_sequences(lake)) == 4
-    assert {r["version"] for r in runs.list_runs(lake)} == {"demo-gru", "demo-riot"}
+    trained = {"demo-gru", "demo-riot"}
+    assert len(tables.read_sequences(lake)) == 4  # synth, ingest
+    assert splits.split_path(lake, demo.SPLIT).is_file()  # split
+    assert {r["version"] for r in runs.list_runs(lake)} == trained  # train
+    held = [set(logs.log_versions(p)) for p in sorted((lake / names.LAKE_LOGS).glob("*.mcap"))]
+    assert any(trained <= versions for versions in held)  # infer, on the test sequences
+    reports = lake / names.LAKE_REPORTS
+    assert (reports / "demo-eval" / names.REPORT_MARKDOWN).is_file()  # eval
+    assert [p.name for p in reports.glob("demo-diff-*")] != []  # diff
+    assert (lake / "layout.json").is_file()  # and the Foxglove layout
     text = capsys.readouterr().out
     assert "open in Foxglove" in text and "riotlog info" in text
     # the README's questions of the demo lake run on it, and answer
