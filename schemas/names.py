@@ -197,6 +197,10 @@ RUN_CHECKPOINT = "checkpoint.pt"  #: the latest state (weights, optimizer, step,
 RUN_BEST = "best.pt"  #: the weights of the epoch with the lowest validation loss
 RUN_INFO = "run.json"  #: what the run is: config, split and table hashes, code version, results
 RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validation loss, seconds
+
+# --- model kinds: the one list (riotlog.train.config, the CLI's --model choices, reproduce) ---
+MODEL_KINDS = ("riot", "ariot", "gru")  #: RIOT, ARIOT (with its attitude network), the GRU baseline
+
 #: input feature sets a run can train on (riotlog.train.data.FEATURE_SETS says what each holds)
 FEATURES_IMU9 = "imu9"
 FEATURES_IMU9_ATT = "imu9+att"

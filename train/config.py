@@ -28,8 +28,8 @@ from typing import Any, Literal, TypeVar
 from riotlog.errors import InputError, RiotlogError
 from riotlog.schemas import names
 
-ModelKind = Literal["riot", "ariot", "gru"]
-MODEL_KINDS: tuple[str, ...] = typing.get_args(ModelKind)
+MODEL_KINDS: tuple[str, ...] = names.MODEL_KINDS
+ModelKind = Literal[MODEL_KINDS]  # type: ignore[valid-type]  # a str of MODEL_KINDS
 
 # Where the shipped configs live: package data of riotlog.train (pyproject.toml).
 _BUILTIN_PACKAGE = "riotlog.train"

@@ -23,7 +23,7 @@ from riotlog.schemas import names
 from riotlog.timing import DEFAULT_REPEATS
 
 DEFAULT_DEMO_DIR = "riotlog-demo"
-MODELS = ("riot", "ariot", "gru")  #: riotlog.train.config.MODEL_KINDS, without importing it
+MODELS = names.MODEL_KINDS  #: --model's choices: the model kinds riotlog.train knows
 
 
 def _lake(s: argparse.ArgumentParser) -> None:
@@ -112,16 +112,15 @@ def _cmd_splits(a: argparse.Namespace) -> int:
 
 
 def _cmd_train(a: argparse.Namespace) -> int:
-    import os
-
     from riotlog.app import console
     from riotlog.train import trainer
+    from riotlog.train.distributed import env_rank
 
     with console.progress(f"train {a.name or a.model + '-' + a.split}", "steps") as bar:
         s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
                               resume=a.resume, wait=not a.no_wait, progress=bar.update,
                               log=console.out)
-    if s.world_size == 1 or int(os.environ.get("RANK", "0")) == 0:
+    if s.world_size == 1 or env_rank() == 0:
         best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
         console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
                     f"{best}, in {s.run_dir}")

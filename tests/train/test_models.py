@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from riotlog.errors import RiotlogError
+from riotlog.schemas import names
 from riotlog.train.config import (
     AttitudeConfig,
     ModelConfig,
@@ -36,7 +37,7 @@ from riotlog.train.models import (
     sinusoidal_encoding,
 )
 
-KINDS = ["riot", "ariot", "gru"]
+KINDS = list(names.MODEL_KINDS)
 SIZES = ["paper", "small", "small-body"]
 
 # A model small enough that a few hundred steps take a second or two.
