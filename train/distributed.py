@@ -17,6 +17,13 @@ from torch import Tensor, nn
 from riotlog.errors import RiotlogError
 
 
+def env_rank() -> int:
+    """This process's rank in a torchrun job (torchrun's ``RANK``; 0 outside one): the one
+    place it is read, for :meth:`Distributed.from_env` and for what runs before it (the
+    run's lock, which rank 0 alone holds) or after it (the CLI's summary line)."""
+    return int(os.environ.get("RANK", "0"))
+
+
 @dataclass
 class Distributed:
     """This process's place in a torchrun job (world 1 when not under one)."""
@@ -38,7 +45,7 @@ class Distributed:
             return cls()
         import torch.distributed as dist
 
-        rank = int(os.environ.get("RANK", "0"))
+        rank = env_rank()
         local_rank = int(os.environ.get("LOCAL_RANK", "0"))
         cuda = _wants_cuda(device_spec)
         owned = False

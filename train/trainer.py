@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -80,7 +79,7 @@ from riotlog.train import field as run_field
 from riotlog.train import frames
 from riotlog.train.data import (Batch, ModelInputs, NormStats, WindowLoader, model_inputs, n_features, part_labels,
                                 read_windows)
-from riotlog.train.distributed import Distributed, resolve_device
+from riotlog.train.distributed import Distributed, env_rank, resolve_device
 from riotlog.train.models import build_model
 from riotlog.train.steps import (STAGE_ATTITUDE, STAGE_POSITION, attitude_frozen, evaluate,
                                  make_optimizer, set_train_mode, train_step, trainable)
@@ -145,7 +144,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
         raise RiotlogError(f"{lake}: no such lake (make one with riotlog ingest ROOT --lake {lake})")
     # under torchrun rank 0 alone writes the run folder, and alone holds its lock
     held = (lock.locked(lock.run_lock_path(lake, version), f"riotlog train {version}", wait=wait)
-            if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext())
+            if env_rank() == 0 else contextlib.nullcontext())
     with held:
         return _train_run(lake, split, model_kind, version, config, resume, progress, log)
 
@@ -157,9 +156,9 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
     ckpt: dict[str, Any] | None = None
     cpath = rdir / names.RUN_CHECKPOINT
     restart = rdir.exists() and not cpath.is_file()
-    if rdir.exists() and int(os.environ.get("RANK", "0")) == 0:
+    if rdir.exists() and env_rank() == 0:
         atomic.remove_stale(rdir)  # what killed runs left (under the run's lock)
-    if restart and log and int(os.environ.get("RANK", "0")) == 0:
+    if restart and log and env_rank() == 0:
         # killed before its first checkpoint: nothing to continue, nothing to keep
         log(f"run {version} was stopped before its first checkpoint ({rdir}): starting it again")
     if resume and not restart:
