@@ -7,6 +7,8 @@ process is killed, only the temporary file is left; :func:`remove_stale` clears 
 A temporary name holds the process id, the thread id and a counter, so that two writers
 of one path (threads or processes) never share a temporary file.
 
+:func:`write_parquet` is the one way a Parquet table is written.
+
 Kill-safety tests set :data:`KILL_AT_ENV` to ``K`` (or ``K:INT``): the process then sends
 itself SIGKILL (or SIGINT) at its K-th atomic write, once the temporary file is complete
 and before it is renamed into place: a kill at every write, one run each, reproducibly.
@@ -21,7 +23,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 TMP_MARK = ".riotlog-tmp-"
 KILL_AT_ENV = "RIOTLOG_KILL_AT"  #: "K" or "K:INT": kill this process at its K-th atomic write
@@ -100,6 +102,19 @@ def _commit(tmp: Path, path: Path) -> None:
 def write_bytes(path: Path | str, data: bytes) -> None:
     with AtomicFile(path) as f:
         f.write(data)
+
+
+def write_parquet(path: Path | str, table: Any, **options: Any) -> int:
+    """Write the pyarrow ``table`` to ``path`` as Parquet, atomically: every Parquet file of
+    the project is written here. ``options`` go to :func:`pyarrow.parquet.write_table`
+    (``compression``, ``use_dictionary``, ...), so each table keeps its own. pyarrow writes the
+    temporary file itself: no copy of the file in memory, no Python call a page. Returns the
+    file's size in bytes."""
+    import pyarrow.parquet as pq
+
+    with atomic_path(path) as tmp:
+        pq.write_table(table, str(tmp), **options)
+        return tmp.stat().st_size
 
 
 def remove_stale(folder: Path) -> int:

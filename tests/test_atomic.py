@@ -87,3 +87,22 @@ def test_atomic_path_appears_only_when_the_block_succeeds(tmp_path):
     with atomic.atomic_path(path) as tmp:
         tmp.write_bytes(b"whole")
     assert path.read_bytes() == b"whole" and [p.name for p in path.parent.iterdir()] == ["t.bin"]
+
+
+def test_write_parquet_keeps_the_callers_options_and_leaves_nothing_when_it_fails(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    import pytest
+
+    table = pa.table({"s": ["a", "b", "a"], "x": [1.0, 2.0, 3.0]})
+    path = tmp_path / "sub" / "t.parquet"
+    size = atomic.write_parquet(path, table, compression="lz4", use_dictionary=["s"])
+    assert size == path.stat().st_size
+    assert pq.read_table(path).equals(table)
+    col = pq.ParquetFile(path).metadata.row_group(0).column(0)
+    assert col.compression == "LZ4" and "RLE_DICTIONARY" in col.encodings
+    before = path.read_bytes()
+    with pytest.raises(Exception):
+        atomic.write_parquet(path, table, compression="no-such-codec")
+    assert path.read_bytes() == before  # the old content, whole
+    assert [p.name for p in path.parent.iterdir()] == ["t.parquet"]  # no temporary file left

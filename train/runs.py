@@ -78,9 +78,7 @@ def write_json(path: Path, obj: dict[str, Any]) -> None:
 def write_history(path: Path, rows: list[dict[str, Any]]) -> None:
     table = pa.Table.from_pylist([{f.name: r.get(f.name) for f in HISTORY_SCHEMA} for r in rows],
                                  schema=HISTORY_SCHEMA)
-    buf = io.BytesIO()
-    pq.write_table(table, buf)
-    atomic.write_bytes(path, buf.getvalue())
+    atomic.write_parquet(path, table)
 
 
 # -- reading -------------------------------------------------------------------------------------

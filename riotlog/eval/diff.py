@@ -136,7 +136,7 @@ def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, spli
     result.worse_weighted, result.failed, result.reason = _gate(
         result.weighted_change, tolerance_pct, version_a, version_b, wa, wb)
     result.paths["table"] = out / names.DIFF_TABLE
-    ev.write_parquet(result.paths["table"], diff_table(result))
+    atomic.write_parquet(result.paths["table"], diff_table(result))
     result.paths["report"] = out / names.DIFF_MARKDOWN
     atomic.write_bytes(result.paths["report"], report.diff_markdown(result).encode())
     return result

@@ -247,16 +247,6 @@ def eval_table(ms: list[metrics.SequenceMetrics], row_notes: dict[tuple[str, str
     return t.append_column(EVAL_SCHEMA.field("note"), notes)
 
 
-def write_parquet(path: Path, table: pa.Table) -> None:
-    import io
-
-    import pyarrow.parquet as pq
-
-    buf = io.BytesIO()
-    pq.write_table(table, buf)
-    atomic.write_bytes(path, buf.getvalue())
-
-
 #: riotlog.estimate keys that may differ between the sequences of one version (a heading
 #: source chosen for each, a learned field used where a sequence agrees with it): the report
 #: lists every value with its sequences
@@ -339,7 +329,7 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
         result.paths["cdf"] = cdf
         plot_paths.append(cdf)
     result.paths["metrics"] = out / names.REPORT_METRICS
-    write_parquet(result.paths["metrics"], eval_table(all_metrics, row_notes))
+    atomic.write_parquet(result.paths["metrics"], eval_table(all_metrics, row_notes))
     result.paths["report"] = out / names.REPORT_MARKDOWN
     atomic.write_bytes(result.paths["report"], report.evaluation_markdown(result).encode())
     return result

@@ -329,9 +329,7 @@ def format_result(result: pa.Table, fmt: str) -> str:
 def write_result(result: pa.Table, out: Path) -> None:
     if out.suffix != ".parquet":
         raise RiotlogError(f"--out {out}: expected a .parquet file")
-    buf = io.BytesIO()
-    pq.write_table(result, buf)
-    atomic.write_bytes(out, buf.getvalue())
+    atomic.write_parquet(out, result)
 
 
 def read_sql_file(path: Path) -> str:

@@ -13,7 +13,6 @@ replaced.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from pathlib import Path
 
@@ -55,14 +54,8 @@ def write(lake: Path, log: Path, seq_id: str, version: str, t_ns: np.ndarray, po
     atomic.write_bytes(entry, json.dumps({"version": version, "seq_id": seq_id,
                                           "log": str(log), "table": str(table)}).encode())
     logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt)
-    _write_table(table, estimates_table(seq_id, t_ns, pos, quat))
+    atomic.write_parquet(table, estimates_table(seq_id, t_ns, pos, quat))
     entry.unlink()
-
-
-def _write_table(path: Path, table: pa.Table) -> None:
-    buf = io.BytesIO()
-    pq.write_table(table, buf)
-    atomic.write_bytes(path, buf.getvalue())
 
 
 def _journal_entry(lake: Path, version: str, seq_id: str) -> Path:
@@ -91,7 +84,7 @@ def repair(lake: Path) -> list[str]:
             t_ns, pos, quat = logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))
             want = estimates_table(seq_id, t_ns, pos, quat)
             if not (table.is_file() and pq.read_table(table).equals(want)):
-                _write_table(table, want)
+                atomic.write_parquet(table, want)
                 lines.append(f"repaired {table}: rebuilt from {log}, whose {version} estimates "
                              "an interrupted run had written without it")
         entry.unlink()

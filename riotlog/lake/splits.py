@@ -43,7 +43,6 @@ from __future__ import annotations
 import collections
 
 import hashlib
-import io
 import json
 import re
 from concurrent.futures import ThreadPoolExecutor
@@ -488,9 +487,7 @@ def _make_split(lake: Path, name: str, sql: str | None, sql_file: Path | None,
     path = split_path(lake, name)
     atomic.remove_stale(path.parent)  # what killed runs left (under the lake's lock)
     table = split.replace_schema_metadata({names.SPLIT_METADATA_KEY: json.dumps(meta)})
-    buf = io.BytesIO()
-    pq.write_table(table, buf, compression="zstd")
-    atomic.write_bytes(path, buf.getvalue())
+    atomic.write_parquet(path, table, compression="zstd")
     return SplitInfo.from_meta(path, meta)
 
 

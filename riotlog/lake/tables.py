@@ -48,15 +48,12 @@ def sequences_path(lake: Path) -> Path:
 
 def _write_table(path: Path, table: pa.Table, compression: str = "zstd") -> int:
     # dictionaries only where values repeat (float dictionaries cost time, then fall back);
-    # byte-stream-split floats compress better and faster. pyarrow writes the file itself:
-    # no copy of it in memory, and no Python call (nor the GIL) per page
+    # byte-stream-split floats compress better and faster
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    with atomic.atomic_path(path) as tmp:
-        pq.write_table(table, str(tmp), compression=compression, use_dictionary=strings,
-                       column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
-                       write_statistics=compression != "none")
-        return tmp.stat().st_size
+    return atomic.write_parquet(path, table, compression=compression, use_dictionary=strings,
+                                column_encoding={c: "BYTE_STREAM_SPLIT" for c in floats} or None,
+                                write_statistics=compression != "none")
 
 
 def _repeated(text: str, n: int) -> pa.Array:
