@@ -113,7 +113,12 @@ def normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
 
 # --- quaternions, component-major -------------------------------------------------------
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b; either may be a constant (4,) or (4, n)."""
+    """Hamilton product a * b; either may be a constant (4,) or (4, n).
+
+    :func:`riotlog.geometry.quat_mul`'s product, specialised for the generator's
+    component-major (4, n) quaternions: written into one output in place, without the
+    transposes and temporaries a (n, 4) call would make. tests/test_geometry.py checks that
+    the two agree, bit for bit, on random inputs."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     if a.ndim == 1 and b.ndim == 1:
@@ -142,7 +147,8 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def qmul_z(sin_half: np.ndarray, cos_half: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """qaxis(2, a) * q from sin(a/2) and cos(a/2): a turn about the parent's z axis."""
+    """qaxis(2, a) * q from sin(a/2) and cos(a/2): a turn about the parent's z axis (qmul
+    with the zero terms left out; tested against riotlog.geometry.quat_mul)."""
     w, x, y, z = q
     return np.stack([cos_half * w - sin_half * z, cos_half * x - sin_half * y,
                      cos_half * y + sin_half * x, cos_half * z + sin_half * w])

@@ -2,19 +2,30 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of (..., 4) arrays."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([
+def quat_mul(a: Any, b: Any, stack: Callable[..., Any] = np.stack) -> Any:
+    """Hamilton product a * b of (..., 4) arrays: the project's one quaternion product.
+
+    numpy arrays by default; torch tensors (on any device, gradients kept) with
+    ``stack=torch.stack``, as the training augmentation calls it. The one specialisation
+    elsewhere, ``riotlog.ingest.synth_motion.qmul`` (component-major, written in place, for
+    the generator's inner loop), is tested to agree with this one (tests/test_geometry.py).
+    """
+    if stack is np.stack:
+        a, b = np.asarray(a), np.asarray(b)
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return stack([
         aw * bw - ax * bx - ay * by - az * bz,
         aw * bx + ax * bw + ay * bz - az * by,
         aw * by - ax * bz + ay * bw + az * bx,
         aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    ], -1)
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:

@@ -45,3 +45,37 @@ def test_coremotion_quat_takes_scalars() -> None:
     q = geometry.coremotion_quat(0.0, 0.0, np.pi / 2)
     assert q.shape == (4,)
     np.testing.assert_allclose(q, [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)], atol=1e-15)
+
+
+def _random_quats(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, 4): unit quaternions, some scaled (the product is bilinear, not only for unit ones)."""
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True) * rng.uniform(0.5, 2.0, (n, 1))
+
+
+def test_quat_mul_composes_rotations_as_their_matrices_do() -> None:
+    rng = np.random.default_rng(1)
+    a, b = _random_quats(rng, 200), _random_quats(rng, 200)
+    a, b = a / np.linalg.norm(a, axis=1, keepdims=True), b / np.linalg.norm(b, axis=1, keepdims=True)
+    ab = geometry.quat_mul(a, b)
+    for i in range(0, 200, 7):
+        np.testing.assert_allclose(_matrix(ab[i]), _matrix(a[i]) @ _matrix(b[i]), atol=1e-12)
+
+
+def test_synth_motions_component_major_products_agree_with_quat_mul() -> None:
+    """ingest.synth_motion keeps its own in-place qmul (and qmul_z, a turn about z) for speed:
+    the same products, bit for bit, on many random draws, in each shape it accepts."""
+    from riotlog.ingest import synth_motion as sm
+
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 17, 5000):
+        a, b = _random_quats(rng, n), _random_quats(rng, n)
+        want = geometry.quat_mul(a, b)
+        np.testing.assert_array_equal(sm.qmul(a.T, b.T), want.T)
+        np.testing.assert_array_equal(sm.qmul(a[0], b.T), geometry.quat_mul(a[:1], b).T)
+        np.testing.assert_array_equal(sm.qmul(a.T, b[0]), geometry.quat_mul(a, b[:1]).T)
+        np.testing.assert_array_equal(sm.qmul(a[0], b[0]), want[0])
+        angle = rng.uniform(-4.0, 4.0, n)
+        turned = sm.qmul_z(np.sin(angle / 2), np.cos(angle / 2), b.T)
+        np.testing.assert_allclose(turned, geometry.quat_mul(geometry.axis_angle_quat("z", angle), b).T,
+                                   rtol=0, atol=1e-15)

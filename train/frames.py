@@ -179,14 +179,5 @@ def augment(inputs, pos, quat, *, yaw: bool, gyro_bias_dps: float, generator,
             half = (a / 2)[:, None, None]
             rz = torch.cat([torch.cos(half), torch.zeros_like(half), torch.zeros_like(half),
                             torch.sin(half)], dim=-1).to(quat.dtype)  # (B, 1, 4)
-            quat = _qmul(rz.expand_as(quat), quat)
+            quat = geometry.quat_mul(rz.expand_as(quat), quat, stack=torch.stack)
     return inputs, pos, quat
-
-
-def _qmul(a, b):
-    import torch
-
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)

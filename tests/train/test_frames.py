@@ -157,3 +157,18 @@ def test_lag_and_hard_iron_augmentations():
     with pytest.raises(RiotlogError, match="no magnetometer"):
         frames.augment(inputs[..., :6], pos[:8], None, yaw=False, gyro_bias_dps=0.0,
                        generator=g, hard_iron_ut=1.0)
+
+
+def test_the_augmentations_quaternion_product_is_geometrys_on_tensors():
+    """augment turns the attitudes with geometry.quat_mul on torch tensors (stack=torch.stack):
+    the numpy product's values, on many random draws, in float64 and float32."""
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(2, 64, 50, 4))
+    want = geometry.quat_mul(a, b)
+    got = geometry.quat_mul(torch.from_numpy(a), torch.from_numpy(b), stack=torch.stack)
+    assert isinstance(got, torch.Tensor)
+    np.testing.assert_array_equal(got.numpy(), want)
+    got32 = geometry.quat_mul(torch.from_numpy(a).float()[:, :1].expand(-1, 50, -1),
+                              torch.from_numpy(b).float(), stack=torch.stack)
+    np.testing.assert_allclose(got32.numpy(), geometry.quat_mul(np.broadcast_to(a[:, :1], a.shape), b),
+                               rtol=1e-5, atol=1e-5)
