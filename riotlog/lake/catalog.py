@@ -75,10 +75,13 @@ def _honest(column: str = "version") -> str:
     return f"NOT ends_with({column}, '{names.TRUTH_PRIORS_SUFFIX}') AS honest"
 
 
+FILES = "{files}"  #: where a view's SQL names its files: its glob, or the list it is given
+
+
 @dataclass(frozen=True)
 class View:
-    """A view: the glob of its files (relative to the lake), its SQL when they exist, and its
-    columns when none does. ``needs``: the views its SQL is built on."""
+    """A view: the glob of its files (relative to the lake), its SQL when they exist (reading
+    :data:`FILES`), and its columns when none does. ``needs``: the views its SQL is built on."""
 
     name: str
     glob: str | None
@@ -108,30 +111,30 @@ def _views(window: int) -> dict[str, View]:
     err = names.VIEW_ERRORS
     est_version = f"regexp_extract(filename, '{_LAST_DIR}', 1)"
     out = [
-        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet('{seqs}')",
+        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet({FILES})",
              ts.SEQUENCES, "one row a sequence"),
-        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet('{samples}')",
+        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet({FILES})",
              ts.SAMPLES, "one row a 100 Hz sample"),
-        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet('{windows}')",
+        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet({FILES})",
              ts.windows_schema(window), "one row a window"),
         View(names.VIEW_SPLITS, splits,
              f"SELECT regexp_extract(filename, '{_STEM}', 1) AS name, seq_id, win, start, "
-             f"split AS label FROM read_parquet('{splits}', filename = true)",
+             f"split AS label FROM read_parquet({FILES}, filename = true)",
              pa.schema([_str("name"), _str("seq_id"), pa.field("win", pa.int32()),
                         pa.field("start", pa.int32()), _str("label")]),
              "one row a labelled window of a saved split"),
         View(names.VIEW_RUNS, runs,
-             f"SELECT * FROM read_json('{runs}', columns = {{{cols}}})",
+             f"SELECT * FROM read_json({FILES}, columns = {{{cols}}})",
              pa.schema([pa.field(k, run_types[v]) for k, v in _RUNS_COLUMNS.items()]),
              "one row a trained run (run.json)"),
         View(names.TABLE_ESTIMATES, est,
              f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
-             f"FROM read_parquet('{est}', filename = true)",
+             f"FROM read_parquet({FILES}, filename = true)",
              est_schema, "one row an estimated sample of a version"),
         View(names.VIEW_METRICS, mets,
              f"SELECT regexp_extract(filename, '{_LAST_DIR}', 1) AS report, "
              f"* EXCLUDE (filename), {_honest()} "
-             f"FROM read_parquet('{mets}', filename = true, union_by_name = true)",
+             f"FROM read_parquet({FILES}, filename = true, union_by_name = true)",
              pa.schema([_str("report"), *ts.EVAL_SCHEMA, pa.field("honest", pa.bool_())]),
              "one row a (report, sequence, version) of riotlog eval"),
     ]
@@ -172,7 +175,18 @@ def _has_files(lake: Path, glob: str | None) -> bool:
     return glob is None or next(iter(lake.glob(glob)), None) is not None
 
 
-def _create(con, lake: Path, views: dict[str, View], wanted: list[str]) -> list[str]:
+def _source(lake: Path, view: View, files: dict[str, list[Path]]) -> str | None:
+    """What the view's :data:`FILES` stands for: the files ``files`` names for it, or its
+    glob; None where it has none (it is made empty)."""
+    if view.name in files:
+        listed = files[view.name]
+        return ("[" + ", ".join(f"'{_quote(str(Path(p).resolve()))}'" for p in listed) + "]"
+                if listed else None)
+    return f"'{view.glob}'" if _has_files(lake, view.glob) else None
+
+
+def _create(con, lake: Path, views: dict[str, View], wanted: list[str],
+            files: dict[str, list[Path]]) -> list[str]:
     """Create the ``wanted`` views and those they need; returns the ones made empty."""
     import duckdb
 
@@ -185,9 +199,10 @@ def _create(con, lake: Path, views: dict[str, View], wanted: list[str]) -> list[
         view = views[name]
         for dep in view.needs:
             make(dep)
-        if _has_files(lake, view.glob):
+        source = _source(lake, view, files)
+        if source is not None:
             try:
-                con.execute(f"CREATE VIEW {name} AS {view.sql}")
+                con.execute(f"CREATE VIEW {name} AS {view.sql.replace(FILES, source)}")
             except duckdb.Error as e:
                 raise RiotlogError(f"{lake / (view.glob or '')}: view {name}: "
                                    f"{_one_line(e)}") from e
@@ -218,15 +233,22 @@ def views_named(sql: str) -> list[str]:
     return [v for v in VIEW_NAMES if v in {f.lower() for f in found}]
 
 
-def connect(lake: Path, wanted: list[str] | None = None):
+def connect(lake: Path, wanted: list[str] | None = None, *,
+            files: dict[str, list[Path]] | None = None):
     """An in-memory DuckDB connection on ``lake`` with the ``wanted`` views (default all),
-    its relative paths resolved against the lake."""
+    its relative paths resolved against the lake: the one builder of a lake's views, for
+    ``riotlog sql`` and for the splits' queries (:mod:`riotlog.lake.splits`).
+
+    ``files``: for the views it names, the very files to read (a split reads the sequences
+    sequences.parquet lists, no stray file a glob would find); an empty list makes the view
+    empty, with its columns."""
     import duckdb
 
     lake = _check_lake(lake)
     con = duckdb.connect()
     con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted))
+    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted),
+            files or {})
     return con
 
 
@@ -361,7 +383,7 @@ def write_catalog(lake: Path) -> Catalog:
         con = duckdb.connect(str(tmp))
         try:
             con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES))
+            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES), {})
             con.execute("CHECKPOINT")
         finally:
             con.close()

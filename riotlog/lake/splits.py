@@ -57,11 +57,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from riotlog import __version__, atomic
-from riotlog.lake import lock, tables
+from riotlog.lake import catalog, lock, tables
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 from riotlog.schemas.tables import SPLIT_SCHEMA
-from riotlog.schemas import tables as ts
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
 _PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -268,27 +267,11 @@ def table_hashes(lake: Path, which: tuple[str, ...] = _VIEWS) -> dict[str, str]:
 
 
 def _connect(lake: Path, seqs: pa.Table):
-    """A DuckDB connection with the lake's tables as the views sequences, samples, windows."""
-    import duckdb
-
-    seq_ids = seqs["seq_id"].to_pylist()
-    files = _table_files(lake, seq_ids)
-    con = duckdb.connect()
-
-    def source(paths: list[Path]) -> str:
-        return "read_parquet([" + ", ".join(_quote_str(str(p.resolve())) for p in paths) + "])"
-
-    con.execute(f"CREATE VIEW {names.TABLE_SEQUENCES} AS SELECT * FROM "
-                f"{source([tables.sequences_path(lake)])}")
-    for table in (names.TABLE_SAMPLES, names.TABLE_WINDOWS):
-        if files[table]:
-            con.execute(f"CREATE VIEW {table} AS SELECT * FROM {source(files[table])}")
-        else:  # a lake with no sequences: empty views with the tables' columns
-            schema = ts.SAMPLES if table == names.TABLE_SAMPLES else ts.windows_schema(
-                names.DEFAULT_WINDOW)
-            con.register(f"__empty_{table}", schema.empty_table())
-            con.execute(f"CREATE VIEW {table} AS SELECT * FROM __empty_{table}")
-    return con
+    """A DuckDB connection with the lake's tables as the views sequences, samples, windows
+    (the catalog's, :func:`riotlog.lake.catalog.connect`), over the files of the sequences
+    sequences.parquet lists; with no sequences, samples and windows are empty."""
+    files = _table_files(lake, seqs["seq_id"].to_pylist())
+    return catalog.connect(lake, [names.TABLE_SEQUENCES, *files], files=files)
 
 
 def _one_line(text: str) -> str:
