@@ -154,3 +154,28 @@ def derived_attitude(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     dt = np.diff(t, prepend=t[0]) / 1e9
     yaw = np.cumsum(rate * dt)
     return canonical(quat_mul(axis_angle_quat("z", yaw), tilt(up)))[0]
+
+
+# --- the position error: one definition for the error channel, the errors view, the metrics ---
+def position_error(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(n,) m: the 2D position error ``sqrt(dx² + dy²)`` of each sample, ``d = est - gt`` in
+    the x-y plane (columns 0, 1 of (n, >= 2) positions); NaN where either is NaN.
+
+    The one definition of the project's position error. Its users differ only in the
+    ground truth they give it: the log's ``/est/V/error`` channel
+    (:func:`riotlog.lake.channels.encode_error`) and the catalog's ``errors`` view
+    (:func:`position_error_sql`, the same expression in SQL) take the raw ground truth the
+    log holds; the metrics (:func:`riotlog.eval.metrics.position_errors`) take it after
+    their Vicon repair (``repair_jumps``), so the two differ where a sample was repaired.
+    """
+    d = np.asarray(est, dtype=np.float64)[:, :2] - np.asarray(gt, dtype=np.float64)[:, :2]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+
+
+def position_error_sql(est: str, gt: str, dims: int = 2) -> str:
+    """:func:`position_error` in DuckDB SQL, between the ``pos_x``, ``pos_y`` columns of the
+    relations named ``est`` and ``gt`` (``dims=3``: ``pos_z`` too, the 3D error): the same
+    operations, so the same value to the last bit."""
+    terms = [f"({est}.pos_{c} - {gt}.pos_{c}) * ({est}.pos_{c} - {gt}.pos_{c})"
+             for c in "xyz"[:dims]]
+    return f"sqrt({' + '.join(terms)})"

@@ -191,9 +191,10 @@ def _count_jumps(p: np.ndarray) -> int:
 
 # --- the metrics -----------------------------------------------------------------------------
 def position_errors(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """(n,) m: the 2D position error ``||p̂_k - p_k||`` of each sample."""
+    """(n,) m: the 2D position error ``||p̂_k - p_k||`` of each sample
+    (:func:`riotlog.geometry.position_error`, shapes checked; give it the repaired truth)."""
     e, g = _pair(est, gt)
-    return np.linalg.norm(e - g, axis=1)
+    return geometry.position_error(e, g)
 
 
 def ate(est: np.ndarray, gt: np.ndarray) -> float:
@@ -251,7 +252,7 @@ def final_drift(est: np.ndarray, gt: np.ndarray) -> float:
     travelled = distance(g)
     if e.shape[0] == 0 or travelled <= 0.0:
         return float("nan")
-    return float(np.linalg.norm(e[-1] - g[-1]) / travelled)
+    return float(position_errors(e[-1:], g[-1:])[0] / travelled)
 
 
 def error_cdf(errors: np.ndarray, grid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,10 @@ relative to the lake folder:
                (report, seq_id, version, ATE, RTE, drift, heading errors, ..., honest)
 ``errors``     estimates joined to samples on (seq_id, t_ns): the position error in the x-y
                plane (``error_m``) and in 3D, and the sample's quality ``flags``, per sample and
-               version; NULL where the sample has no ground truth (so aggregates skip it). The ground truth is the raw one the log holds; ``metrics`` repair its
+               version; NULL where the sample has no ground truth (so aggregates skip it).
+               The error is :func:`riotlog.geometry.position_error` (in SQL:
+               :func:`riotlog.geometry.position_error_sql`) against the raw ground truth the
+               log holds, as the ``/est/V/error`` channel has it; ``metrics`` repair its
                Vicon jumps first (:func:`riotlog.eval.metrics.repair_jumps`), so the two differ
                where a sample is flagged.
 
@@ -48,7 +51,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from riotlog import atomic
+from riotlog import atomic, geometry
 from riotlog.errors import QueryError, RiotlogError
 from riotlog.lake import tables
 from riotlog.schemas import names
@@ -142,9 +145,8 @@ def _views(window: int) -> dict[str, View]:
     out.append(View(
         err, None,
         f"SELECT e.version, e.seq_id, e.sample, e.t_ns, "
-        f"CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + (e.pos_y - s.pos_y) ** 2) "
-        f"END AS error_m, CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + "
-        f"(e.pos_y - s.pos_y) ** 2 + (e.pos_z - s.pos_z) ** 2) END AS error_3d_m, "
+        f"CASE WHEN {known} THEN {geometry.position_error_sql('e', 's')} END AS error_m, "
+        f"CASE WHEN {known} THEN {geometry.position_error_sql('e', 's', dims=3)} END AS error_3d_m, "
         f"s.flags, e.honest FROM {names.TABLE_ESTIMATES} e "
         f"JOIN {names.TABLE_SAMPLES} s USING (seq_id, t_ns)",
         pa.schema([]), "per estimated sample and version: the position error (x-y plane, m)",

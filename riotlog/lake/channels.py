@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from riotlog import geometry
 from riotlog.mcap import protobulk as pb
 from riotlog.schemas import names
 
@@ -94,10 +95,11 @@ def encode_frame_transform(
 
 
 def encode_error(t_ns: np.ndarray, est: np.ndarray, gt: np.ndarray) -> pb.Encoded:
-    """riotlog.PositionError of estimates ``est`` against ground truth ``gt`` (n, >= 2)."""
+    """riotlog.PositionError of estimates ``est`` against ground truth ``gt`` (n, >= 2): the
+    error :func:`riotlog.geometry.position_error`, and its x and y components."""
     d = est[:, :2] - gt[:, :2]
-    return pb.concat(_timestamp(1, t_ns),
-                     pb.fields_double(2, np.column_stack([np.hypot(d[:, 0], d[:, 1]), d])))
+    err = geometry.position_error(est, gt)
+    return pb.concat(_timestamp(1, t_ns), pb.fields_double(2, np.column_stack([err, d])))
 
 
 def trail_indices(n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from riotlog import geometry
 from riotlog.mcap import protobulk as pb
 from riotlog.lake import channels as enc
 from riotlog.schemas import channels as ch
@@ -211,7 +212,7 @@ def test_every_channel_message_type_equals_protobufs_own(data):
     est = _rows(draw, n, 3, st.floats(-1e6, 1e6))
     d = est[:, :2] - gt[:, :2]
     check(ch.error_schema(), enc.encode_error(t, est, gt),
-          lambda C, i: C(timestamp=_ts(t[i]), error_m=float(np.hypot(*d[i])),
+          lambda C, i: C(timestamp=_ts(t[i]), error_m=float(geometry.position_error(est, gt)[i]),
                          dx_m=d[i, 0], dy_m=d[i, 1]))
     check(ch.imu_schema(), enc.encode_imu(t, *vec32, att, ints[0], ints[1]),
           lambda C, i: C(timestamp=_ts(t[i]), frame_id=names.FRAME_IMU,
