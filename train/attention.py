@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from riotlog.schemas import names
+from riotlog.schemas.runinfo import RunInfo
 from riotlog.train.estimator import RunEstimator, _starts
 
 from riotlog.errors import RiotlogError
@@ -111,12 +112,12 @@ def window_indices(t_ns: np.ndarray, starts: list[int], at_s: list[float], log: 
 
 
 def attention(lake: Path, version: str, log: Path, at_s: list[float] | None = None, *,
-              middle_only: bool = False, device: str = "cpu") -> tuple[list[WindowAttention], dict]:
+              middle_only: bool = False, device: str = "cpu") -> tuple[list[WindowAttention], RunInfo]:
     """The attention of run ``version`` on the windows of ``log`` at the times ``at_s``
     (seconds from the first sample; None: every window, or with ``middle_only`` the middle
-    one), and the run's record."""
+    one), and the run's record (its run.json)."""
     est = RunEstimator(Path(lake), version, device=device)
-    kind = str(est.run_info.get("model"))
+    kind = est.run_info.model
     if kind == "gru":
         raise RiotlogError(f"run {version} is a GRU: a recurrent network has no attention "
                            "weights to show (RIOT and ARIOT runs have)")
@@ -137,4 +138,4 @@ def attention(lake: Path, version: str, log: Path, at_s: list[float] | None = No
     out = [WindowAttention(seq.seq_id, w, starts[w], int(seq.t_ns[starts[w]]), rec.maps[w],
                            float(seq.t_ns[starts[w]] - seq.t_ns[0]) / names.NS_PER_S)
            for w in sorted(rec.maps)]
-    return out, dict(est.run_info)
+    return out, est.run_info

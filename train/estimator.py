@@ -58,10 +58,10 @@ class RunEstimator:
                                f"got {alignment!r}")
         #: the field learned with the run, used where a sequence agrees with it (level frame)
         self.field = run_field(self.run_info) if alignment == heading.ALIGN_FIELD else None
-        self.window = int(self.run_info["window"])
-        self.stride = int(self.run_info.get("stride") or self.window // 2)
-        self.features = self.run_info.get("features", names.FEATURES_IMU9)
-        self.frame = self.run_info.get("input_frame", names.FRAME_INPUT_BODY)
+        self.window = self.run_info.window
+        self.stride = self.run_info.stride or self.window // 2
+        self.features = self.run_info.features
+        self.frame = self.run_info.input_frame
         self._heading_info: dict[str, str] = {"heading": heading.SOURCE_COREMOTION,
                                               "alignment": heading.ALIGN_FIRST_POSE}
 
@@ -125,8 +125,8 @@ class RunEstimator:
                 for s, r, q, i in zip(seqs, rel, attitudes, infos)]
 
     def info(self) -> dict[str, str]:
-        return {"method": self.version, "kind": "run", "model": str(self.run_info.get("model")),
-                "split": str(self.run_info.get("split")), "passes": str(self.passes),
+        return {"method": self.version, "kind": "run", "model": self.run_info.model,
+                "split": self.run_info.split, "passes": str(self.passes),
                 "input_frame": self.frame, **self._heading_info}
 
     def windows(self, seqs: list[SequenceInput]) -> int:

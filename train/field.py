@@ -27,6 +27,7 @@ from riotlog.errors import RiotlogError
 from riotlog.lake import tables
 from riotlog.odometry import heading
 from riotlog.schemas import names
+from riotlog.schemas.runinfo import RunInfo
 
 #: ground-truth systems whose world frame is one room's, the same in every sequence
 ROOM_FRAMES = (names.GT_VICON,)
@@ -62,14 +63,14 @@ def learn_run_field(lake: Path, seq_ids: list[str] | set[str]) -> dict[str, Any]
     return {"field_ut": field.text(), "sequences": field.sequences, "gt_source": source}
 
 
-def run_field(run_info: dict[str, Any]) -> heading.MagneticField | None:
+def run_field(run_info: RunInfo) -> heading.MagneticField | None:
     """The field a run's ``run.json`` holds, or None (a run trained before runs learned one,
     or on sequences that could not teach one)."""
-    f = run_info.get("magnetic_field")
+    f = run_info.magnetic_field
     if not f:
         return None
     try:
         return heading.MagneticField.parse(str(f["field_ut"]), int(f.get("sequences", 0)))
     except (KeyError, TypeError, ValueError) as e:
-        raise RiotlogError(f"run {run_info.get('version')}: run.json magnetic_field {f!r}: "
+        raise RiotlogError(f"run {run_info.version}: run.json magnetic_field {f!r}: "
                            "expected {\"field_ut\": \"x,y\", \"sequences\": n}") from e

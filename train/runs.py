@@ -13,7 +13,9 @@
 ``run.json``       version, model kind, config, split name, the split's SQL hash and table
                    hashes, code version (riotlog version and git commit), normalisation
                    statistics, window counts, best validation loss and epoch, epochs done of
-                   epochs planned, created and updated times (UTC, ISO 8601).
+                   epochs planned, created and updated times (UTC, ISO 8601): one
+                   :class:`riotlog.schemas.runinfo.RunInfo`, written by :func:`write_info`
+                   and read by :func:`read_info`.
 ``history.parquet`` one row an epoch (:data:`HISTORY_SCHEMA`).
 
 Both ``.pt`` files are written with ``torch.save`` and hold tensors, numbers, strings,
@@ -24,7 +26,6 @@ loading a checkpoint runs no pickled code. Every file is written atomically.
 from __future__ import annotations
 
 import io
-import json
 import re
 import subprocess
 from collections.abc import Mapping
@@ -33,13 +34,14 @@ from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-from riotlog.schemas import names
+from riotlog.schemas import names, runinfo
+from riotlog.schemas.runinfo import RunInfo
 from riotlog.schemas.tables import HISTORY_SCHEMA
 
 import riotlog
 from riotlog import atomic
 from riotlog.train.config import RunConfig, schedule
-from riotlog.errors import RiotlogError
+from riotlog.errors import InputError, RiotlogError
 
 _VERSION_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
@@ -71,8 +73,8 @@ def write_pt(path: Path, obj: dict[str, Any]) -> None:
     atomic.write_bytes(path, buf.getvalue())
 
 
-def write_json(path: Path, obj: dict[str, Any]) -> None:
-    atomic.write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+def write_info(path: Path, info: RunInfo) -> None:
+    atomic.write_bytes(path, runinfo.encode(info))
 
 
 def write_history(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -100,15 +102,21 @@ def read_pt(path: Path, map_location: Any = "cpu") -> dict[str, Any]:
     return obj
 
 
-def read_info(lake: Path, version: str) -> dict[str, Any]:
+def read_info_file(path: Path) -> RunInfo:
+    """A run.json; a one-line :class:`InputError` naming the file (and the line or the key)
+    where it is not one."""
+    try:
+        return runinfo.decode(Path(path).read_bytes())
+    except runinfo.RunInfoError as exc:
+        raise InputError(path, exc.line, exc.detail) from exc
+
+
+def read_info(lake: Path, version: str) -> RunInfo:
     path = run_dir(lake, version) / names.RUN_INFO
     if not path.exists():
         known = [r["version"] for r in list_runs(lake)]
         raise RiotlogError(f"{path}: no run {version!r} in {lake} (runs: {', '.join(known) or 'none'})")
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise RiotlogError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg}") from exc
+    return read_info_file(path)
 
 
 def read_history(lake: Path, version: str) -> pa.Table:
@@ -117,7 +125,8 @@ def read_history(lake: Path, version: str) -> pa.Table:
 
 def list_runs(lake: Path) -> list[dict[str, Any]]:
     """One dict a run (version, model, split, epochs, epochs_planned, best_val_loss,
-    best_epoch, created), oldest first. Folders without a readable run.json are left out."""
+    best_epoch, created), oldest first. Folders without a readable run.json, or with one
+    that is not one, are left out."""
     out = []
     folder = runs_dir(lake)
     if not folder.is_dir():
@@ -127,18 +136,19 @@ def list_runs(lake: Path) -> list[dict[str, Any]]:
         if not path.is_file():
             continue
         try:
-            info = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+            info = runinfo.decode(path.read_bytes())
+        except (OSError, runinfo.RunInfoError):
             continue
-        row = {k: info.get(k) for k in ("version", "model", "split", "epochs", "epochs_planned",
-                                        "best_val_loss", "best_epoch", "created")}
+        row = {k: getattr(info, k) for k in ("version", "model", "split", "epochs",
+                                             "epochs_planned", "best_val_loss", "best_epoch",
+                                             "created")}
         row["version"] = d.name  # the folder names the run, even a copied one
         out.append(row)
     return sorted(out, key=lambda r: (str(r["created"]), str(r["version"])))
 
 
 def load_run(lake: Path, version: str, *, which: str = "best", device: str = "cpu"):
-    """``(model in eval mode, run.json dict, NormStats)`` of run ``version``.
+    """``(model in eval mode, its RunInfo (run.json), NormStats)`` of run ``version``.
 
     ``which``: "best" (best.pt, the lowest validation loss) or "last" (checkpoint.pt).
     Feed the model ``norm.apply(inputs)`` and window-relative priors; see
@@ -169,11 +179,12 @@ __all__ = [
     "load_run",
     "read_history",
     "read_info",
+    "read_info_file",
     "read_pt",
     "run_dir",
     "runs_dir",
     "write_history",
-    "write_json",
+    "write_info",
     "write_pt",
 ]
 

@@ -73,6 +73,7 @@ from riotlog import atomic
 from riotlog.errors import RiotlogError
 from riotlog.lake import lock
 from riotlog.schemas import names
+from riotlog.schemas.runinfo import RunInfo
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
 from riotlog.train import field as run_field
@@ -388,39 +389,39 @@ class _Trainer:
             "history": self.history, "created": self.created, "seconds": self.seconds,
         })
         runs.write_history(self.rdir / names.RUN_HISTORY, self.history)
-        runs.write_json(self.rdir / names.RUN_INFO, self._info())
+        runs.write_info(self.rdir / names.RUN_INFO, self._info())
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self) -> RunInfo:
         m = self.meta
-        return {
-            "version": self.version,
-            "model": self.kind,
-            "split": self.split,
-            "split_sql_sha256": m.get("sql_sha256"),
-            "table_hashes": m.get("table_hashes", m.get("tables")),
-            "window": m.get("window"),
-            "stride": m.get("stride"),
-            "features": self.features,
-            "input_frame": self.cfg.train.input_frame,
-            "magnetic_field": self.field,
-            "config": self.cfg.to_dict(),
-            "norm": self.norm.to_dict(),
-            "n_train": self.n_train,
-            "n_val": self.n_val,
-            "code_version": riotlog.__version__,
-            "git_commit": self.commit,
-            "world_size": self.dist.world,
-            "device": str(self.device),
-            "epochs": self.epoch,
-            "epochs_planned": len(self.plan),
-            "cycle": self.plan[self.epoch - 1] if self.epoch else None,
-            "steps": self.step,
-            "best_val_loss": self.best_val,
-            "best_epoch": self.best_epoch,
-            "seconds": round(self.seconds, 3),
-            "created": self.created,
-            "updated": _now(),
-        }
+        return RunInfo(
+            version=self.version,
+            model=self.kind,
+            split=self.split,
+            split_sql_sha256=m.get("sql_sha256"),
+            table_hashes=m.get("table_hashes", m.get("tables")),
+            window=m.get("window"),
+            stride=m.get("stride"),
+            features=self.features,
+            input_frame=self.cfg.train.input_frame,
+            magnetic_field=self.field,
+            config=self.cfg.to_dict(),
+            norm=self.norm.to_dict(),
+            n_train=self.n_train,
+            n_val=self.n_val,
+            code_version=riotlog.__version__,
+            git_commit=self.commit,
+            world_size=self.dist.world,
+            device=str(self.device),
+            epochs=self.epoch,
+            epochs_planned=len(self.plan),
+            cycle=self.plan[self.epoch - 1] if self.epoch else None,
+            steps=self.step,
+            best_val_loss=self.best_val,
+            best_epoch=self.best_epoch,
+            seconds=round(self.seconds, 3),
+            created=self.created,
+            updated=_now(),
+        )
 
     def _summary(self) -> RunSummary:
         return RunSummary(self.version, self.rdir, self.kind, self.split, self.epoch, len(self.plan),

@@ -60,7 +60,7 @@ def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | 
     figures = found if at else [found[len(found) // 2]]
     out = Path(out) if out is not None else (
         lake / names.LAKE_REPORTS / f"attention-{version}")
-    model = str(info.get("model"))
+    model = info.model
     for i, w in enumerate(figures):
         for net in networks:
             title = (f"{version} ({model}, {net} network): self-attention on {w.seq_id}, "

@@ -228,15 +228,19 @@ def _stages(root: Path, out: Path, models: list[str], configs: dict[str, Any], l
         info = runs_dir / version(kind, split) / names.RUN_INFO
         if not info.is_file() or not (info.parent / names.RUN_BEST).is_file():
             return False
-        d = json.loads(info.read_text())
-        return d.get("epochs") == d.get("epochs_planned")
+        from riotlog.train.runs import read_info_file
+
+        d = read_info_file(info)
+        return d.epochs == d.epochs_planned
 
     def half_trained(kind: str, split: str) -> str | None:
         info = runs_dir / version(kind, split) / names.RUN_INFO
         if not info.is_file():
             return None
-        d = json.loads(info.read_text())
-        return (f"interrupted after {d.get('epochs')} of {d.get('epochs_planned')} epochs: "
+        from riotlog.train.runs import read_info_file
+
+        d = read_info_file(info)
+        return (f"interrupted after {d.epochs} of {d.epochs_planned} epochs: "
                 + ("continues its checkpoint" if resume else "starts again (--resume continues)"))
 
     for split in TRAIN_SPLITS:

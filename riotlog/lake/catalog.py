@@ -7,8 +7,9 @@ relative to the lake folder:
 ``samples``    ``tables/samples/*.parquet``: one row a 100 Hz sample (wide)
 ``windows``    ``tables/windows/*.parquet``: one row a window, where it starts (its values: samples rows)
 ``splits``     ``splits/*.parquet``: (name, seq_id, win, start, label), one row a labelled window
-``runs``       ``runs/*/run.json``: one row a run (version, model, split, hashes, config as
-               JSON, epochs, best validation loss, ...)
+``runs``       ``runs/*/run.json``: one row a run, a column a field of
+               :class:`riotlog.schemas.runinfo.RunInfo` (version, model, split, hashes, config
+               as JSON, epochs, best validation loss, ...)
 ``estimates``  ``tables/estimates/<version>/*.parquet``: (version, seq_id, sample, t_ns,
                pos_*, quat_*, honest), one row an estimated sample
 ``metrics``    ``reports/*/metrics.parquet`` (what ``riotlog eval`` writes under the lake):
@@ -54,7 +55,7 @@ import pyarrow.parquet as pq
 from riotlog import atomic, geometry
 from riotlog.errors import QueryError, RiotlogError
 from riotlog.lake import tables
-from riotlog.schemas import names
+from riotlog.schemas import names, runinfo
 from riotlog.schemas import tables as ts
 
 FORMATS = ("table", "csv", "json")
@@ -62,16 +63,6 @@ TABLE_MAX_ROWS = 100  #: rows the ``table`` format prints; csv, json and --out h
 
 _LAST_DIR = r"([^/\\]+)[/\\][^/\\]+$"  # the folder a file is in
 _STEM = r"([^/\\]+)\.parquet$"
-
-_RUNS_COLUMNS = {
-    "version": "VARCHAR", "model": "VARCHAR", "split": "VARCHAR",
-    "split_sql_sha256": "VARCHAR", "table_hashes": "JSON", "window": "INTEGER",
-    "stride": "INTEGER", "features": "VARCHAR", "input_frame": "VARCHAR", "config": "JSON",
-    "n_train": "BIGINT", "n_val": "BIGINT", "code_version": "VARCHAR", "git_commit": "VARCHAR",
-    "device": "VARCHAR", "epochs": "INTEGER", "epochs_planned": "INTEGER", "cycle": "INTEGER",
-    "steps": "BIGINT", "best_val_loss": "DOUBLE", "best_epoch": "INTEGER", "seconds": "DOUBLE",
-    "created": "VARCHAR", "updated": "VARCHAR",
-}
 
 
 def _honest(column: str = "version") -> str:
@@ -108,9 +99,7 @@ def _views(window: int) -> dict[str, View]:
     mets = f"{names.LAKE_REPORTS}/*/{names.REPORT_METRICS}"
     est_schema = pa.schema([_str("version"), *ts.ESTIMATES_SCHEMA,
                             pa.field("honest", pa.bool_())])
-    run_types = {"VARCHAR": pa.string(), "JSON": pa.string(), "INTEGER": pa.int32(),
-                 "BIGINT": pa.int64(), "DOUBLE": pa.float64()}
-    cols = ", ".join(f"'{k}': '{v}'" for k, v in _RUNS_COLUMNS.items())
+    cols = ", ".join(f"'{k}': '{v}'" for k, v in runinfo.SQL_COLUMNS.items())
     err = names.VIEW_ERRORS
     est_version = f"regexp_extract(filename, '{_LAST_DIR}', 1)"
     out = [
@@ -128,8 +117,7 @@ def _views(window: int) -> dict[str, View]:
              "one row a labelled window of a saved split"),
         View(names.VIEW_RUNS, runs,
              f"SELECT * FROM read_json({FILES}, columns = {{{cols}}})",
-             pa.schema([pa.field(k, run_types[v]) for k, v in _RUNS_COLUMNS.items()]),
-             "one row a trained run (run.json)"),
+             runinfo.ARROW_SCHEMA, "one row a trained run (run.json)"),
         View(names.TABLE_ESTIMATES, est,
              f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
              f"FROM read_parquet({FILES}, filename = true)",

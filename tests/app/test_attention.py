@@ -69,7 +69,7 @@ def test_riot_maps_of_the_windows_asked_for(lake, tmp_path):
     assert [w.start for w in found] == [0, 50, 100]
     assert [w.t_ns - found[0].t_ns for w in found] == [0, 500_000_000, 1_000_000_000]
     assert [w.t_s for w in found] == [0.0, 0.5, 1.0]  # from the first sample, not the log's clock
-    cfg = info["config"]["model"]
+    cfg = info.config["model"]
     for w in found:
         m = w.maps[attention.NETWORK_POSITION]
         assert list(w.maps) == [attention.NETWORK_POSITION]
@@ -84,7 +84,7 @@ def test_ariot_shows_its_attitude_network_too(lake, tmp_path):
     found, info = attention.attention(lake, "ariot", _log(lake, tmp_path), [1.0])
     (w,) = found
     assert list(w.maps) == [attention.NETWORK_ATTITUDE, attention.NETWORK_POSITION]
-    att = info["config"]["model"]["attitude"]
+    att = info.config["model"]["attitude"]
     assert w.maps[attention.NETWORK_ATTITUDE].shape[:2] == (att["n_encoder_layers"], att["n_heads"])
 
 

@@ -94,10 +94,10 @@ def test_batched_inference_equals_one_sequence_at_a_time(lake):
             for k in (2, 3)]
     feats = [s.features(names.FEATURES_IMU9) for s in seqs]
     feats[1] = feats[1][:700]  # sequences of different lengths
-    together = run_estimator.recursive_estimate(model, norm, feats, window=info["window"],
-                                        stride=info["stride"])
-    alone = [run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
-                                      stride=info["stride"])[0] for f in feats]
+    together = run_estimator.recursive_estimate(model, norm, feats, window=info.window,
+                                        stride=info.stride)
+    alone = [run_estimator.recursive_estimate(model, norm, [f], window=info.window,
+                                      stride=info.stride)[0] for f in feats]
     for a, b in zip(together, alone):
         assert a.shape == b.shape
         np.testing.assert_allclose(a, b, atol=1e-5)
@@ -149,10 +149,10 @@ def test_the_level_frame_with_no_turns_is_the_body_frame(lake):
     seq = odometry_infer.read_sequence(lake / "logs" / "handheld-data1-2.mcap")[0]
     f = seq.features(names.FEATURES_IMU9)
     zero = np.zeros(seq.n)
-    body = run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
-                                            stride=info["stride"])[0]
-    level = run_estimator.recursive_estimate(model, norm, [f], window=info["window"],
-                                             stride=info["stride"], rel_heading=[zero],
+    body = run_estimator.recursive_estimate(model, norm, [f], window=info.window,
+                                            stride=info.stride)[0]
+    level = run_estimator.recursive_estimate(model, norm, [f], window=info.window,
+                                             stride=info.stride, rel_heading=[zero],
                                              world_heading=[zero])[0]
     np.testing.assert_allclose(level, body, atol=1e-6)
 

@@ -15,6 +15,7 @@ from riotlog.ingest.pipeline import ingest
 from riotlog.lake import tables
 from riotlog.odometry import heading
 from riotlog.schemas import names
+from riotlog.schemas.runinfo import RunInfo
 from riotlog.train import field as run_field
 from tests.conftest import write_pair
 
@@ -50,7 +51,7 @@ def test_learned_from_room_sequences_only(lake, tmp_path) -> None:
                              pq.read_table(tables.samples_path(lake, s), columns=cols).columns])
         seqs.append((a[:, :4], a[:, 4:7], a[:, 7:]))
     direct = heading.learn_field(seqs)
-    parsed = run_field.run_field({"magnetic_field": f})
+    parsed = run_field.run_field(_info(f))
     assert math.isclose(parsed.direction, direct.direction, abs_tol=1e-3)
     assert run_field.learn_run_field(lake, ids[:1])["sequences"] == 1
     assert run_field.learn_run_field(lake, []) is None
@@ -65,9 +66,14 @@ def test_learned_from_room_sequences_only(lake, tmp_path) -> None:
     assert run_field.learn_run_field(copy, ids) is None
 
 
+def _info(field: dict | None) -> RunInfo:
+    """A run.json holding ``field`` as its magnetic_field."""
+    return RunInfo(version="v", model="riot", split="s", window=100, magnetic_field=field)
+
+
 def test_run_json_field_read_back() -> None:
-    assert run_field.run_field({}) is None and run_field.run_field({"magnetic_field": None}) is None
-    f = run_field.run_field({"magnetic_field": {"field_ut": "-1.0,-15.0", "sequences": 16}})
+    assert run_field.run_field(_info(None)) is None
+    f = run_field.run_field(_info({"field_ut": "-1.0,-15.0", "sequences": 16}))
     assert f.sequences == 16 and math.isclose(f.strength_ut, math.hypot(1, 15))
     with pytest.raises(RiotlogError, match="expected"):
-        run_field.run_field({"version": "v", "magnetic_field": {"field_ut": "north"}})
+        run_field.run_field(_info({"field_ut": "north"}))

@@ -108,7 +108,7 @@ def test_run_folder_layout_and_loading_back(lake: Path) -> None:
     assert NormStats.from_dict(ckpt["norm"]) == NormStats.from_windows(train)
 
     model, info2, norm = runs.load_run(lake, "layout")
-    assert not model.training and info2 == info and norm == NormStats.from_windows(train)
+    assert not model.training and info2.to_dict() == info and norm == NormStats.from_windows(train)
     assert [r["version"] for r in runs.list_runs(lake) if r["version"] == "layout"] == ["layout"]
     row = next(r for r in runs.list_runs(lake) if r["version"] == "layout")
     assert row["model"] == "riot" and row["split"] == "seq" and row["epochs"] == 2
