@@ -580,3 +580,27 @@ def test_a_killed_split_leaves_the_old_one_and_the_next_run_replaces_it(lake: Pa
     info = saved()
     assert info.sql_sha256 != old.sql_sha256 and info.counts[names.SPLIT_TRAIN] == info.n_windows
     assert not list(mine.rglob(f"*{atomic.TMP_MARK}*"))
+
+
+def test_a_splits_query_sees_the_listed_sequences_where_the_catalog_sees_every_file(
+        lake: Path, tmp_path: Path) -> None:
+    """One view builder (riotlog.lake.catalog.connect) for both: the catalog's views read every
+    file of a table's folder, a split's the files of the sequences sequences.parquet lists."""
+    from riotlog.lake import catalog
+
+    copy = tmp_path / "lake"
+    shutil.copytree(lake, copy)
+    first = tables.read_sequences(copy)["seq_id"][0].as_py()
+    stray = tables.samples_path(copy, "stray")
+    shutil.copy(tables.samples_path(copy, first), stray)  # no sequence of sequences.parquet
+    n = pq.read_metadata(stray).num_rows
+    listed = splits._connect(copy, tables.read_sequences(copy))
+    every = catalog.connect(copy, [names.TABLE_SAMPLES])
+    try:
+        count = "select count(*) from samples"
+        assert every.execute(count).fetchone()[0] == listed.execute(count).fetchone()[0] + n
+        assert listed.execute("select count(*) from samples s join sequences q using (seq_id)"
+                              ).fetchone()[0] == listed.execute(count).fetchone()[0]
+    finally:
+        listed.close()
+        every.close()
