@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -74,13 +73,14 @@ from riotlog import atomic
 from riotlog.errors import RiotlogError
 from riotlog.lake import lock
 from riotlog.schemas import names
+from riotlog.schemas.runinfo import RunInfo
 from riotlog.train import runs
 from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
 from riotlog.train import field as run_field
 from riotlog.train import frames
 from riotlog.train.data import (Batch, ModelInputs, NormStats, WindowLoader, model_inputs, n_features, part_labels,
                                 read_windows)
-from riotlog.train.distributed import Distributed, resolve_device
+from riotlog.train.distributed import Distributed, env_rank, resolve_device
 from riotlog.train.models import build_model
 from riotlog.train.steps import (STAGE_ATTITUDE, STAGE_POSITION, attitude_frozen, evaluate,
                                  make_optimizer, set_train_mode, train_step, trainable)
@@ -145,7 +145,7 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
         raise RiotlogError(f"{lake}: no such lake (make one with riotlog ingest ROOT --lake {lake})")
     # under torchrun rank 0 alone writes the run folder, and alone holds its lock
     held = (lock.locked(lock.run_lock_path(lake, version), f"riotlog train {version}", wait=wait)
-            if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext())
+            if env_rank() == 0 else contextlib.nullcontext())
     with held:
         return _train_run(lake, split, model_kind, version, config, resume, progress, log)
 
@@ -157,9 +157,9 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
     ckpt: dict[str, Any] | None = None
     cpath = rdir / names.RUN_CHECKPOINT
     restart = rdir.exists() and not cpath.is_file()
-    if rdir.exists() and int(os.environ.get("RANK", "0")) == 0:
+    if rdir.exists() and env_rank() == 0:
         atomic.remove_stale(rdir)  # what killed runs left (under the run's lock)
-    if restart and log and int(os.environ.get("RANK", "0")) == 0:
+    if restart and log and env_rank() == 0:
         # killed before its first checkpoint: nothing to continue, nothing to keep
         log(f"run {version} was stopped before its first checkpoint ({rdir}): starting it again")
     if resume and not restart:
@@ -389,39 +389,39 @@ class _Trainer:
             "history": self.history, "created": self.created, "seconds": self.seconds,
         })
         runs.write_history(self.rdir / names.RUN_HISTORY, self.history)
-        runs.write_json(self.rdir / names.RUN_INFO, self._info())
+        runs.write_info(self.rdir / names.RUN_INFO, self._info())
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self) -> RunInfo:
         m = self.meta
-        return {
-            "version": self.version,
-            "model": self.kind,
-            "split": self.split,
-            "split_sql_sha256": m.get("sql_sha256"),
-            "table_hashes": m.get("table_hashes", m.get("tables")),
-            "window": m.get("window"),
-            "stride": m.get("stride"),
-            "features": self.features,
-            "input_frame": self.cfg.train.input_frame,
-            "magnetic_field": self.field,
-            "config": self.cfg.to_dict(),
-            "norm": self.norm.to_dict(),
-            "n_train": self.n_train,
-            "n_val": self.n_val,
-            "code_version": riotlog.__version__,
-            "git_commit": self.commit,
-            "world_size": self.dist.world,
-            "device": str(self.device),
-            "epochs": self.epoch,
-            "epochs_planned": len(self.plan),
-            "cycle": self.plan[self.epoch - 1] if self.epoch else None,
-            "steps": self.step,
-            "best_val_loss": self.best_val,
-            "best_epoch": self.best_epoch,
-            "seconds": round(self.seconds, 3),
-            "created": self.created,
-            "updated": _now(),
-        }
+        return RunInfo(
+            version=self.version,
+            model=self.kind,
+            split=self.split,
+            split_sql_sha256=m.get("sql_sha256"),
+            table_hashes=m.get("table_hashes", m.get("tables")),
+            window=m.get("window"),
+            stride=m.get("stride"),
+            features=self.features,
+            input_frame=self.cfg.train.input_frame,
+            magnetic_field=self.field,
+            config=self.cfg.to_dict(),
+            norm=self.norm.to_dict(),
+            n_train=self.n_train,
+            n_val=self.n_val,
+            code_version=riotlog.__version__,
+            git_commit=self.commit,
+            world_size=self.dist.world,
+            device=str(self.device),
+            epochs=self.epoch,
+            epochs_planned=len(self.plan),
+            cycle=self.plan[self.epoch - 1] if self.epoch else None,
+            steps=self.step,
+            best_val_loss=self.best_val,
+            best_epoch=self.best_epoch,
+            seconds=round(self.seconds, 3),
+            created=self.created,
+            updated=_now(),
+        )
 
     def _summary(self) -> RunSummary:
         return RunSummary(self.version, self.rdir, self.kind, self.split, self.epoch, len(self.plan),

@@ -7,15 +7,19 @@ relative to the lake folder:
 ``samples``    ``tables/samples/*.parquet``: one row a 100 Hz sample (wide)
 ``windows``    ``tables/windows/*.parquet``: one row a window, where it starts (its values: samples rows)
 ``splits``     ``splits/*.parquet``: (name, seq_id, win, start, label), one row a labelled window
-``runs``       ``runs/*/run.json``: one row a run (version, model, split, hashes, config as
-               JSON, epochs, best validation loss, ...)
+``runs``       ``runs/*/run.json``: one row a run, a column a field of
+               :class:`riotlog.schemas.runinfo.RunInfo` (version, model, split, hashes, config
+               as JSON, epochs, best validation loss, ...)
 ``estimates``  ``tables/estimates/<version>/*.parquet``: (version, seq_id, sample, t_ns,
                pos_*, quat_*, honest), one row an estimated sample
 ``metrics``    ``reports/*/metrics.parquet`` (what ``riotlog eval`` writes under the lake):
                (report, seq_id, version, ATE, RTE, drift, heading errors, ..., honest)
 ``errors``     estimates joined to samples on (seq_id, t_ns): the position error in the x-y
                plane (``error_m``) and in 3D, and the sample's quality ``flags``, per sample and
-               version; NULL where the sample has no ground truth (so aggregates skip it). The ground truth is the raw one the log holds; ``metrics`` repair its
+               version; NULL where the sample has no ground truth (so aggregates skip it).
+               The error is :func:`riotlog.geometry.position_error` (in SQL:
+               :func:`riotlog.geometry.position_error_sql`) against the raw ground truth the
+               log holds, as the ``/est/V/error`` channel has it; ``metrics`` repair its
                Vicon jumps first (:func:`riotlog.eval.metrics.repair_jumps`), so the two differ
                where a sample is flagged.
 
@@ -48,10 +52,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from riotlog import atomic
+from riotlog import atomic, geometry
 from riotlog.errors import QueryError, RiotlogError
 from riotlog.lake import tables
-from riotlog.schemas import names
+from riotlog.schemas import names, runinfo
 from riotlog.schemas import tables as ts
 
 FORMATS = ("table", "csv", "json")
@@ -60,25 +64,18 @@ TABLE_MAX_ROWS = 100  #: rows the ``table`` format prints; csv, json and --out h
 _LAST_DIR = r"([^/\\]+)[/\\][^/\\]+$"  # the folder a file is in
 _STEM = r"([^/\\]+)\.parquet$"
 
-_RUNS_COLUMNS = {
-    "version": "VARCHAR", "model": "VARCHAR", "split": "VARCHAR",
-    "split_sql_sha256": "VARCHAR", "table_hashes": "JSON", "window": "INTEGER",
-    "stride": "INTEGER", "features": "VARCHAR", "input_frame": "VARCHAR", "config": "JSON",
-    "n_train": "BIGINT", "n_val": "BIGINT", "code_version": "VARCHAR", "git_commit": "VARCHAR",
-    "device": "VARCHAR", "epochs": "INTEGER", "epochs_planned": "INTEGER", "cycle": "INTEGER",
-    "steps": "BIGINT", "best_val_loss": "DOUBLE", "best_epoch": "INTEGER", "seconds": "DOUBLE",
-    "created": "VARCHAR", "updated": "VARCHAR",
-}
-
 
 def _honest(column: str = "version") -> str:
     return f"NOT ends_with({column}, '{names.TRUTH_PRIORS_SUFFIX}') AS honest"
 
 
+FILES = "{files}"  #: where a view's SQL names its files: its glob, or the list it is given
+
+
 @dataclass(frozen=True)
 class View:
-    """A view: the glob of its files (relative to the lake), its SQL when they exist, and its
-    columns when none does. ``needs``: the views its SQL is built on."""
+    """A view: the glob of its files (relative to the lake), its SQL when they exist (reading
+    :data:`FILES`), and its columns when none does. ``needs``: the views its SQL is built on."""
 
     name: str
     glob: str | None
@@ -102,36 +99,33 @@ def _views(window: int) -> dict[str, View]:
     mets = f"{names.LAKE_REPORTS}/*/{names.REPORT_METRICS}"
     est_schema = pa.schema([_str("version"), *ts.ESTIMATES_SCHEMA,
                             pa.field("honest", pa.bool_())])
-    run_types = {"VARCHAR": pa.string(), "JSON": pa.string(), "INTEGER": pa.int32(),
-                 "BIGINT": pa.int64(), "DOUBLE": pa.float64()}
-    cols = ", ".join(f"'{k}': '{v}'" for k, v in _RUNS_COLUMNS.items())
+    cols = ", ".join(f"'{k}': '{v}'" for k, v in runinfo.SQL_COLUMNS.items())
     err = names.VIEW_ERRORS
     est_version = f"regexp_extract(filename, '{_LAST_DIR}', 1)"
     out = [
-        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet('{seqs}')",
+        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet({FILES})",
              ts.SEQUENCES, "one row a sequence"),
-        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet('{samples}')",
+        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet({FILES})",
              ts.SAMPLES, "one row a 100 Hz sample"),
-        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet('{windows}')",
+        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet({FILES})",
              ts.windows_schema(window), "one row a window"),
         View(names.VIEW_SPLITS, splits,
              f"SELECT regexp_extract(filename, '{_STEM}', 1) AS name, seq_id, win, start, "
-             f"split AS label FROM read_parquet('{splits}', filename = true)",
+             f"split AS label FROM read_parquet({FILES}, filename = true)",
              pa.schema([_str("name"), _str("seq_id"), pa.field("win", pa.int32()),
                         pa.field("start", pa.int32()), _str("label")]),
              "one row a labelled window of a saved split"),
         View(names.VIEW_RUNS, runs,
-             f"SELECT * FROM read_json('{runs}', columns = {{{cols}}})",
-             pa.schema([pa.field(k, run_types[v]) for k, v in _RUNS_COLUMNS.items()]),
-             "one row a trained run (run.json)"),
+             f"SELECT * FROM read_json({FILES}, columns = {{{cols}}})",
+             runinfo.ARROW_SCHEMA, "one row a trained run (run.json)"),
         View(names.TABLE_ESTIMATES, est,
              f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
-             f"FROM read_parquet('{est}', filename = true)",
+             f"FROM read_parquet({FILES}, filename = true)",
              est_schema, "one row an estimated sample of a version"),
         View(names.VIEW_METRICS, mets,
              f"SELECT regexp_extract(filename, '{_LAST_DIR}', 1) AS report, "
              f"* EXCLUDE (filename), {_honest()} "
-             f"FROM read_parquet('{mets}', filename = true, union_by_name = true)",
+             f"FROM read_parquet({FILES}, filename = true, union_by_name = true)",
              pa.schema([_str("report"), *ts.EVAL_SCHEMA, pa.field("honest", pa.bool_())]),
              "one row a (report, sequence, version) of riotlog eval"),
     ]
@@ -139,9 +133,8 @@ def _views(window: int) -> dict[str, View]:
     out.append(View(
         err, None,
         f"SELECT e.version, e.seq_id, e.sample, e.t_ns, "
-        f"CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + (e.pos_y - s.pos_y) ** 2) "
-        f"END AS error_m, CASE WHEN {known} THEN sqrt((e.pos_x - s.pos_x) ** 2 + "
-        f"(e.pos_y - s.pos_y) ** 2 + (e.pos_z - s.pos_z) ** 2) END AS error_3d_m, "
+        f"CASE WHEN {known} THEN {geometry.position_error_sql('e', 's')} END AS error_m, "
+        f"CASE WHEN {known} THEN {geometry.position_error_sql('e', 's', dims=3)} END AS error_3d_m, "
         f"s.flags, e.honest FROM {names.TABLE_ESTIMATES} e "
         f"JOIN {names.TABLE_SAMPLES} s USING (seq_id, t_ns)",
         pa.schema([]), "per estimated sample and version: the position error (x-y plane, m)",
@@ -172,7 +165,18 @@ def _has_files(lake: Path, glob: str | None) -> bool:
     return glob is None or next(iter(lake.glob(glob)), None) is not None
 
 
-def _create(con, lake: Path, views: dict[str, View], wanted: list[str]) -> list[str]:
+def _source(lake: Path, view: View, files: dict[str, list[Path]]) -> str | None:
+    """What the view's :data:`FILES` stands for: the files ``files`` names for it, or its
+    glob; None where it has none (it is made empty)."""
+    if view.name in files:
+        listed = files[view.name]
+        return ("[" + ", ".join(f"'{_quote(str(Path(p).resolve()))}'" for p in listed) + "]"
+                if listed else None)
+    return f"'{view.glob}'" if _has_files(lake, view.glob) else None
+
+
+def _create(con, lake: Path, views: dict[str, View], wanted: list[str],
+            files: dict[str, list[Path]]) -> list[str]:
     """Create the ``wanted`` views and those they need; returns the ones made empty."""
     import duckdb
 
@@ -185,9 +189,10 @@ def _create(con, lake: Path, views: dict[str, View], wanted: list[str]) -> list[
         view = views[name]
         for dep in view.needs:
             make(dep)
-        if _has_files(lake, view.glob):
+        source = _source(lake, view, files)
+        if source is not None:
             try:
-                con.execute(f"CREATE VIEW {name} AS {view.sql}")
+                con.execute(f"CREATE VIEW {name} AS {view.sql.replace(FILES, source)}")
             except duckdb.Error as e:
                 raise RiotlogError(f"{lake / (view.glob or '')}: view {name}: "
                                    f"{_one_line(e)}") from e
@@ -218,15 +223,22 @@ def views_named(sql: str) -> list[str]:
     return [v for v in VIEW_NAMES if v in {f.lower() for f in found}]
 
 
-def connect(lake: Path, wanted: list[str] | None = None):
+def connect(lake: Path, wanted: list[str] | None = None, *,
+            files: dict[str, list[Path]] | None = None):
     """An in-memory DuckDB connection on ``lake`` with the ``wanted`` views (default all),
-    its relative paths resolved against the lake."""
+    its relative paths resolved against the lake: the one builder of a lake's views, for
+    ``riotlog sql`` and for the splits' queries (:mod:`riotlog.lake.splits`).
+
+    ``files``: for the views it names, the very files to read (a split reads the sequences
+    sequences.parquet lists, no stray file a glob would find); an empty list makes the view
+    empty, with its columns."""
     import duckdb
 
     lake = _check_lake(lake)
     con = duckdb.connect()
     con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted))
+    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted),
+            files or {})
     return con
 
 
@@ -329,9 +341,7 @@ def format_result(result: pa.Table, fmt: str) -> str:
 def write_result(result: pa.Table, out: Path) -> None:
     if out.suffix != ".parquet":
         raise RiotlogError(f"--out {out}: expected a .parquet file")
-    buf = io.BytesIO()
-    pq.write_table(result, buf)
-    atomic.write_bytes(out, buf.getvalue())
+    atomic.write_parquet(out, result)
 
 
 def read_sql_file(path: Path) -> str:
@@ -363,7 +373,7 @@ def write_catalog(lake: Path) -> Catalog:
         con = duckdb.connect(str(tmp))
         try:
             con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES))
+            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES), {})
             con.execute("CHECKPOINT")
         finally:
             con.close()
