@@ -21,6 +21,10 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from riotlog.mcap.protowire import MAX_NESTING, WIRE_I32, WIRE_I64, WIRE_LEN, WIRE_VARINT
+# the MCAP format's own constants, which never change: the kernel compiles them in
+from riotlog.mcap.records import MESSAGE_HEADER_BYTES, OPCODE_MESSAGE, RECORD_PREFIX_BYTES
+
 # operations: (code, a, b)
 OP_CONST = 0  #: copy consts[a : a + b]
 OP_F32 = 1  #: tag byte b, then float column a as little-endian float32
@@ -35,20 +39,13 @@ OP_RECORD_END = 9  #: patch the record length; a = record index
 OP_U8 = 10  #: the low byte of integer column a
 OP_U64 = 11  #: integer column a as little-endian uint64
 
-_WIRE_VARINT = 0
-_WIRE_I64 = 1
-_WIRE_LEN = 2
-_WIRE_I32 = 5
-_MCAP_MESSAGE = 0x05
-RECORD_HEADER_BYTES = 31  #: opcode, length, channel, sequence, log time, publish time
-MAX_NESTING = 64  #: embedded messages inside embedded messages, at most (the kernel's stack)
 _MAX_VARINT_BYTES = 10
 
 _FLOAT_OPS = (OP_F32, OP_F64)
 _INT_OPS = (OP_VARINT, OP_SKIP_UNLESS, OP_U8, OP_U64)
 _MAX_BYTES = {OP_F32: 5, OP_F64: 9, OP_VARINT: _MAX_VARINT_BYTES, OP_BEGIN_LEN: _MAX_VARINT_BYTES,
               OP_END_LEN: 0,
-              OP_SKIP_UNLESS: 0, OP_RECORD_BEGIN: RECORD_HEADER_BYTES, OP_RECORD_END: 0,
+              OP_SKIP_UNLESS: 0, OP_RECORD_BEGIN: MESSAGE_HEADER_BYTES, OP_RECORD_END: 0,
               OP_U8: 1, OP_U64: 8}
 
 
@@ -88,7 +85,7 @@ class Encoded:
         out = np.empty(max(1, per_row), dtype=np.uint8)
         rows = np.zeros(self.n + 1, dtype=np.int64)
         records = np.zeros((self.n, max(1, self.n_records), 2), dtype=np.int64)
-        used = _encode(ops, consts, fbits, icols, blob, out, rows, records)
+        used = _encode(ops, consts, fbits, icols, blob, out, rows, records, MAX_NESTING)
         if used < 0:
             raise ValueError("unbalanced embedded-message lengths in an encoding program")
         return memoryview(out)[:used], rows, records[:, : self.n_records]
@@ -120,9 +117,12 @@ class Encoded:
 
 
 @numba.njit(cache=True, nogil=True)
-def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no cover - compiled
+def _encode(ops, consts, fbits, icols, blob, out, rows, records, max_nesting
+            ):  # pragma: no cover - compiled
+    # max_nesting comes in as an argument: numba's cache would keep another module's
+    # constant as it was when the kernel was compiled
     pos = 0
-    stack = np.zeros(64, dtype=np.int64)
+    stack = np.zeros(max_nesting, dtype=np.int64)
     u8 = np.zeros(1, dtype=np.uint64)
     u8b = u8.view(np.uint8)
     n = rows.shape[0] - 1
@@ -135,11 +135,11 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
             code = ops[i, 0]
             a = ops[i, 1]
             b = ops[i, 2]
-            if code == 0:  # OP_CONST
+            if code == OP_CONST:
                 for j in range(b):
                     out[pos + j] = consts[a + j]
                 pos += b
-            elif code == 1:  # OP_F32
+            elif code == OP_F32:
                 v = fbits[a, r]
                 out[pos] = np.uint8(b)
                 out[pos + 1] = np.uint8(v & 0xFF)
@@ -147,13 +147,13 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                 out[pos + 3] = np.uint8((v >> 16) & 0xFF)
                 out[pos + 4] = np.uint8((v >> 24) & 0xFF)
                 pos += 5
-            elif code == 2:  # OP_F64
+            elif code == OP_F64:
                 v = fbits[a, r]
                 out[pos] = np.uint8(b)
                 for j in range(8):
                     out[pos + 1 + j] = np.uint8((v >> (8 * j)) & 0xFF)
                 pos += 9
-            elif code == 3:  # OP_VARINT
+            elif code == OP_VARINT:
                 v = np.uint64(icols[a, r])
                 while v >= 0x80:
                     out[pos] = np.uint8((v & np.uint64(0x7F)) | np.uint64(0x80))
@@ -161,11 +161,11 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                     pos += 1
                 out[pos] = np.uint8(v)
                 pos += 1
-            elif code == 4:  # OP_BEGIN_LEN
+            elif code == OP_BEGIN_LEN:
                 stack[depth] = pos
                 depth += 1
                 pos += 1
-            elif code == 5:  # OP_END_LEN
+            elif code == OP_END_LEN:
                 depth -= 1
                 start = stack[depth]
                 length = pos - start - 1
@@ -183,19 +183,19 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                     out[start + j] = np.uint8((v & 0x7F) | 0x80)
                     v >>= 7
                 out[start + extra] = np.uint8(v)
-            elif code == 6:  # OP_SKIP_UNLESS
+            elif code == OP_SKIP_UNLESS:
                 if icols[a, r] == 0:
                     i += b
-            elif code == 7:  # OP_BYTES
+            elif code == OP_BYTES:
                 o = icols[a, r]
                 m = icols[b, r]
                 for j in range(m):
                     out[pos + j] = blob[o + j]
                 pos += m
-            elif code == 8:  # OP_RECORD_BEGIN: opcode, length, channel, seq, log, pub
+            elif code == OP_RECORD_BEGIN:  # opcode, length, channel, seq, log, pub
                 records[r, a, 0] = pos
-                out[pos] = 0x05
-                pos += 9  # the length is patched by OP_RECORD_END
+                out[pos] = OPCODE_MESSAGE
+                pos += RECORD_PREFIX_BYTES  # the length is patched by OP_RECORD_END
                 ch = icols[b, r]
                 out[pos] = np.uint8(ch & 0xFF)
                 out[pos + 1] = np.uint8((ch >> 8) & 0xFF)
@@ -208,16 +208,16 @@ def _encode(ops, consts, fbits, icols, blob, out, rows, records):  # pragma: no 
                     for j in range(8):
                         out[pos + j] = u8b[j]
                     pos += 8
-            elif code == 9:  # OP_RECORD_END
+            elif code == OP_RECORD_END:
                 start = records[r, a, 0]
                 records[r, a, 1] = pos
-                u8[0] = np.uint64(pos - start - 9)
+                u8[0] = np.uint64(pos - start - RECORD_PREFIX_BYTES)
                 for j in range(8):
                     out[start + 1 + j] = u8b[j]
-            elif code == 10:  # OP_U8
+            elif code == OP_U8:
                 out[pos] = np.uint8(icols[a, r] & 0xFF)
                 pos += 1
-            elif code == 11:  # OP_U64
+            elif code == OP_U64:
                 u8[0] = np.uint64(icols[a, r])
                 for j in range(8):
                     out[pos + j] = u8b[j]
@@ -371,7 +371,7 @@ def varint(values: np.ndarray) -> Encoded:
 def field_varint(field_no: int, values: np.ndarray) -> Encoded:
     """An integer field (uint32, uint64, int64 >= 0, enum, bool)."""
     n = np.asarray(values).shape[0]
-    return concat(const(n, _tag(field_no, _WIRE_VARINT)), varint(values))
+    return concat(const(n, _tag(field_no, WIRE_VARINT)), varint(values))
 
 
 def _fixed_fields(first_field: int, values: np.ndarray, op: int, wire: int) -> Encoded:
@@ -387,18 +387,18 @@ def _fixed_fields(first_field: int, values: np.ndarray, op: int, wire: int) -> E
 
 def fields_double(first_field: int, values: np.ndarray) -> Encoded:
     """``double`` fields numbered ``first_field``, ``first_field + 1``, ... from (n, k) values."""
-    return _fixed_fields(first_field, values, OP_F64, _WIRE_I64)
+    return _fixed_fields(first_field, values, OP_F64, WIRE_I64)
 
 
 def fields_float(first_field: int, values: np.ndarray) -> Encoded:
     """``float`` (32-bit) fields numbered from ``first_field`` from (n, k) values."""
-    return _fixed_fields(first_field, values, OP_F32, _WIRE_I32)
+    return _fixed_fields(first_field, values, OP_F32, WIRE_I32)
 
 
 def field_string(field_no: int, n: int, text: str) -> Encoded:
     """A string field with the same value in every message."""
     raw = text.encode("utf-8")
-    return const(n, _tag(field_no, _WIRE_LEN) + _varint_bytes(len(raw)) + raw)
+    return const(n, _tag(field_no, WIRE_LEN) + _varint_bytes(len(raw)) + raw)
 
 
 def field_message(field_no: int, body: Encoded) -> Encoded:
@@ -406,8 +406,8 @@ def field_message(field_no: int, body: Encoded) -> Encoded:
     n = body.n
     if all(code in (OP_CONST, OP_F32, OP_F64) for code, _, _ in body.ops):
         size = sum(b if code == OP_CONST else _MAX_BYTES[code] for code, _, b in body.ops)
-        return concat(const(n, _tag(field_no, _WIRE_LEN) + _varint_bytes(size)), body)
-    return concat(const(n, _tag(field_no, _WIRE_LEN)), Encoded(n, [(OP_BEGIN_LEN, 0, 0)]), body,
+        return concat(const(n, _tag(field_no, WIRE_LEN) + _varint_bytes(size)), body)
+    return concat(const(n, _tag(field_no, WIRE_LEN)), Encoded(n, [(OP_BEGIN_LEN, 0, 0)]), body,
                   Encoded(n, [(OP_END_LEN, 0, 0)]))
 
 
