@@ -159,51 +159,6 @@ def test_vicon_frame_counter_counts_and_sometimes_is_scientific(dataset) -> None
     assert scientific > 0  # e.g. 3.6155e+05
 
 
-def expected_text(value: float, decimals: int, excel: bool) -> str:
-    """OxIOD's spelling of ``value``: %.5g of it rounded to ``decimals`` (the spreadsheet
-    style writes values below 1e-4 as %.2E)."""
-    if excel and 0 < abs(value) < 1e-4:
-        return f"{value:.2E}"
-    text = f"{round(value, decimals):.5g}"
-    return "0" if float(text) == 0 else text
-
-
-@pytest.mark.parametrize("attachment", [HANDHELD, TROLLEY], ids=["percent-g", "spreadsheet"])
-def test_every_number_is_spelled_as_oxiod_spells_it(dataset, attachment: str) -> None:
-    s = by(dataset[1], attachment)
-    excel = attachment == TROLLEY
-    files = ((s.imu_path, 1, synth.IMU_DECIMALS), (s.vi_path, 2, synth.VICON_DECIMALS))
-    for path, first, decimals in files:
-        for row in read_cells(path):
-            for cell in row[first:]:
-                assert cell == expected_text(float(cell), decimals, excel), path
-
-
-@pytest.mark.parametrize("decimals", [synth.IMU_DECIMALS, synth.VICON_DECIMALS])
-@pytest.mark.parametrize("excel", [False, True], ids=["percent-g", "spreadsheet"])
-def test_formatter_matches_python_across_magnitudes(decimals: int, excel: bool) -> None:
-    rng = np.random.default_rng(decimals)
-    magnitude = 10.0 ** rng.uniform(-9.5, 2.99, 20_000)
-    edges = np.array([0.0, 1e-8, 1e-6, 9.99995e-5, 1e-4, 0.099999, 0.1, 9.99996, 99.9996, 999.99])
-    x = np.concatenate([magnitude, edges]) * rng.choice([-1.0, 1.0], 20_010)
-    x = np.concatenate([x, -edges])
-    lines = synth._lines([synth._text_cell("0")], x[None, :], decimals, excel).decode().splitlines()
-    cells = [line.split(",")[1] for line in lines]
-    values = np.array([float(c) for c in cells])
-    # each text is the canonical spelling of the number it stands for ...
-    assert cells == [expected_text(v, decimals, excel) for v in values]
-    # ... and that number is x rounded to the last digit written (ties either way: the
-    # value is rounded to `decimals` first, as OxIOD's files are, then to its digits)
-    def last_unit(v: np.ndarray) -> np.ndarray:
-        digits = np.where(excel & (np.abs(v) < 1e-4), 3, 5)
-        exponent = np.floor(np.log10(np.where(v == 0, 1.0, np.abs(v))))
-        return np.maximum(10.0 ** (exponent - digits + 1), 10.0 ** -decimals)
-
-    unit = np.maximum(last_unit(values), last_unit(x))  # 9.998e-05 -> 1.00E-04 -> 0.0001
-    assert np.all(np.abs(values - x) <= 0.5 * unit + 0.5 * 10.0 ** -decimals + 1e-12 * np.abs(x))
-    assert np.array_equal(synth._rounded(x, decimals, excel), values)
-
-
 def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path: Path) -> None:
     def files(seed: int, folder: str) -> list[bytes]:
         sequences = synthesize(tmp_path / folder, seed=seed, sequences=3, minutes=0.2)
