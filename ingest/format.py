@@ -174,11 +174,6 @@ def parse_part_list(text: str) -> set[str]:
     return out
 
 
-def part_list_text(entries: list[str]) -> str:
-    """The text of a list as the real files hold it: one entry a line, no trailing newline."""
-    return "\n".join(entries)
-
-
 def part_of(sub_dir: str, index: int, lists: dict[str, set[str]]) -> list[str]:
     """The parts (``train``, ``test``) whose list names sequence ``index`` of the leaf folder
     ``sub_dir`` (relative to the scene folder, e.g. ``data2``): by its file

@@ -780,12 +780,6 @@ class ImuModel:
         return Imu(euler_zxy(qmul_z(*sincos(0.5 * yaw), motion.attitude)), rate, force, mag)
 
 
-def simulate_imu(rng: np.random.Generator, motion: Motion, errors: SensorErrors,
-                 attachment: str) -> Imu:
-    """The readings of a whole sequence's ``motion`` (from simulate_motion)."""
-    return ImuModel.draw(rng, errors, attachment, float(motion.heading[0])).readings(rng, motion, 0)
-
-
 def magnetometer(motion: Motion, attachment: str, rows: np.ndarray | None = None) -> np.ndarray:
     """The field (3, n), µT, in the body frame at ``rows`` (all by default) without device
     errors: Earth's field plus the room's anomaly, shielded and offset by the trolley's

@@ -56,12 +56,6 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def yaw_of(q: np.ndarray) -> np.ndarray:
-    """Heading (rad) of the body x axis in the world x-y plane."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def unit(v: np.ndarray) -> np.ndarray:
     """Vectors or quaternions (..., k) scaled to unit norm."""
     v = np.asarray(v, dtype=np.float64)

@@ -92,7 +92,6 @@ METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequen
 METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
 METADATA_ATTENTION = "riotlog.attention"  #: one a version with /est/V/attention: what it shows
 MEDIA_TYPE_CSV = "text/csv"
-MCAP_PROFILE = ""
 
 # --- lake layout and tables ---------------------------------------------------------------
 LAKE_LOGS = "logs"
@@ -112,7 +111,6 @@ VIEW_RUNS = "runs"  #: one row a run folder's run.json
 VIEW_METRICS = "metrics"  #: every eval report's metrics.parquet, one row a (report, seq_id, version)
 VIEW_ERRORS = "errors"  #: per estimated sample and version: the position error against the raw truth
 CATALOG_FILE = "lake.duckdb"  #: LAKE/lake.duckdb: the views, with paths relative to the lake
-INGEST_STATE = "ingest-state.json"  #: tables/ingest-state.json: source hashes per sequence
 
 # --- quality flags (bit mask per sample) --------------------------------------------------
 FLAG_IMU_DUPLICATE = 1 << 0  #: IMU row identical to the previous one (columns 1-15)
@@ -168,7 +166,6 @@ IMU_FIELD_MAG = "mag"
 IMU_FIELD_ATTITUDE = "attitude"
 IMU_FIELDS_ALL = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_GRAVITY, IMU_FIELD_USER_ACCEL,
                   IMU_FIELD_MAG, IMU_FIELD_ATTITUDE)
-IMU_FIELDS_ANDROID = (IMU_FIELD_GYRO, IMU_FIELD_ACCEL, IMU_FIELD_MAG)
 #: sequences.attitude_source / the windows' att values: CoreMotion's, or derived from the
 #: sensors (riotlog.geometry.derived_attitude) for devices without CoreMotion
 ATTITUDE_COREMOTION = "coremotion"

@@ -43,12 +43,6 @@ from riotlog.schemas import names
 FRAMES = (names.FRAME_INPUT_BODY, names.FRAME_INPUT_LEVEL, names.FRAME_INPUT_WALK)
 
 
-def check_frame(frame: str) -> str:
-    if frame not in FRAMES:
-        raise RiotlogError(f"unknown input frame {frame!r} (known: {', '.join(FRAMES)})")
-    return frame
-
-
 def rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Vectors (..., 3k) turned about z by ``angle`` (...,) rad, each 3-vector alike."""
     v = np.asarray(v)

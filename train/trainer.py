@@ -398,7 +398,7 @@ class _Trainer:
             "model": self.kind,
             "split": self.split,
             "split_sql_sha256": m.get("sql_sha256"),
-            "table_hashes": m.get("table_hashes", m.get("tables")),
+            "table_hashes": m.get("tables"),
             "window": m.get("window"),
             "stride": m.get("stride"),
             "features": self.features,

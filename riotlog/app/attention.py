@@ -42,7 +42,6 @@ def png_name(seq_id: str, t_s: float, network: str) -> str:
 def run(version: str, log: Path, *, lake: Path | None = None, at: list[float] | None = None,
         out: Path | None = None, into_log: bool = False, device: str = "cpu",
         progress=None) -> AttentionReport:
-    from riotlog.lake import logs
     from riotlog.train import attention
     from riotlog.view import attention as pictures
 

@@ -374,8 +374,3 @@ def write_catalog(lake: Path) -> Catalog:
         for p in (tmp, Path(f"{tmp}.wal")):
             p.unlink(missing_ok=True)
     return Catalog(path, list(VIEW_NAMES), empty)
-
-
-def describe() -> list[tuple[str, str]]:
-    """(view, what a row is) for every view."""
-    return [(v.name, v.doc) for v in _views(names.DEFAULT_WINDOW).values()]

@@ -105,11 +105,6 @@ class Encoded:
                 total += int(icols[b].sum())
         return total
 
-    def flat(self) -> tuple[bytes, np.ndarray]:
-        """All messages back to back, and the offset of each one, (n + 1,) int64."""
-        data, rows, _ = self.run()
-        return bytes(data), rows
-
     def messages(self) -> list[bytes]:
         """Each message as its own ``bytes`` (for tests and small counts)."""
         data, rows, _ = self.run()
