@@ -86,6 +86,11 @@ from riotlog.train.steps import (STAGE_ATTITUDE, STAGE_POSITION, attitude_frozen
                                  make_optimizer, set_train_mode, train_step, trainable)
 
 CHECKPOINT_FORMAT = 1
+#: a prime above any epoch or rank count, so that seeds mixed from a run's seed, an epoch and
+#: a rank never coincide for two epochs or ranks: ``seed + rank + SEED_STRIDE * epoch`` (the
+#: torch generator of a rank but 0, resumed), ``seed * SEED_STRIDE + epoch`` (an epoch's
+#: augmentation: for two seeds, two streams)
+SEED_STRIDE = 1_000_003
 
 Progress = Callable[[int, int], None]
 
@@ -269,7 +274,7 @@ class _Trainer:
                 if self.device.type == "cuda" and ckpt["rng"].get("cuda") is not None:
                     torch.cuda.set_rng_state(ckpt["rng"]["cuda"], self.device)
             else:
-                torch.manual_seed(t.seed + dist.rank + 1_000_003 * self.epoch)
+                torch.manual_seed(t.seed + dist.rank + SEED_STRIDE * self.epoch)
         elif not dist.main:
             torch.manual_seed(t.seed + dist.rank)
         self.resumed_from = self.epoch
@@ -311,7 +316,7 @@ class _Trainer:
             total = torch.zeros((), dtype=torch.float64, device=self.device)
             count = 0
             aug = torch.Generator(device=self.device)
-            aug.manual_seed(self.cfg.train.seed * 1_000_003 + self.epoch)
+            aug.manual_seed(self.cfg.train.seed * SEED_STRIDE + self.epoch)
             for batch in self.train_loader.batches(self.epoch):
                 batch = self._augment(batch, aug)
                 inp = self._drop_priors(model_inputs(batch, self.norm), aug)

@@ -16,6 +16,10 @@ from riotlog.errors import EXIT_ERROR, RiotlogError
 from riotlog.schemas import names
 
 MARKER = ".riotlog-demo"
+DATA_FOLDER = "oxiod"  #: OUT/oxiod/: the synthetic dataset, in OxIOD's format
+LAKE_FOLDER = "lake"  #: OUT/lake/: the lake made from it
+LAYOUT_FILE = "layout.json"  #: LAKE/layout.json: the Foxglove layout of the demo's runs
+REPORT_NAME = "demo"  #: LAKE/reports/eval-demo/ (the diff's folder is named by its versions)
 SEQUENCES = 6
 MINUTES = 2.0
 SPLIT = "by-sequence"
@@ -32,8 +36,8 @@ def run(out: Path, seed: int = 0) -> int:
         raise RiotlogError(f"{out} exists and was not made by riotlog demo; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text("made by riotlog demo\n")
-    data = out / "oxiod"
-    lake = out / "lake"
+    data = out / DATA_FOLDER
+    lake = out / LAKE_FOLDER
     if data.exists():
         shutil.rmtree(data)  # made by an earlier demo (the marker says so): regenerate
     console.out(f"1/{STEPS} synth: {SEQUENCES} sequences of {MINUTES:g} min in OxIOD's format "
@@ -73,7 +77,7 @@ def run(out: Path, seed: int = 0) -> int:
         console.out(f"5/{STEPS} infer {version} on the test sequences of {SPLIT}")
         test_logs = estimators.infer(version, lake, split=SPLIT, log=None).logs
     console.out(f"6/{STEPS} eval")
-    ev = evaluate.evaluate(lake, split=SPLIT, out=lake / "reports" / "demo-eval")
+    ev = evaluate.evaluate(lake, split=SPLIT, name=REPORT_NAME)
     for line in evaluate.format_summary(ev):
         console.out("  " + line)
     still = ev.weighted.get(names.VERSION_STATIONARY, {}).get("ate_m")
@@ -83,17 +87,17 @@ def run(out: Path, seed: int = 0) -> int:
         console.out(f"  {version} {verdict} standing still on ATE: {ate:.3f} m against {still:.3f} m")
     (va, _), (vb, _) = versions
     console.out(f"7/{STEPS} diff {va} {vb} (riotlog diff exits 1 on a regression; the demo reports it)")
-    d = diff.diff(lake, va, vb, split=SPLIT, out=lake / "reports" / f"demo-diff-{va}-vs-{vb}")
+    d = diff.diff(lake, va, vb, split=SPLIT)
     for line in diff.format_summary(d):
         console.out("  " + line)
     from riotlog.view import layout
 
-    layout_path = layout.write_layout(lake / "layout.json", [v for v, _ in versions], lake=lake)
+    layout_path = layout.write_layout(lake / LAYOUT_FILE, [v for v, _ in versions], lake=lake)
     first = test_logs[0]
     rows = sum(s.n_rows for s in made)
     console.out("")
-    console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in {lake / 'logs'}, "
-                f"tables in {lake / 'tables'}")
+    console.out(f"made: {len(made)} sequences, {rows:,} IMU rows; logs in "
+                f"{lake / names.LAKE_LOGS}, tables in {lake / names.LAKE_TABLES}")
     for version, summary in versions:
         console.out(f"run {version}: best validation loss {summary.best_val_loss:.5f} m^2 "
                     f"(epoch {summary.best_epoch} of {summary.epochs})")

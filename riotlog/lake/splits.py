@@ -246,6 +246,12 @@ def _table_files(lake: Path, seq_ids: list[str]) -> dict[str, list[Path]]:
     return out
 
 
+#: files hashed at once: hashlib drops the GIL on large buffers, so threads hash side by side
+#: and overlap each other's reads; 8 keeps a workstation's cores busy without a thread for
+#: every file of a large lake
+HASH_THREADS = 8
+
+
 def table_hashes(lake: Path, which: tuple[str, ...] = _VIEWS) -> dict[str, str]:
     """sha256 per table of the lake (see the module docstring for what each one covers)."""
     lake = Path(lake)
@@ -254,8 +260,7 @@ def table_hashes(lake: Path, which: tuple[str, ...] = _VIEWS) -> dict[str, str]:
     seq_ids = pq.read_table(seq_path, columns=["seq_id"])["seq_id"].to_pylist()
     files = _table_files(lake, seq_ids)
     jobs: list[Path] = [seq_path] + [p for t in which if t in files for p in files[t]]
-    # hashlib drops the GIL on large buffers: threads hash files side by side
-    with ThreadPoolExecutor(max_workers=8) as pool:
+    with ThreadPoolExecutor(max_workers=HASH_THREADS) as pool:
         digests = dict(zip(jobs, pool.map(tables.sha256_file, jobs)))
     out = {}
     for table in which:
