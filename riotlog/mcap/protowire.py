@@ -60,35 +60,18 @@ def _decode(buf, starts, ends, kind, target, node_column, out_f, out_i, present
                 end = stack_end[depth]
                 node = stack_node[depth]
                 continue
-            # the tag
-            tag = np.uint64(0)
-            shift = 0
-            while True:
-                if pos >= end or shift > 63:
-                    return r
-                b = buf[pos]
-                pos += 1
-                tag |= np.uint64(b & 0x7F) << np.uint64(shift)
-                shift += 7
-                if b < 0x80:
-                    break
+            tag, pos = _varint(buf, pos, end)
+            if pos < 0:
+                return r
             fno = np.int64(tag >> np.uint64(3))
             wire = np.int64(tag & np.uint64(7))
             # each branch reads only the kinds of its wire type: a field of another wire type
             # than the schema's is skipped, as protobuf skips an unknown field
             k = kind[node, fno] if fno < n_fields else K_SKIP
             if wire == WIRE_VARINT:
-                v = np.uint64(0)
-                shift = 0
-                while True:
-                    if pos >= end or shift > 63:
-                        return r
-                    b = buf[pos]
-                    pos += 1
-                    v |= np.uint64(b & 0x7F) << np.uint64(shift)
-                    shift += 7
-                    if b < 0x80:
-                        break
+                v, pos = _varint(buf, pos, end)
+                if pos < 0:
+                    return r
                 if k == K_VARINT:
                     out_i[r, target[node, fno]] = np.int64(v)
                 elif k == K_ZIGZAG:
@@ -121,18 +104,9 @@ def _decode(buf, starts, ends, kind, target, node_column, out_f, out_i, present
                 elif k == K_SFIXED32:
                     out_i[r, target[node, fno]] = np.int64(i4[0])
             elif wire == WIRE_LEN:
-                length = np.int64(0)
-                shift = 0
-                while True:
-                    if pos >= end or shift > 63:
-                        return r
-                    b = buf[pos]
-                    pos += 1
-                    length |= np.int64(b & 0x7F) << shift
-                    shift += 7
-                    if b < 0x80:
-                        break
-                if length < 0 or pos + length > end:
+                v, pos = _varint(buf, pos, end)
+                length = np.int64(v)
+                if pos < 0 or length < 0 or pos + length > end:
                     return r
                 if k == K_MESSAGE:
                     if depth >= MAX_NESTING:
@@ -148,6 +122,23 @@ def _decode(buf, starts, ends, kind, target, node_column, out_f, out_i, present
             else:
                 return r  # groups and the undefined wire types
     return -1
+
+
+@numba.njit(cache=True, inline="always")
+def _varint(buf, pos, end):  # pragma: no cover - compiled
+    """The varint at ``buf[pos:end]`` and the position after it; the position is -1 where
+    the varint runs past ``end`` or past ten bytes."""
+    v = np.uint64(0)
+    shift = 0
+    while True:
+        if pos >= end or shift > 63:
+            return v, np.int64(-1)
+        b = buf[pos]
+        pos += 1
+        v |= np.uint64(b & 0x7F) << np.uint64(shift)
+        shift += 7
+        if b < 0x80:
+            return v, np.int64(pos)
 
 
 def _kind_of(fd) -> int:
