@@ -80,9 +80,7 @@ def _decode(buf, starts, ends, kind, target, node_column, out_f, out_i, present
             elif wire == WIRE_I64:
                 if pos + 8 > end:
                     return r
-                v = np.uint64(0)
-                for j in range(8):
-                    v |= np.uint64(buf[pos + j]) << np.uint64(8 * j)
+                v = _fixed(buf, pos, 8)
                 pos += 8
                 if k == K_F64:
                     u8[0] = v
@@ -92,15 +90,12 @@ def _decode(buf, starts, ends, kind, target, node_column, out_f, out_i, present
             elif wire == WIRE_I32:
                 if pos + 4 > end:
                     return r
-                v4 = np.uint32(0)
-                for j in range(4):
-                    v4 |= np.uint32(buf[pos + j]) << np.uint32(8 * j)
+                u4[0] = np.uint32(_fixed(buf, pos, 4))
                 pos += 4
-                u4[0] = v4
                 if k == K_F32:
                     out_f[r, target[node, fno]] = f4[0]
                 elif k == K_FIXED32:
-                    out_i[r, target[node, fno]] = np.int64(v4)
+                    out_i[r, target[node, fno]] = np.int64(u4[0])
                 elif k == K_SFIXED32:
                     out_i[r, target[node, fno]] = np.int64(i4[0])
             elif wire == WIRE_LEN:
@@ -139,6 +134,15 @@ def _varint(buf, pos, end):  # pragma: no cover - compiled
         shift += 7
         if b < 0x80:
             return v, np.int64(pos)
+
+
+@numba.njit(cache=True, inline="always")
+def _fixed(buf, pos, n):  # pragma: no cover - compiled
+    """The ``n``-byte little-endian unsigned integer at ``buf[pos:pos + n]``."""
+    v = np.uint64(0)
+    for j in range(n):
+        v |= np.uint64(buf[pos + j]) << np.uint64(8 * j)
+    return v
 
 
 def _kind_of(fd) -> int:
