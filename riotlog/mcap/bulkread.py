@@ -136,8 +136,6 @@ class BulkLog:
             else:
                 raise ValueError(f"compression {fields.compression!r} is not read here "
                                  "(zstd or none)")
-        except RiotlogError:
-            raise
         except Exception as e:  # zstandard.ZstdError, UnicodeDecodeError, ValueError
             raise self._bad(ci, " ".join(str(e).split()) or type(e).__name__) from e
         if len(out) != size:
