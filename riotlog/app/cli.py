@@ -42,6 +42,80 @@ def _selection(s: argparse.ArgumentParser, what: str) -> None:
     s.add_argument("--part", default="test", help="which part of the split (default test)")
 
 
+_LAST_LIST = "_riotlog_last_list"  #: (the list option last given, how many values it took)
+
+
+class _Extend(argparse.Action):
+    """A list option: every value of every occurrence, in order (``--at 30 60``, ``--at 30
+    --at 60`` and mixes give the same list)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, [*(getattr(namespace, self.dest, None) or []), *values])
+        setattr(namespace, _LAST_LIST, (self, len(values)))
+
+
+def _list(s: argparse.ArgumentParser, flag: str, **kw) -> None:
+    s.add_argument(flag, nargs="+", action=_Extend, **kw)
+
+
+class _Retry(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose list options (:func:`_list`) take every value up to the next
+    option, as argparse does, and give their last values back to the positionals that then
+    went missing: ``layout --version V OUT.json`` is ``--version V`` and ``OUT.json``, as it
+    is with a one-value option. Where none is missing, the option converts its values (a
+    number is no name), or giving back would leave it without a value, the first parse's
+    error stands."""
+
+    _trying = False
+
+    def error(self, message: str):
+        if self._trying:
+            raise _Retry(message)
+        super().error(message)
+
+    def _parse(self, args, namespace):
+        self._trying = True
+        try:
+            return super().parse_known_args(args, namespace)
+        finally:
+            self._trying = False
+
+    def parse_known_args(self, args=None, namespace=None):
+        tail = [a for a in self._actions if not a.option_strings and a.nargs is None]
+        if not tail or not any(isinstance(a, _Extend) for a in self._actions):
+            return super().parse_known_args(args, namespace)
+        args = sys.argv[1:] if args is None else list(args)
+        try:
+            ns, extras = self._parse(args, namespace)
+            ns.__dict__.pop(_LAST_LIST, None)
+            return ns, extras
+        except _Retry as e:
+            first = str(e)
+        required = [a.required for a in tail]
+        try:
+            for a in tail:
+                a.required = False
+            ns, extras = self._parse(args, namespace)
+        except _Retry:
+            self.error(first)
+        finally:
+            for a, r in zip(tail, required):
+                a.required = r
+        last, n = ns.__dict__.pop(_LAST_LIST, (None, 0))
+        missing = [a for a in tail if getattr(ns, a.dest) is None]
+        if not missing or last is None or last.type is not None or n <= len(missing):
+            self.error(first)
+        values = getattr(ns, last.dest)
+        setattr(ns, last.dest, values[:-len(missing)])
+        for a, v in zip(missing, values[-len(missing):]):
+            setattr(ns, a.dest, v)
+        return ns, extras
+
+
 def _cmd_synth(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.ingest import synth
@@ -295,14 +369,7 @@ def _cmd_bench(a: argparse.Namespace) -> int:
                      sequences=a.sequences, repeats=a.repeats)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="riotlog",
-        description="OxIOD recordings to MCAP logs and Parquet tables, for deep inertial "
-                    "odometry: ingest, inspect, replay, train, compare.")
-    p.add_argument("--version", action="version", version=f"riotlog {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
+def _add_synth(sub) -> None:
     s = sub.add_parser("synth", help="write a synthetic dataset in OxIOD's on-disk format",
                        description="Simulate pedestrians carrying phones and write their IMU "
                                    "and Vicon files exactly as OxIOD lays them out.")
@@ -317,6 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also N large-scale sequences (imuK.csv + tangoK.csv; default 0)")
     s.set_defaults(func=_cmd_synth)
 
+
+def _add_ingest(sub) -> None:
     s = sub.add_parser("ingest", help="turn an OxIOD tree into MCAP logs and Parquet tables",
                        description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
                                    "and the tables under LAKE/tables/. Unchanged sequences are "
@@ -331,12 +400,16 @@ def build_parser() -> argparse.ArgumentParser:
     _no_wait(s)
     s.set_defaults(func=_cmd_ingest)
 
+
+def _add_info(sub) -> None:
     s = sub.add_parser("info", help="show a log's channels, counts, metadata and attachments",
                        description="Read an MCAP log (validating CRCs) and describe it.")
     s.add_argument("log", metavar="LOG.mcap")
     s.add_argument("--json", action="store_true", help="one JSON object instead of tables")
     s.set_defaults(func=_cmd_info)
 
+
+def _add_split(sub) -> None:
     s = sub.add_parser("split", help="label windows train/val/test with a SQL query (DuckDB)",
                        description="Run a DuckDB query over the views sequences, samples and "
                                    "windows and save LAKE/splits/NAME.parquet: a label per "
@@ -351,16 +424,20 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--sql", metavar="FILE", help="a file holding the query")
     g.add_argument("--query", metavar="SQL", help="the query itself")
     g.add_argument("--builtin", metavar="NAME", help="a built-in split under another name")
-    s.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="a ${KEY} parameter of the SQL (repeatable)")
+    _list(s, "--param", default=[], metavar="KEY=VALUE",
+          help="a ${KEY} parameter of the SQL (repeatable)")
     _no_wait(s)
     s.set_defaults(func=_cmd_split)
 
+
+def _add_splits(sub) -> None:
     s = sub.add_parser("splits", help="list the saved splits with their counts and leakage",
                        description="List LAKE/splits/*.parquet: labels, counts, leakage.")
     _lake(s)
     s.set_defaults(func=_cmd_splits)
 
+
+def _add_train(sub) -> None:
     s = sub.add_parser("train", help="train RIOT, ARIOT or the GRU on a split",
                        description="Cycle 1 with true position priors, cycle 2 with the model's "
                                    "own estimates; the best checkpoint, config, hashes and "
@@ -376,11 +453,15 @@ def build_parser() -> argparse.ArgumentParser:
     _no_wait(s)
     s.set_defaults(func=_cmd_train)
 
+
+def _add_runs(sub) -> None:
     s = sub.add_parser("runs", help="list the trained runs of a lake",
                        description="List LAKE/runs/*: model, split, epochs, best validation loss.")
     _lake(s)
     s.set_defaults(func=_cmd_runs)
 
+
+def _add_infer(sub) -> None:
     s = sub.add_parser("infer", help="estimate poses with a run or a baseline, into the logs",
                        description="Recursive sliding-window inference from the ground-truth "
                                    "pose at the first sample only; writes /est/RUN/... channels "
@@ -391,8 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
                                               "strapdown, pdr")
     _lake(s)
     _selection(s, "estimate the sequences of this split's --part")
-    s.add_argument("--log", nargs="+", action="extend", metavar="LOG.mcap",
-                   help="or estimate these logs (repeatable: every --log counts)")
+    _list(s, "--log", metavar="LOG.mcap",
+          help="or estimate these logs (repeatable: every --log counts)")
     s.add_argument("--passes", type=int, default=3,
                    help="refinement passes a window (default 3)")
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
@@ -408,6 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
     _no_wait(s)
     s.set_defaults(func=_cmd_infer)
 
+
+def _add_eval(sub) -> None:
     s = sub.add_parser("eval", help="metrics, a report and plots of estimates against truth",
                        description="Per sequence ATE, RTE at 1 s, final drift and the error CDF "
                                    "(x-y plane) of every version, from the logs; weighted "
@@ -415,14 +498,16 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Table 1 with trajectory, CDF and error-time plots, and a "
                                    "metrics Parquet table.")
     _lake(s)
-    s.add_argument("--version", action="append", metavar="V",
-                   help="a version to evaluate (repeatable; default every version in the logs)")
+    _list(s, "--version", metavar="V",
+          help="a version to evaluate (repeatable; default every version in the logs)")
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     _no_wait(s)
     s.set_defaults(func=_cmd_eval)
 
+
+def _add_diff(sub) -> None:
     s = sub.add_parser("diff", help="compare two versions; exit 1 if B is worse than A, 2 on "
                                       "an error",
                        description="Per sequence and metric both versions and the change, the "
@@ -442,6 +527,8 @@ def build_parser() -> argparse.ArgumentParser:
     _no_wait(s)
     s.set_defaults(func=_cmd_diff)
 
+
+def _add_export(sub) -> None:
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
                        description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
     s.add_argument("log", metavar="LOG.mcap", help="the log to export from")
@@ -456,6 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("out", metavar="OUT", help="the TUM file to write")
     s.set_defaults(func=_cmd_export)
 
+
+def _add_replay(sub) -> None:
     s = sub.add_parser("replay", help="serve logs live to Foxglove or Lichtblick (WebSocket)",
                        description="A live WebSocket server (foxglove-sdk) that advertises "
                                    "every channel of the logs and streams their messages paced "
@@ -470,29 +559,33 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"port (default {names.REPLAY_PORT}; 0: any free)")
     s.set_defaults(func=_cmd_replay)
 
+
+def _add_layout(sub) -> None:
     s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
                        description="A layout: a 3D panel with the ground-truth and estimate "
                                    "trails and poses, IMU plots, a plot of each version's "
                                    "position error over time, and raw messages. The camera "
                                    "frames the ground truth of --log, or of --lake's Vicon "
                                    "sequences, or else OxIOD's Vicon room.")
-    s.add_argument("--version", action="append", metavar="V",
-                   help="an estimate version to show (repeatable; default: --log's versions)")
+    _list(s, "--version", metavar="V",
+          help="an estimate version to show (repeatable; default: --log's versions)")
     where = s.add_mutually_exclusive_group()
     where.add_argument("--lake", metavar="LAKE",
                        help="frame the ground truth of this lake's sequences (tables/samples)")
     where.add_argument("--log", metavar="LOG.mcap",
                        help="frame this log's ground truth; its versions and length size the "
                             "layout")
-    s.add_argument("--attention", action="append", metavar="V",
-                   help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
-                        "repeatable)")
+    _list(s, "--attention", metavar="V",
+          help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
+               "repeatable)")
     s.add_argument("--live", action="store_true",
                    help="IMU plots that follow the last 10 s (for riotlog replay; from a file "
                         "Lichtblick's plots do not follow, so they show the whole log)")
     s.add_argument("out", metavar="OUT.json", help="the layout file to write")
     s.set_defaults(func=_cmd_layout)
 
+
+def _add_reproduce(sub) -> None:
     s = sub.add_parser("reproduce", help="from the OxIOD archive to the paper's Table 1, one command",
                        description="Ingest ROOT into OUT/lake, build the official split (oxiod) "
                                    "and the paper's protocol split (paper, and paper-unseen: its "
@@ -507,8 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", choices=["small", "paper"], default="small",
                    help="the built-in MODEL-small (CPU minutes) or MODEL-paper configurations "
                         "(default small)")
-    s.add_argument("--models", default="riot,ariot,gru", metavar="LIST",
-                   help="comma-separated models to train (default riot,ariot,gru)")
+    _list(s, "--models", metavar="MODEL",
+          help="models to train, space- or comma-separated (repeatable; default "
+               "riot,ariot,gru)")
     s.add_argument("--resume", action="store_true",
                    help="continue a training run killed half-way from its checkpoint (without "
                         "it, that run starts again); done stages are skipped either way")
@@ -517,6 +611,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=int, default=2, help="ingest: sequences in parallel (default 2)")
     s.set_defaults(func=_cmd_reproduce)
 
+
+def _add_attention(sub) -> None:
     s = sub.add_parser("attention", help="a run's self-attention maps on a log: PNGs, image channel",
                        description="The self-attention weights of every encoder layer and head "
                                    "of run RUN (RIOT; ARIOT: its attitude and its position "
@@ -529,9 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("run", metavar="RUN", help="a RIOT or ARIOT run under LAKE/runs/")
     s.add_argument("--log", required=True, metavar="LOG.mcap", help="the sequence's log")
     s.add_argument("--lake", help="the lake of RUN (default: the folder above the log's folder)")
-    s.add_argument("--at", type=float, nargs="+", metavar="SECONDS",
-                   help="times from the first sample; the window holding each is shown "
-                        "(default: the middle window for the PNGs, every window for --into-log)")
+    _list(s, "--at", type=float, metavar="SECONDS",
+          help="times from the first sample; the window holding each is shown "
+               "(default: the middle window for the PNGs, every window for --into-log)")
     s.add_argument("--out", metavar="DIR",
                    help="folder for the PNGs (default LAKE/reports/attention-RUN)")
     s.add_argument("--into-log", action="store_true",
@@ -539,10 +635,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     s.set_defaults(func=_cmd_attention)
 
-    views = ("sequences, samples, windows, splits, runs, estimates, metrics (of the eval "
-             "reports under LAKE/reports/) and errors (per estimated sample: the position error)")
+
+_VIEWS = ("sequences, samples, windows, splits, runs, estimates, metrics (of the eval "
+          "reports under LAKE/reports/) and errors (per estimated sample: the position error)")
+
+
+def _add_sql(sub) -> None:
     s = sub.add_parser("sql", help="query the whole lake with DuckDB SQL",
-                       description=f"One DuckDB session over the lake's views: {views}. Only "
+                       description=f"One DuckDB session over the lake's views: {_VIEWS}. Only "
                                    "the views a query names are opened, and only the columns it "
                                    "uses are read. Bad SQL: DuckDB's message in one line, exit "
                                    "status 2.")
@@ -555,15 +655,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the whole result to this Parquet file instead of printing it")
     s.set_defaults(func=_cmd_sql)
 
+
+def _add_catalog(sub) -> None:
     s = sub.add_parser("catalog", help="write LAKE/lake.duckdb: the sql views, for any DuckDB client",
                        description=f"Write LAKE/{names.CATALOG_FILE} holding the views of "
-                                   f"riotlog sql ({views}) with paths relative to the lake, "
+                                   f"riotlog sql ({_VIEWS}) with paths relative to the lake, "
                                    "so the lake can move: open it from the lake folder "
                                    f"(cd LAKE && duckdb {names.CATALOG_FILE}) or SET "
                                    "file_search_path to the lake first.")
     _lake(s)
     s.set_defaults(func=_cmd_catalog)
 
+
+def _add_demo(sub) -> None:
     s = sub.add_parser("demo", help="the whole pipeline on a synthetic dataset",
                        description="Synthesise a dataset, ingest it, and say what was made and "
                                    "how to open it in Foxglove.")
@@ -571,6 +675,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="random seed of the synthetic data")
     s.set_defaults(func=_cmd_demo)
 
+
+def _add_bench(sub) -> None:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
@@ -595,6 +701,23 @@ def build_parser() -> argparse.ArgumentParser:
                         "10%%; train interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_bench)
+
+
+#: the commands, in the order ``riotlog --help`` lists them: each adds its own parser
+COMMANDS = (_add_synth, _add_ingest, _add_info, _add_split, _add_splits, _add_train, _add_runs,
+            _add_infer, _add_eval, _add_diff, _add_export, _add_replay, _add_layout,
+            _add_reproduce, _add_attention, _add_sql, _add_catalog, _add_demo, _add_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="riotlog",
+        description="OxIOD recordings to MCAP logs and Parquet tables, for deep inertial "
+                    "odometry: ingest, inspect, replay, train, compare.")
+    p.add_argument("--version", action="version", version=f"riotlog {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in COMMANDS:
+        add(sub)
     return p
 
 

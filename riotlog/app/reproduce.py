@@ -127,12 +127,13 @@ def _config_label(config: str | Any) -> str:
 
 
 def parse_models(text: str | list[str] | tuple[str, ...]) -> list[str]:
-    items = text.split(",") if isinstance(text, str) else list(text)
+    """``riot,gru``, ``["riot", "gru"]`` or ``["riot,gru", "ariot"]``: the models, once each."""
+    items = [m for t in ([text] if isinstance(text, str) else text) for m in t.split(",")]
     models = [m.strip() for m in items if m.strip()]
     bad = [m for m in models if m not in MODEL_KINDS]
     if bad or not models:
-        raise RiotlogError(f"--models {','.join(items)!r}: expected a comma-separated list of "
-                           f"{', '.join(MODEL_KINDS)}")
+        raise RiotlogError(f"--models {','.join(items)!r}: expected some of "
+                           f"{', '.join(MODEL_KINDS)}, space- or comma-separated")
     return list(dict.fromkeys(models))
 
 

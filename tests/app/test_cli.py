@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 
@@ -102,3 +103,80 @@ def test_every_log_option_of_infer_counts() -> None:
     a = build_parser().parse_args(["infer", "pdr", "--lake", "L", "--log", "a.mcap",
                                    "--log", "b.mcap", "c.mcap"])
     assert a.log == ["a.mcap", "b.mcap", "c.mcap"]
+
+
+def _value(action: argparse.Action, i: int = 0) -> str:
+    """A value ``action`` accepts: its i-th choice, a number for a typed one, else a name."""
+    if action.choices:
+        return list(action.choices)[i]
+    return str(30 * (i + 1)) if action.type in (int, float) else f"v{i}"
+
+
+def _list_options() -> list[tuple[str, argparse.Action, list[str]]]:
+    """Every option of every command that gathers a list, with the arguments its command
+    needs besides it: (command, option, [positionals..., required options...])."""
+    out = []
+    for command, sp in sorted(_subparsers().items()):
+        needed = [_value(a) for a in sp._actions
+                  if not a.option_strings and a.nargs not in ("?", "*")]
+        needed += [x for a in sp._actions if a.option_strings and a.required
+                   for x in (a.option_strings[0], _value(a))]
+        for a in sp._actions:
+            if a.option_strings and (a.nargs in ("+", "*") or isinstance(a, argparse._AppendAction)):
+                out.append((command, a, needed))
+    return out
+
+
+def _subparsers() -> dict[str, argparse.ArgumentParser]:
+    return next(a for a in build_parser()._actions if a.dest == "command").choices
+
+
+def test_the_list_options_are_found():
+    found = {(c, a.option_strings[0]) for c, a, _ in _list_options()}
+    assert {("attention", "--at"), ("eval", "--version"), ("layout", "--version"),
+            ("layout", "--attention"), ("infer", "--log"), ("split", "--param"),
+            ("reproduce", "--models")} <= found
+
+
+@pytest.mark.parametrize("command, option, needed", _list_options(),
+                         ids=[f"{c}{a.option_strings[0]}" for c, a, _ in _list_options()])
+def test_every_list_option_takes_its_values_both_ways(command, option, needed):
+    """``--at 30 60 90``, ``--at 30 --at 60 --at 90`` and ``--at 30 60 --at 90`` give one
+    list (a repeated option once dropped the earlier values), before or after the
+    positionals (which an untyped option gives back)."""
+    flag = option.option_strings[0]
+    v = [_value(option, i) for i in range(3)]
+    convert = option.type or str
+    forms = [[flag, *v], [flag, v[0], flag, v[1], flag, v[2]], [flag, v[0], v[1], flag, v[2]]]
+    for form in forms:
+        args = build_parser().parse_args([command, *needed, *form])
+        assert getattr(args, option.dest) == [convert(x) for x in v], form
+        if option.type is not None:
+            continue  # a typed option's values are its own: a name after them is refused
+        args = build_parser().parse_args([command, *form, *needed])
+        assert getattr(args, option.dest) == [convert(x) for x in v], form
+        for positional in (a for a in _subparsers()[command]._actions if not a.option_strings):
+            assert getattr(args, positional.dest) == _value(positional), form
+
+
+def test_a_positional_after_a_list_option_is_its_own():
+    p = build_parser()
+    a = p.parse_args(["layout", "--version", "v1", "v2", "--attention", "v1", "l.json"])
+    assert (a.version, a.attention, a.out) == (["v1", "v2"], ["v1"], "l.json")
+    a = p.parse_args(["infer", "--log", "a.mcap", "b.mcap", "pdr", "--lake", "L"])
+    assert (a.log, a.run, a.lake) == (["a.mcap", "b.mcap"], "pdr", "L")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["layout", "--version", "l.json"], "the following arguments are required: OUT.json"),
+    (["layout", "--version"], "argument --version: expected at least one argument"),
+    (["attention", "--log", "L", "--at", "30", "1"],
+     "the following arguments are required: RUN"),
+    (["attention", "r", "--log", "L", "--at", "30", "x"],
+     "argument --at: invalid float value: 'x'"),
+], ids=["nothing-left-to-give-back", "no-value", "a-number-is-no-name", "bad-value"])
+def test_a_list_option_s_errors_are_argparse_s(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args(argv)
+    assert e.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1] == f"riotlog {argv[0]}: error: {message}"

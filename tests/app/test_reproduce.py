@@ -138,3 +138,10 @@ def test_the_cli_prints_the_plan(tree, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "train gru-small-oxiod" in text and "dry run" in text
     assert not (tmp_path / "o").exists()
+
+
+def test_models_are_named_space_or_comma_separated_once_each():
+    assert reproduce.parse_models("riot,gru") == ["riot", "gru"]
+    assert reproduce.parse_models(["riot,gru", "ariot", "riot"]) == ["riot", "gru", "ariot"]
+    with pytest.raises(RiotlogError, match="--models 'riot,lstm': expected some of riot"):
+        reproduce.parse_models(["riot", "lstm"])
