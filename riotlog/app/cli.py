@@ -280,9 +280,11 @@ def _cmd_replay(a: argparse.Namespace) -> int:
         for line in r.lines():
             console.out(line)
 
-    replay.serve([Path(p) for p in a.logs], speed=a.speed, loop=a.loop, host=a.host,
-                 port=a.port, on_ready=ready)
-    return 0
+    if replay.serve([Path(p) for p in a.logs], speed=a.speed, loop=a.loop, host=a.host,
+                    port=a.port, on_ready=ready):
+        console.err("riotlog: interrupted: the server stopped")
+        return EXIT_INTERRUPTED
+    return EXIT_OK
 
 
 def _cmd_layout(a: argparse.Namespace) -> int:

@@ -41,8 +41,8 @@ Each client has its own queue, as long as the whole timeline (at least
 behind, and one that stops reading slows no other client and holds at most that much;
 clients may come and go.
 
-:func:`serve` returns when ``stop_event`` is set or on Ctrl-C (KeyboardInterrupt), after
-stopping the server.
+:func:`serve` returns when ``stop_event`` is set (False) or on Ctrl-C (KeyboardInterrupt:
+True), after stopping the server.
 """
 
 from __future__ import annotations
@@ -491,12 +491,13 @@ def _url(host: str, port: int) -> str:
 def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
           host: str = names.REPLAY_HOST, port: int = names.REPLAY_PORT,
           on_ready: Callable[[Ready], None] | None = None,
-          stop_event: threading.Event | None = None, unpaced: bool = False) -> None:
+          stop_event: threading.Event | None = None, unpaced: bool = False) -> bool:
     """Replay ``logs`` on a WebSocket server at ``host:port`` until stopped.
 
     ``speed`` is a factor of real time; ``port`` 0 picks a free port. ``on_ready`` gets a
     :class:`Ready` (its ``str`` is the ws:// URL) once the server listens. Returns when
-    ``stop_event`` is set or on KeyboardInterrupt, the server stopped. A missing or corrupt
+    ``stop_event`` is set (False) or on KeyboardInterrupt (True: interrupted, so that the CLI
+    exits 130), the server stopped. A missing or corrupt
     log, a bad speed or a port in use is a :class:`RiotlogError`, raised before anything
     listens. ``unpaced`` (benchmarks): once playing, every message is sent as fast as the
     server takes them, whatever the speed.
@@ -538,9 +539,10 @@ def serve(logs: list[Path], *, speed: float = 1.0, loop: bool = False,
                 if delay > 0:
                     stop.wait(delay)
         except KeyboardInterrupt:
-            pass
+            return True
         finally:
             server.stop()
+    return False
 
 
 def _close_channels(logs: list[_Log]) -> None:

@@ -180,3 +180,48 @@ def test_a_list_option_s_errors_are_argparse_s(argv, message, capsys):
         build_parser().parse_args(argv)
     assert e.value.code == 2
     assert capsys.readouterr().err.splitlines()[-1] == f"riotlog {argv[0]}: error: {message}"
+
+
+def _ingested_log(tree, lake) -> str:
+    from riotlog.ingest import pipeline
+
+    pipeline.ingest(tree, lake)
+    return str(sorted((lake / "logs").glob("*.mcap"))[0])
+
+
+def test_replay_stopped_by_ctrl_c_exits_130_in_one_line(tiny_tree, tmp_path):
+    """The README's exit status 130 for Ctrl-C: the server listening (its port answers),
+    SIGINT, and the process says so in one line and exits 130 (it once exited 0)."""
+    import re
+    import selectors
+    import signal
+    import time
+
+    from websockets.sync.client import connect
+
+    from riotlog.schemas import names
+
+    log = _ingested_log(tiny_tree, tmp_path / "lake")
+    proc = subprocess.Popen([sys.executable, "-m", "riotlog", "replay", log, "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        port = None
+        with selectors.DefaultSelector() as sel:
+            sel.register(proc.stdout, selectors.EVENT_READ)
+            while port is None and time.monotonic() < deadline and proc.poll() is None:
+                if sel.select(timeout=deadline - time.monotonic()):
+                    m = re.search(r"ws://127\.0\.0\.1:(\d+)", proc.stdout.readline())
+                    port = int(m.group(1)) if m else None
+        assert port, f"no URL printed within 60 s: {proc.poll()} {proc.stderr.read() if proc.poll() is not None else ''}"
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=[names.WS_SUBPROTOCOL],
+                     open_timeout=10) as ws:
+            ws.recv(timeout=10)  # it listens, and speaks: its serverInfo
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert err.splitlines() == ["riotlog: interrupted: the server stopped"], err
