@@ -85,16 +85,20 @@ class _Parser(argparse.ArgumentParser):
             self._trying = False
 
     def parse_known_args(self, args=None, namespace=None):
-        tail = [a for a in self._actions if not a.option_strings and a.nargs is None]
-        if not tail or not any(isinstance(a, _Extend) for a in self._actions):
+        if not any(isinstance(a, _Extend) for a in self._actions):
             return super().parse_known_args(args, namespace)
         args = sys.argv[1:] if args is None else list(args)
         try:
             ns, extras = self._parse(args, namespace)
-            ns.__dict__.pop(_LAST_LIST, None)
-            return ns, extras
         except _Retry as e:
-            first = str(e)
+            ns, extras = self._give_back(args, namespace, str(e))
+        ns.__dict__.pop(_LAST_LIST, None)
+        return ns, extras
+
+    def _give_back(self, args, namespace, first: str):
+        """Parse again without requiring the one-value positionals, then give those that
+        went missing the last values of the list option given last."""
+        tail = [a for a in self._actions if not a.option_strings and a.nargs is None]
         required = [a.required for a in tail]
         try:
             for a in tail:
@@ -105,7 +109,7 @@ class _Parser(argparse.ArgumentParser):
         finally:
             for a, r in zip(tail, required):
                 a.required = r
-        last, n = ns.__dict__.pop(_LAST_LIST, (None, 0))
+        last, n = getattr(ns, _LAST_LIST, (None, 0))
         missing = [a for a in tail if getattr(ns, a.dest) is None]
         if not missing or last is None or last.type is not None or n <= len(missing):
             self.error(first)

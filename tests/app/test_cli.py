@@ -151,6 +151,7 @@ def test_every_list_option_takes_its_values_both_ways(command, option, needed):
     for form in forms:
         args = build_parser().parse_args([command, *needed, *form])
         assert getattr(args, option.dest) == [convert(x) for x in v], form
+        assert not [k for k in vars(args) if k.startswith("_")]  # the parser's own notes
         if option.type is not None:
             continue  # a typed option's values are its own: a name after them is refused
         args = build_parser().parse_args([command, *form, *needed])
