@@ -14,9 +14,12 @@ The stages, in order, all under ``DIR`` (the lake is ``DIR/lake``):
    gives figures of the paper's magnitude, marked so everywhere), and the stationary
    baseline;
 5. eval of each split's test sequences (``lake/reports/eval-<split>/``);
-6. the report ``DIR/report.md``: for each split, the paper's Table 1 layout with the
-   published figures beside ours (:mod:`riotlog.eval.table1`), from the lake's metrics
-   through :mod:`riotlog.lake.catalog`.
+6. the report ``DIR/report.md`` (:mod:`riotlog.eval.reproduce_report`): for each split, the
+   paper's Table 1 layout with the published figures beside ours (:mod:`riotlog.eval.table1`),
+   from the lake's metrics through :mod:`riotlog.lake.catalog`.
+
+Each stage is made by a function of its own (``_ingest_stage``, ``_train_stage``, ...) from
+the :class:`_Setup` they share; :func:`_stages` lists them in this order.
 
 Each stage has a key: the sha256 of its inputs (the source files' names, sizes and times
 for ingest; the files a stage reads and its parameters for the others). ``DIR/reproduce.json``
@@ -139,240 +142,255 @@ def parse_models(text: str | list[str] | tuple[str, ...]) -> list[str]:
 
 # --- the stages ---------------------------------------------------------------------------------
 
-def _stages(root: Path, out: Path, models: list[str], configs: dict[str, Any], label: str,
-            resume: bool, jobs: int, plots: bool, log: Callable[[str], None]) -> list[Stage]:
-    from riotlog.lake import splits, tables
+@dataclass(frozen=True)
+class _Setup:
+    """What the stages of one reproduction share: where it reads and writes, and how."""
 
-    lake = out / LAKE_DIR
-    seqs = tables.sequences_path(lake)
-    runs_dir = lake / names.LAKE_RUNS
+    root: Path
+    out: Path
+    models: list[str]
+    configs: dict[str, Any]  #: model kind -> a built-in's name or a RunConfig
+    label: str
+    resume: bool
+    jobs: int
+    plots: bool
+    log: Callable[[str], None]
 
-    def split_file(name: str) -> Path:
-        return splits.split_path(lake, name)
+    @property
+    def lake(self) -> Path:
+        return self.out / LAKE_DIR
 
-    def version(kind: str, split: str) -> str:
-        return f"{kind}-{label}-{split}"
+    @property
+    def sequences(self) -> Path:
+        from riotlog.lake import tables
 
-    stages: list[Stage] = []
+        return tables.sequences_path(self.lake)
 
-    # 1. ingest
-    def ingest(bar) -> None:
+    @property
+    def runs_dir(self) -> Path:
+        return self.lake / names.LAKE_RUNS
+
+    def split_file(self, name: str) -> Path:
+        from riotlog.lake import splits
+
+        return splits.split_path(self.lake, name)
+
+    def version(self, kind: str, split: str) -> str:
+        return f"{kind}-{self.label}-{split}"
+
+    def estimates(self, version: str) -> Path:
+        from riotlog.lake import tables
+
+        return tables.tables_dir(self.lake) / names.TABLE_ESTIMATES / version
+
+    def eval_dir(self, split: str) -> Path:
+        return self.lake / names.LAKE_REPORTS / f"{names.REPORT_EVAL_PREFIX}{EVAL_SPLIT[split]}"
+
+    def eval_versions(self, split: str) -> list[str]:
+        vs = [names.VERSION_STATIONARY]
+        for kind in self.models:
+            v = self.version(kind, split)
+            vs += [v, v + names.TRUTH_PRIORS_SUFFIX]
+        return vs
+
+
+def _ingest_stage(s: _Setup) -> Stage:
+    def run(bar) -> None:
         from riotlog.ingest import pipeline
 
-        report = pipeline.ingest(root, lake, jobs=jobs,
+        report = pipeline.ingest(s.root, s.lake, jobs=s.jobs,
                                  on_progress=lambda r, done, total: bar.update(done, total))
+        if report.interrupted:  # Ctrl-C: a part of the lake, not recorded as done
+            raise KeyboardInterrupt
         if report.failed:
-            raise RiotlogError(f"ingest of {root}: {len(report.failed)} sequences failed "
-                               f"(riotlog ingest {root} --lake {lake} says which and why)")
+            raise RiotlogError(f"ingest of {s.root}: {len(report.failed)} sequences failed "
+                               f"(riotlog ingest {s.root} --lake {s.lake} says which and why)")
 
-    stages.append(Stage("ingest", lambda: _sha_json(["ingest", tree_fingerprint(root)]), ingest,
-                        seqs.is_file))
+    return Stage("ingest", lambda: _sha_json(["ingest", tree_fingerprint(s.root)]), run,
+                 s.sequences.is_file)
 
-    # 2. splits
-    def make_builtin(name: str) -> Callable[[Any], None]:
-        def run(bar) -> None:
-            info = splits.make_split(lake, name)
-            log(f"  split {name}: " + ", ".join(f"{k} {v}" for k, v in info.counts.items())
-                + f" windows; leakage {sum(info.leakage.values())}")
-        return run
 
-    for name in TRAIN_SPLITS:
-        stages.append(Stage(
-            f"split {name}",
-            lambda name=name: None if not seqs.is_file() else _sha_json(
-                ["split", sha256_file(seqs), splits.builtin_sql(name)]),
-            make_builtin(name), lambda name=name: split_file(name).is_file()))
+def _builtin_split_stage(s: _Setup, name: str) -> Stage:
+    from riotlog.lake import splits
 
-    def unseen(bar) -> None:
+    def key() -> str | None:
+        if not s.sequences.is_file():
+            return None
+        return _sha_json(["split", sha256_file(s.sequences), splits.builtin_sql(name)])
+
+    def run(bar) -> None:
+        info = splits.make_split(s.lake, name)
+        s.log(f"  split {name}: " + ", ".join(f"{k} {v}" for k, v in info.counts.items())
+              + f" windows; leakage {sum(info.leakage.values())}")
+
+    return Stage(f"split {name}", key, run, s.split_file(name).is_file)
+
+
+def _unseen_split_stage(s: _Setup) -> Stage:
+    """``paper-unseen``: the whole sequences split ``paper`` holds out, as test."""
+
+    def run(bar) -> None:
         import duckdb
+
+        from riotlog.lake import splits
 
         rows = duckdb.connect().execute(
             "SELECT seq_id FROM read_parquet(?) GROUP BY seq_id HAVING bool_and(split = ?) "
-            "ORDER BY seq_id", [str(split_file(SPLIT_PAPER)), names.SPLIT_TEST]).fetchall()
+            "ORDER BY seq_id", [str(s.split_file(SPLIT_PAPER)), names.SPLIT_TEST]).fetchall()
         ids = [r[0] for r in rows]
         if not ids:
-            raise RiotlogError(f"split {SPLIT_PAPER} of {lake} holds out no whole sequence: "
+            raise RiotlogError(f"split {SPLIT_PAPER} of {s.lake} holds out no whole sequence: "
                                "nothing unseen to evaluate the paper's protocol on")
         listed = ", ".join("'" + i.replace("'", "''") + "'" for i in ids)
-        splits.make_split(lake, SPLIT_PAPER_UNSEEN, sql=(
+        splits.make_split(s.lake, SPLIT_PAPER_UNSEEN, sql=(
             f"-- the whole sequences split {SPLIT_PAPER} holds out (every window test) as test;\n"
             f"-- the others, whose windows {SPLIT_PAPER} trains on, as train\n"
             f"SELECT seq_id, CASE WHEN seq_id IN ({listed}) THEN '{names.SPLIT_TEST}' "
             f"ELSE '{names.SPLIT_TRAIN}' END AS split FROM sequences"))
-        log(f"  split {SPLIT_PAPER_UNSEEN}: {len(ids)} unseen sequences: {', '.join(ids)}")
+        s.log(f"  split {SPLIT_PAPER_UNSEEN}: {len(ids)} unseen sequences: {', '.join(ids)}")
 
-    stages.append(Stage(f"split {SPLIT_PAPER_UNSEEN}",
-                        lambda: _files_key([split_file(SPLIT_PAPER)]), unseen,
-                        lambda: split_file(SPLIT_PAPER_UNSEEN).is_file()))
+    return Stage(f"split {SPLIT_PAPER_UNSEEN}", lambda: _files_key([s.split_file(SPLIT_PAPER)]),
+                 run, s.split_file(SPLIT_PAPER_UNSEEN).is_file)
 
-    # 3. training
-    def config_json(kind: str) -> Any:
-        c = configs[kind]
-        return c if isinstance(c, str) else c.to_dict()
 
-    def train(kind: str, split: str) -> Callable[[Any], None]:
-        def run(bar) -> None:
-            from riotlog.train import trainer
+def _train_stage(s: _Setup, kind: str, split: str) -> Stage:
+    v = s.version(kind, split)
+    folder = s.runs_dir / v
 
-            v = version(kind, split)
-            folder = runs_dir / v
-            again = folder.exists() and not (resume and (folder / names.RUN_CHECKPOINT).is_file())
-            if again:
-                log(f"  {v}: an unfinished run is there; training it again from the start "
-                    "(--resume continues its checkpoint)")
-                shutil.rmtree(folder)
-            trainer.train_run(lake, split, kind, config=configs[kind], name=v,
-                              resume=folder.exists(), progress=bar.update, log=log)
-        return run
+    def key() -> str | None:
+        if not s.split_file(split).is_file():
+            return None
+        c = s.configs[kind]
+        return _sha_json(["train", kind, c if isinstance(c, str) else c.to_dict(),
+                          sha256_file(s.split_file(split))])
 
-    def trained(kind: str, split: str) -> bool:
-        info = runs_dir / version(kind, split) / names.RUN_INFO
-        if not info.is_file() or not (info.parent / names.RUN_BEST).is_file():
+    def run(bar) -> None:
+        from riotlog.train import trainer
+
+        if folder.exists() and not (s.resume and (folder / names.RUN_CHECKPOINT).is_file()):
+            s.log(f"  {v}: an unfinished run is there; training it again from the start "
+                  "(--resume continues its checkpoint)")
+            shutil.rmtree(folder)
+        trainer.train_run(s.lake, split, kind, config=s.configs[kind], name=v,
+                          resume=folder.exists(), progress=bar.update, log=s.log)
+
+    def trained() -> bool:
+        info = folder / names.RUN_INFO
+        if not info.is_file() or not (folder / names.RUN_BEST).is_file():
             return False
         d = json.loads(info.read_text())
         return d.get("epochs") == d.get("epochs_planned")
 
-    def half_trained(kind: str, split: str) -> str | None:
-        info = runs_dir / version(kind, split) / names.RUN_INFO
+    def half_trained() -> str | None:
+        info = folder / names.RUN_INFO
         if not info.is_file():
             return None
         d = json.loads(info.read_text())
         return (f"interrupted after {d.get('epochs')} of {d.get('epochs_planned')} epochs: "
-                + ("continues its checkpoint" if resume else "starts again (--resume continues)"))
+                + ("continues its checkpoint" if s.resume else "starts again (--resume continues)"))
 
-    for split in TRAIN_SPLITS:
-        for kind in models:
-            stages.append(Stage(
-                f"train {version(kind, split)}",
-                lambda kind=kind, split=split: None if not split_file(split).is_file() else
-                _sha_json(["train", kind, config_json(kind), sha256_file(split_file(split))]),
-                train(kind, split), lambda kind=kind, split=split: trained(kind, split),
-                lambda kind=kind, split=split: half_trained(kind, split)))
+    return Stage(f"train {v}", key, run, trained, half_trained)
 
-    # 4. inference
-    def estimated(v: str, split: str) -> bool:
-        folder = tables.tables_dir(lake) / names.TABLE_ESTIMATES / v
+
+def _infer_stage(s: _Setup, name: str, written: str, title: str, split: str, priors: str,
+                 key: Callable[[], str | None]) -> Stage:
+    """Estimate the test sequences of ``split`` with ``name`` (a run or a baseline), into the
+    version ``written``."""
+
+    def run(bar) -> None:
+        from riotlog.app import estimators
+
+        estimators.infer(name, s.lake, split=split, priors=priors, log=None)
+
+    def estimated() -> bool:
+        folder = s.estimates(written)
         return folder.is_dir() and any(folder.glob("*.parquet"))
 
-    def infer(name: str, split: str, priors: str) -> Callable[[Any], None]:
-        def run(bar) -> None:
-            from riotlog.app import estimators
+    return Stage(title, key, run, estimated)
 
-            estimators.infer(name, lake, split=split, priors=priors, log=None)
-        return run
 
-    for split in TRAIN_SPLITS:
-        ev = EVAL_SPLIT[split]
-        for kind in models:
-            v = version(kind, split)
-            for priors, written in ((names.PRIORS_ESTIMATED, v),
-                                    (names.PRIORS_TRUTH, v + names.TRUTH_PRIORS_SUFFIX)):
-                what = "honest" if priors == names.PRIORS_ESTIMATED else "truth priors, NOT honest"
-                stages.append(Stage(
-                    f"infer {written} ({what})",
-                    lambda v=v, ev=ev, priors=priors: _files_key(
-                        [runs_dir / v / names.RUN_BEST, split_file(ev)]) and _sha_json(
-                        ["infer", priors, _files_key([runs_dir / v / names.RUN_BEST,
-                                                      split_file(ev)])]),
-                    infer(v, ev, priors), lambda w=written, ev=ev: estimated(w, ev)))
-    for split in TRAIN_SPLITS:
-        ev = EVAL_SPLIT[split]
-        stages.append(Stage(
-            f"infer {names.VERSION_STATIONARY} on {ev}",
-            lambda ev=ev: _files_key([split_file(ev)]) and _sha_json(
-                ["infer-baseline", ev, _files_key([split_file(ev)])]),
-            infer(names.VERSION_STATIONARY, ev, names.PRIORS_ESTIMATED),
-            lambda ev=ev: estimated(names.VERSION_STATIONARY, ev)))
+def _run_infer_stages(s: _Setup, kind: str, split: str) -> list[Stage]:
+    """A run's honest inference on its split's evaluated sequences, and beside it the
+    ground-truth priors one (NOT honest)."""
+    v, ev = s.version(kind, split), EVAL_SPLIT[split]
 
-    # 5. eval
-    def eval_versions(split: str) -> list[str]:
-        vs = [names.VERSION_STATIONARY]
-        for kind in models:
-            vs += [version(kind, split), version(kind, split) + names.TRUTH_PRIORS_SUFFIX]
-        return vs
+    def key(priors: str) -> Callable[[], str | None]:
+        def k() -> str | None:
+            inputs = _files_key([s.runs_dir / v / names.RUN_BEST, s.split_file(ev)])
+            return inputs and _sha_json(["infer", priors, inputs])
+        return k
 
-    def eval_dir(split: str) -> Path:
-        return lake / names.LAKE_REPORTS / f"{names.REPORT_EVAL_PREFIX}{EVAL_SPLIT[split]}"
+    return [_infer_stage(s, v, v, f"infer {v} (honest)", ev, names.PRIORS_ESTIMATED,
+                         key(names.PRIORS_ESTIMATED)),
+            _infer_stage(s, v, v + names.TRUTH_PRIORS_SUFFIX,
+                         f"infer {v + names.TRUTH_PRIORS_SUFFIX} (truth priors, NOT honest)",
+                         ev, names.PRIORS_TRUTH, key(names.PRIORS_TRUTH))]
 
-    def eval_key(split: str) -> str | None:
-        folders = [tables.tables_dir(lake) / names.TABLE_ESTIMATES / v
-                   for v in eval_versions(split)]
+
+def _baseline_infer_stage(s: _Setup, split: str) -> Stage:
+    ev = EVAL_SPLIT[split]
+
+    def key() -> str | None:
+        inputs = _files_key([s.split_file(ev)])
+        return inputs and _sha_json(["infer-baseline", ev, inputs])
+
+    return _infer_stage(s, names.VERSION_STATIONARY, names.VERSION_STATIONARY,
+                        f"infer {names.VERSION_STATIONARY} on {ev}", ev,
+                        names.PRIORS_ESTIMATED, key)
+
+
+def _eval_stage(s: _Setup, split: str) -> Stage:
+    ev = EVAL_SPLIT[split]
+
+    def key() -> str | None:
+        folders = [s.estimates(v) for v in s.eval_versions(split)]
         files = [p for f in folders for p in sorted(f.glob("*.parquet"))]
-        if not split_file(EVAL_SPLIT[split]).is_file() or not all(f.is_dir() for f in folders):
+        if not s.split_file(ev).is_file() or not all(f.is_dir() for f in folders):
             return None
-        return _sha_json(["eval", plots, _files_key(files + [split_file(EVAL_SPLIT[split])])])
+        return _sha_json(["eval", s.plots, _files_key(files + [s.split_file(ev)])])
 
-    def evaluate_split(split: str) -> Callable[[Any], None]:
-        def run(bar) -> None:
-            from riotlog.eval import evaluate
+    def run(bar) -> None:
+        from riotlog.eval import evaluate
 
-            evaluate.evaluate(lake, versions=eval_versions(split), split=EVAL_SPLIT[split],
-                              out=eval_dir(split), plots=plots, progress=bar.update)
-        return run
+        evaluate.evaluate(s.lake, versions=s.eval_versions(split), split=ev,
+                          out=s.eval_dir(split), plots=s.plots, progress=bar.update)
 
-    for split in TRAIN_SPLITS:
-        stages.append(Stage(f"eval {EVAL_SPLIT[split]}", lambda split=split: eval_key(split),
-                            evaluate_split(split),
-                            lambda split=split: (eval_dir(split) / names.REPORT_MARKDOWN).is_file()))
-
-    # 6. the report
-    report_path = out / REPORT_FILE
-
-    def report_key() -> str | None:
-        mets = [eval_dir(s) / names.REPORT_METRICS for s in TRAIN_SPLITS]
-        return _files_key(mets) and _sha_json(["report", models, _files_key(mets)])
-
-    def write_report(bar) -> None:
-        text = report_markdown(lake, root, models, label,
-                               {s: eval_dir(s).name for s in TRAIN_SPLITS},
-                               {s: [(k, version(k, s)) for k in models] for s in TRAIN_SPLITS})
-        atomic.write_bytes(report_path, text.encode())
-
-    stages.append(Stage("report", report_key, write_report, report_path.is_file))
-    return stages
+    return Stage(f"eval {ev}", key, run, (s.eval_dir(split) / names.REPORT_MARKDOWN).is_file)
 
 
-# --- the report ----------------------------------------------------------------------------------
+def _report_stage(s: _Setup) -> Stage:
+    path = s.out / REPORT_FILE
 
-def report_markdown(lake: Path, root: Path, models: list[str], label: str,
-                    reports: dict[str, str], versions: dict[str, list[tuple[str, str]]]) -> str:
-    """``DIR/report.md``: a Table 1 a split, from the lake's ``metrics`` and ``sequences``
-    views."""
-    from riotlog.eval import table1
-    from riotlog.lake import catalog
+    def key() -> str | None:
+        mets = [s.eval_dir(split) / names.REPORT_METRICS for split in TRAIN_SPLITS]
+        return _files_key(mets) and _sha_json(["report", s.models, _files_key(mets)])
 
-    lines = [f"# Reproduction of the RIOT paper's Table 1 on {root}", "",
-             (f"Models {', '.join(models)} with the `{label}` configurations; metrics in the x-y "
-             "plane, ATE and RTE (Δt = 1 s) in metres, sample-weighted means over the "
-             "evaluated sequences that have each column's value, `(n)` sequences. "
-             "*Published*: the paper's Table 1. *honest*: each window's priors are the "
-             "model's own estimates, from the ground-truth pose at the first sample only. "
-             "*truth priors (NOT honest)*: the ground-truth position priors of every window, "
-             "the test-time protocol that gives figures of the paper's magnitude "
-             "(docs/models.md). `stationary`: never moving from the first pose."), ""]
-    for split, report in reports.items():
-        rows = catalog.run_query(lake, (
-            "SELECT m.version, m.seq_id, m.n_samples, m.ate_m, m.rte_m, s.user, s.attachment, "
-            "s.activity, s.device FROM metrics m JOIN sequences s USING (seq_id) "
-            f"WHERE m.report = '{report}' ORDER BY m.version, m.seq_id")).to_pylist()
-        by_version: dict[str, list[dict]] = {}
-        for r in rows:
-            by_version.setdefault(r["version"], []).append(r)
-        ours = []
-        for kind, v in versions[split]:
-            title = table1.MODEL_TITLES.get(kind, kind)
-            ours.append(table1.our_row(f"{title}, ours, honest (`{v}`)", by_version.get(v, [])))
-            tv = v + names.TRUTH_PRIORS_SUFFIX
-            ours.append(table1.our_row(f"{title}, ours, truth priors, NOT honest (`{tv}`)",
-                                       by_version.get(tv, [])))
-        ours.append(table1.our_row(f"`{names.VERSION_STATIONARY}`, ours",
-                                   by_version.get(names.VERSION_STATIONARY, [])))
-        seqs = sorted({r["seq_id"] for r in rows})
-        lines += table1.markdown(SPLIT_TITLES[split], ours, models)
-        lines += [(f"Evaluated sequences ({len(seqs)}): {', '.join(seqs) or 'none'}; the full "
-                   f"report with plots: `lake/{names.LAKE_REPORTS}/{report}/"
-                   f"{names.REPORT_MARKDOWN}`."), ""]
-    return "\n".join(lines)
+    def run(bar) -> None:
+        from riotlog.eval import reproduce_report
+
+        sections = [reproduce_report.Section(
+            SPLIT_TITLES[split], s.eval_dir(split).name,
+            tuple((kind, s.version(kind, split)) for kind in s.models))
+            for split in TRAIN_SPLITS]
+        text = reproduce_report.markdown(s.lake, s.root, s.models, s.label, sections)
+        atomic.write_bytes(path, text.encode())
+
+    return Stage("report", key, run, path.is_file)
+
+
+def _stages(s: _Setup) -> list[Stage]:
+    """Every stage, in the order they run (the module docstring's)."""
+    return [
+        _ingest_stage(s),
+        *(_builtin_split_stage(s, name) for name in TRAIN_SPLITS),
+        _unseen_split_stage(s),
+        *(_train_stage(s, kind, split) for split in TRAIN_SPLITS for kind in s.models),
+        *(st for split in TRAIN_SPLITS for kind in s.models
+          for st in _run_infer_stages(s, kind, split)),
+        *(_baseline_infer_stage(s, split) for split in TRAIN_SPLITS),
+        *(_eval_stage(s, split) for split in TRAIN_SPLITS),
+        _report_stage(s),
+    ]
 
 
 # --- running -------------------------------------------------------------------------------------
@@ -437,7 +455,7 @@ def reproduce(root: Path, out: Path, *, config: str | dict[str, Any] = "small",
         raise RiotlogError(f"--out {out}: not empty and holds no {STATE_FILE}: not a "
                            "reproduction folder; choose another")
     state = _read_state(state_path)
-    stages = _stages(root, out, models, configs, label, resume, jobs, plots, log)
+    stages = _stages(_Setup(root, out, models, configs, label, resume, jobs, plots, log))
     lines = plan(stages, state)
     result = ReproduceResult(out, lines)
     if dry_run:

@@ -145,3 +145,24 @@ def test_models_are_named_space_or_comma_separated_once_each():
     assert reproduce.parse_models(["riot,gru", "ariot", "riot"]) == ["riot", "gru", "ariot"]
     with pytest.raises(RiotlogError, match="--models 'riot,lstm': expected some of riot"):
         reproduce.parse_models(["riot", "lstm"])
+
+
+def test_ctrl_c_in_ingest_stops_the_reproduction_and_records_no_ingest(tree, tmp_path):
+    """Interrupted (SIGINT at the 11th atomic write: the first is reproduce.json, the next
+    are ingest's, here in its third sequence), it exits 130 in one line and records no
+    ingest: it once went on to split and train on two sequences of eight, and skipped ingest
+    ever after. (Not earlier: a SIGINT while the first sequence's modules are imported on
+    two threads can land in importlib's lock callback and hang Python.)"""
+    import subprocess
+    import sys
+
+    from riotlog import atomic
+
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "riotlog", "reproduce", str(tree), "--out", str(out),
+                        "--models", "riot", "--jobs", "1"], capture_output=True, text=True,
+                       timeout=300, env={**os.environ, atomic.KILL_AT_ENV: "11:INT"})
+    assert r.returncode == 130, r.stderr
+    assert r.stderr.splitlines() == ["riotlog: interrupted"]
+    assert "ingest" not in (out / reproduce.STATE_FILE).read_text()
+    assert 0 < len(list((out / reproduce.LAKE_DIR / names.LAKE_LOGS).glob("*.mcap"))) < 8
