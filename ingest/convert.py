@@ -142,7 +142,7 @@ def _android_recording(src: SequenceSource, imu: np.ndarray, vicon: np.ndarray) 
 def _tango_recording(src: SequenceSource, imu: np.ndarray, tango_rows: np.ndarray) -> Recording:
     """Large scale: every IMU row a sample, in time order; Tango poses where there are some."""
     f32 = np.float32
-    t_unix = np.rint(imu[:, fmt.IMU_TIME] * 100).astype(np.int64) * (names.NS_PER_S // 100)
+    t_unix = tango.imu_time_ns(imu)
     order = tango.imu_order(t_unix, src.imu_path)
     reordered = np.zeros(imu.shape[0], dtype=bool)
     reordered[order] = order != np.arange(imu.shape[0])  # rows that moved
@@ -150,8 +150,7 @@ def _tango_recording(src: SequenceSource, imu: np.ndarray, tango_rows: np.ndarra
     gravity_g = imu[:, fmt.IMU_GRAVITY]
     user_g = imu[:, fmt.IMU_USER_ACCEL]
     gyro = imu[:, fmt.IMU_ROTATION_RATE]
-    up = -gravity_g / np.linalg.norm(gravity_g, axis=1, keepdims=True)
-    al = tango.align(t_unix, gyro, up, tango_rows, src.vicon_path)
+    al = tango.align(t_unix, gyro, tango.phone_up(gravity_g), tango_rows, src.vicon_path)
     gt = tango.interpolate(al, tango_rows, t_unix)
     flags, counts = quality.check(imu, gt.pos, gt.quat)
     flags |= gt.flags

@@ -637,7 +637,8 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
             sv.write_nexus5(tables, rng, syn / imu_name(k), syn / gt)
             rows = n_rows
         else:
-            rows = sv.write_large_scale(tables, rng, syn / imu_name(k), syn / gt)
+            rows = sv.write_large_scale(tables, rng, syn / imu_name(k), syn / gt,
+                                        loose=k % sv.LOOSE_EVERY == 0)
         written.append(SynthSequence(folder, k, HANDHELD, WALKING, DEFAULT_USER, device, rows,
                                      syn / imu_name(k), syn / gt, tables.path_length_m))
         if progress is not None:

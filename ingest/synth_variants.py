@@ -12,7 +12,9 @@ has more rows than the IMU file, minus the last grid point), a coarse time colum
 seconds: 5 significant digits of a time of day), stale rows (repeats of the row before),
 one run of placeholder rows (position 0, the fixed quaternion) and the Tango held upright,
 :data:`TANGO_TURN_DEG` off the phone's heading, so that only its yaw rate is shared with the
-phone.
+phone. Every :data:`LOOSE_EVERY`-th one (``tango3.csv``, ``tango6.csv``, ...) is held
+loosely: its heading also swings slowly against the phone's (:data:`LOOSE_SWING_DEG`), so
+that the turn-band fit is weak but coherent (``docs/oxiod.md``), as a published file's may be.
 
 The motion is :mod:`riotlog.ingest.synth`'s. Files are formatted row by row (these are
 small test and demo corpora, not benchmarks).
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from riotlog import geometry
 from riotlog.ingest import format as fmt
 from riotlog.ingest import synth_motion as sm
 from riotlog.schemas import names
@@ -37,6 +40,12 @@ TANGO_OFFSET_M = np.array([0.3, -0.2, 0.5])  #: the Tango beside the phone
 #: the Tango's heading minus the phone's, degrees (the real files: 9-19° on 9 of 10,
 #: ``carried_turn_deg``): it is not held as the Vicon marker is mounted (172°)
 TANGO_TURN_DEG = 15.0
+LOOSE_EVERY = 3  #: large-scale sequence k is held loosely where k is a multiple of this
+#: rms swing of a loosely held Tango's heading against the phone's, degrees, in periods of
+#: about LOOSE_SWING_S or longer: a turn-band correlation of 0.68-0.81 on 1.5-minute
+#: sequences of seeds 0-5 (measured), while 83-100% of their 20 s windows still find the lag
+LOOSE_SWING_DEG = 120.0
+LOOSE_SWING_S = 15.0
 
 
 def _fmt(x: float) -> str:
@@ -73,9 +82,17 @@ def write_nexus5(tables, rng: np.random.Generator, imu_path: Path, vi_path: Path
     _csv(vi_path, _vicon_rows(NEXUS_TIME, tables.frames, tables.vicon))
 
 
+def _swing(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n,) a loosely held Tango's heading against the phone's, rad: smooth noise of
+    LOOSE_SWING_DEG rms, nothing faster than about 1 / LOOSE_SWING_S."""
+    x = geometry.lowpass(rng.normal(size=n), 1.0 / LOOSE_SWING_S, names.SYN_RATE_HZ)
+    return np.radians(LOOSE_SWING_DEG) * (x - x.mean()) / max(float(x.std()), 1e-12)
+
+
 def write_large_scale(tables, rng: np.random.Generator, imu_path: Path,
-                      tango_path: Path) -> int:
-    """Write the pair; returns the number of IMU rows."""
+                      tango_path: Path, loose: bool = False) -> int:
+    """Write the pair; returns the number of IMU rows. ``loose``: the Tango held loosely
+    (:func:`_swing`)."""
     imu, vicon = tables.imu, tables.vicon
     n_grid = imu.shape[1]
     drops = np.sort(rng.choice(np.arange(200, n_grid - 200), size=max(2, n_grid // 1000),
@@ -91,8 +108,8 @@ def write_large_scale(tables, rng: np.random.Generator, imu_path: Path,
     n_tango = n_grid - 1
     q_marker = np.vstack([vicon[6], vicon[3:6]])[:, :n_tango]  # (4, n) w, x, y, z
     q_phone = sm.qmul(q_marker, sm.qaxis(2, -np.radians(names.PHONE_TO_MARKER_YAW_DEG)))
-    q = sm.qmul(sm.qmul(sm.qaxis(2, np.radians(TANGO_TURN_DEG)), q_phone),
-                sm.qaxis(0, np.radians(80.0)))
+    turn = np.radians(TANGO_TURN_DEG) + (_swing(rng, n_tango) if loose else 0.0)
+    q = sm.qmul(sm.qmul(sm.qaxis(2, turn), q_phone), sm.qaxis(0, np.radians(80.0)))
     pos = vicon[0:3, :n_tango] + TANGO_OFFSET_M[:, None]
     t = TANGO_CLOCK0 + np.arange(n_tango) * 0.01
     stale = rng.random(n_tango) < 0.06

@@ -11,6 +11,12 @@ the one motion both devices share (they are not rigidly attached), and their tur
 (below 0.3 Hz) is cross-correlated. Eight files are start-aligned (the lag is within the
 turn band's ±20 samples of scatter and snapped to 0), two are shifted by 1462 and 1307 rows.
 
+A fit is used as it is where its correlation is strong (all ten: 0.96-1.00; one walk's IMU
+against another walk's Tango reaches 0.83), and used but flagged where it is weaker yet
+coherent: most of the file's 20 s windows find the same lag on their own, over most of the
+IMU (the ten: 92-100% of the windows; another walk's Tango: 40% or less where it covers the
+IMU). Only a fit that finds nothing coherent is refused.
+
 Then every IMU sample gets the ground truth interpolated from the usable (fresh, not
 placeholder) Tango rows around it, or none (NaN and a flag): outside the Tango span, near a
 placeholder, across a gap or a jump. Nothing is invented.
@@ -28,12 +34,58 @@ from riotlog.errors import InputError
 from riotlog.schemas import names
 
 from . import format as fmt
+from . import oxiod
 
 TURN_CUTOFF_HZ = 0.3  #: the turn band: both devices turn together, their gait differs
 SNAP_SAMPLES = 20  #: a turn-band lag this small is the start-aligned file's 0
-WINDOW_SAMPLES = 2000  #: windows of 20 s for the scatter of the lag
+WINDOW_SAMPLES = 2000  #: windows of 20 s, every 10 s, for the coherence of the fit
+WINDOW_SEARCH = 250  #: each window's own lag is searched within ± this of the file's, samples
+#: a window's own lag this close to the file's agrees with it (the turn band's scatter)
+WINDOW_AGREE_SAMPLES = SNAP_SAMPLES
+WINDOW_MIN_TURN = 0.05  #: rad/s, std of the phone's turn-band rate: a window with less is not scanned
 _RATE = names.SYN_RATE_HZ
 _DT_NS = names.SYN_PERIOD_NS
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The turn-band fit of a Tango file to an IMU file, before anything is decided."""
+
+    lag_turn: float  #: the whole file's turn-band cross-correlation lag, samples (sub-sample)
+    r_turn: float  #: the correlation at lag_turn
+    cover: float  #: share of the IMU's grid that has Tango rows at lag_turn
+    window_lags: np.ndarray  #: (w,) each turning 20 s window's own lag, samples
+    window_r: np.ndarray  #: (w,) its correlation there
+
+    @property
+    def agreeing(self) -> np.ndarray:
+        """(w,) bool: the window's own lag is the file's, within WINDOW_AGREE_SAMPLES."""
+        return np.abs(self.window_lags - round(self.lag_turn)) <= WINDOW_AGREE_SAMPLES
+
+    @property
+    def agree(self) -> float:
+        """Share of the turning windows that agree (NaN: none turns)."""
+        return float(self.agreeing.mean()) if self.window_lags.size else float("nan")
+
+    @property
+    def strong(self) -> bool:
+        return bool(self.r_turn >= names.TANGO_STRONG_CORRELATION)
+
+    @property
+    def coherent(self) -> bool:
+        """Strong, or weaker but the same lag found in most of the file's windows
+        (docs/oxiod.md: the thresholds lie between the real pairs' figures and those of
+        one walk's IMU against another walk's Tango)."""
+        return self.strong or bool(
+            self.cover >= names.TANGO_MIN_COVER
+            and self.window_lags.size >= names.TANGO_MIN_WINDOWS
+            and self.agree >= names.TANGO_MIN_AGREEMENT)
+
+    def describe(self) -> str:
+        return (f"the turn-band correlation of the phone's and the Tango's yaw rates is "
+                f"{self.r_turn:.2f} (lag {self.lag_turn:.0f} samples, covering "
+                f"{self.cover:.0%} of the IMU), {int(self.agreeing.sum())} of "
+                f"{self.window_lags.size} turning 20 s windows find that lag")
 
 
 @dataclass(frozen=True)
@@ -41,20 +93,41 @@ class Alignment:
     """How a Tango file was put on the IMU clock, and how well it fits."""
 
     lag: int  #: applied: Tango row j is at IMU grid point j - lag (samples)
-    lag_turn: float  #: the turn-band cross-correlation lag, samples (sub-sample)
-    r_turn: float  #: the correlation at lag_turn
-    window_std: float  #: std of the lags of 20 s windows (NaN: none usable), samples
+    fit: Fit
     t_ns: np.ndarray  #: (N,) int64 each Tango row's time on the IMU clock (unix ns)
+
+    @property
+    def lag_turn(self) -> float:
+        return self.fit.lag_turn
+
+    @property
+    def r_turn(self) -> float:
+        return self.fit.r_turn
+
+    @property
+    def weak(self) -> bool:
+        """Coherent but below TANGO_STRONG_CORRELATION: used, and flagged."""
+        return not self.fit.strong
+
+    @property
+    def window_std(self) -> float:
+        """std of the agreeing windows' lags (NaN: fewer than two), samples."""
+        lags = self.fit.window_lags[self.fit.agreeing]
+        return float(np.std(lags)) if lags.size > 1 else float("nan")
 
     @property
     def residual(self) -> float:
         return self.lag_turn - self.lag
 
     def figures(self) -> dict:
+        def rounded(x: float, digits: int) -> float | None:
+            return round(x, digits) if np.isfinite(x) else None
+
         return {"tango_lag": self.lag, "tango_lag_turn": round(self.lag_turn, 2),
                 "tango_residual": round(self.residual, 2), "tango_r": round(self.r_turn, 4),
-                "tango_window_std": (None if not np.isfinite(self.window_std)
-                                     else round(self.window_std, 2))}
+                "tango_window_std": rounded(self.window_std, 2),
+                "tango_agree": rounded(self.fit.agree, 3),
+                "tango_cover": round(self.fit.cover, 3), "tango_weak": self.weak}
 
 
 # --- rows -----------------------------------------------------------------------------------
@@ -126,11 +199,39 @@ def _pearson_lag(a: np.ndarray, b: np.ndarray, center: int, half: int) -> tuple[
     return float(lags[p] + frac), float(r[p])
 
 
-def align(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
-          tango_path: Path) -> Alignment:
-    """Put the rows of ``tango`` (N, 9, as read) on the IMU clock. ``imu_t_ns`` (n,) unix ns
+def _window_lags(a: np.ndarray, b: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each turning 20 s window of ``a`` (every 10 s) against ``b``: its own (sub-sample) lag
+    within ``lag`` ± WINDOW_SEARCH, where that whole range overlaps ``b``, and the Pearson
+    correlation there: (w,) lags and (w,) correlations."""
+    w, h = WINDOW_SAMPLES, WINDOW_SEARCH
+    cb = np.concatenate([[0.0], np.cumsum(b)])
+    cb2 = np.concatenate([[0.0], np.cumsum(b * b)])
+    lags, rs = [], []
+    for s in range(0, len(a) - w + 1, w // 2):
+        seg = a[s:s + w]
+        lo = s + lag - h
+        if seg.std() < WINDOW_MIN_TURN or lo < 0 or lo + w + 2 * h > len(b):
+            continue
+        x = seg - seg.mean()
+        num = np.correlate(b[lo:lo + w + 2 * h], x, "valid")  # (2h + 1,) one a lag
+        mean = (cb[lo + w:lo + w + 2 * h + 1] - cb[lo:lo + 2 * h + 1]) / w
+        var = (cb2[lo + w:lo + w + 2 * h + 1] - cb2[lo:lo + 2 * h + 1]) / w - mean ** 2
+        r = num / (w * x.std() * np.sqrt(np.maximum(var, 1e-30)))
+        p = int(np.argmax(r))
+        frac = 0.0
+        if 0 < p < len(r) - 1:
+            den = r[p - 1] - 2 * r[p] + r[p + 1]
+            frac = 0.5 * (r[p - 1] - r[p + 1]) / den if den < 0 else 0.0
+        lags.append(lag - h + p + frac)
+        rs.append(float(r[p]))
+    return np.asarray(lags, dtype=np.float64), np.asarray(rs, dtype=np.float64)
+
+
+def fit(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
+        tango_path: Path) -> Fit:
+    """The turn-band fit of ``tango`` (N, 9, as read) to the IMU: ``imu_t_ns`` (n,) unix ns
     sorted, ``gyro`` (n, 3) rad/s and ``up`` (n, 3) unit vectors in the body frame, sorted
-    alike. Refuses (InputError) a file whose correlation is below TANGO_MIN_CORRELATION."""
+    alike. Decides nothing; refuses (InputError) only a file with too few usable rows."""
     pos, q = tango[:, fmt.TANGO_POSITION], tango[:, fmt.TANGO_QUAT_XYZW]
     bad = placeholder_rows(pos, q)
     usable = ~bad & ~stale_rows(pos, q)
@@ -143,25 +244,29 @@ def align(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndar
     phone_rate = np.interp(grid, imu_t_ns, (gyro * up).sum(axis=1))
     a, b = _lowpass(phone_rate), _lowpass(tango_rate)
     coarse = _xcorr_fft(a, b, len(a) // 2)
-    lag_turn, r_turn = _pearson_lag(a, b, coarse, 250)
-    if not r_turn >= names.TANGO_MIN_CORRELATION:
-        raise InputError(tango_path, None, f"cannot be aligned to the IMU: the turn-band "
-                         f"correlation of the phone's and the Tango's yaw rates is {r_turn:.2f} "
-                         f"(lag {lag_turn:.0f} samples), expected at least "
-                         f"{names.TANGO_MIN_CORRELATION}")
-    lag = 0 if abs(lag_turn) < SNAP_SAMPLES else int(round(lag_turn))
-    window_lags = []
-    for s in range(0, len(a) - WINDOW_SAMPLES + 1, WINDOW_SAMPLES // 2):
-        seg = a[s:s + WINDOW_SAMPLES]
-        lo = s + lag - 40
-        if seg.std() < 0.05 or lo < 0 or lo + WINDOW_SAMPLES + 80 > len(b):
-            continue
-        L, r = _pearson_lag(seg, b[lo:lo + WINDOW_SAMPLES + 80], 40, 40)
-        if r > names.TANGO_MIN_CORRELATION:
-            window_lags.append(L - 40 + lag)
-    t_ns = imu_t_ns[0] + (np.arange(len(q), dtype=np.int64) - lag) * _DT_NS
-    return Alignment(lag, lag_turn, r_turn,
-                     float(np.std(window_lags)) if window_lags else float("nan"), t_ns)
+    lag_turn, r_turn = _pearson_lag(a, b, coarse, WINDOW_SEARCH)
+    lag = int(round(lag_turn))
+    cover = max(0, min(len(a), len(b) - lag) - max(0, -lag)) / len(a)
+    window_lags, window_r = _window_lags(a, b, lag)
+    return Fit(lag_turn, r_turn, cover, window_lags, window_r)
+
+
+def align(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
+          tango_path: Path) -> Alignment:
+    """Put the rows of ``tango`` (N, 9, as read) on the IMU clock (the arguments as
+    :func:`fit`'s). A fit below TANGO_STRONG_CORRELATION is used where it is coherent (the
+    Alignment is ``weak``); one that finds nothing coherent is refused (InputError)."""
+    found = fit(imu_t_ns, gyro, up, tango, tango_path)
+    if not found.coherent:
+        raise InputError(tango_path, None, f"cannot be aligned to the IMU: {found.describe()}; "
+                         f"expected a correlation of at least "
+                         f"{names.TANGO_STRONG_CORRELATION}, or at least "
+                         f"{names.TANGO_MIN_AGREEMENT:.0%} of at least "
+                         f"{names.TANGO_MIN_WINDOWS} windows finding the lag, covering at "
+                         f"least {names.TANGO_MIN_COVER:.0%}")
+    lag = 0 if abs(found.lag_turn) < SNAP_SAMPLES else int(round(found.lag_turn))
+    t_ns = imu_t_ns[0] + (np.arange(tango.shape[0], dtype=np.int64) - lag) * _DT_NS
+    return Alignment(lag, found, t_ns)
 
 
 # --- interpolation ----------------------------------------------------------------------------
@@ -219,9 +324,36 @@ def interpolate(al: Alignment, tango: np.ndarray, t_ns: np.ndarray) -> GroundTru
     p = pos[a] + u[:, None] * (pos[b] - pos[a])
     quat = _wxyz(_slerp(q[a], q[b], u))
     none = (flags & names.FLAGS_NO_GT) != 0
+    if al.weak:
+        flags |= np.where(none, 0, names.FLAG_GT_WEAK_ALIGNMENT).astype(np.uint16)
     p[none] = np.nan
     quat[none] = np.nan
     return GroundTruth(p, quat, flags, row)
+
+
+def imu_time_ns(imu: np.ndarray) -> np.ndarray:
+    """(n,) int64 each large-scale IMU row's unix time (its column 0, printed to 10 ms), ns."""
+    return np.rint(imu[:, fmt.IMU_TIME] * 100).astype(np.int64) * (names.NS_PER_S // 100)
+
+
+def phone_up(gravity_g: np.ndarray) -> np.ndarray:
+    """(n, 3) world up in the body frame from CoreMotion's gravity (n, 3) G."""
+    return -gravity_g / np.linalg.norm(gravity_g, axis=1, keepdims=True)
+
+
+def read_phone(imu_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A large-scale ``imuK.csv`` as :func:`fit` takes it: times (n,) unix ns, gyro (n, 3)
+    and up (n, 3), in time order."""
+    imu = oxiod.read_csv(imu_path, fmt.IMU_COLUMNS)
+    t = imu_time_ns(imu)
+    order = imu_order(t, imu_path)
+    return t[order], imu[order][:, fmt.IMU_ROTATION_RATE], phone_up(imu[order][:, fmt.IMU_GRAVITY])
+
+
+def fit_files(imu_path: Path, tango_path: Path) -> Fit:
+    """The turn-band fit of a large-scale ``imuK.csv`` to any ``tangoK.csv``, as ingest makes
+    it: for measuring pairs, the real ones and one walk's IMU against another's Tango."""
+    return fit(*read_phone(imu_path), oxiod.read_csv(tango_path, fmt.TANGO_COLUMNS), tango_path)
 
 
 def imu_order(t_unix_ns: np.ndarray, imu_path: Path) -> np.ndarray:

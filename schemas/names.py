@@ -127,13 +127,25 @@ FLAG_GT_GAP = 1 << 7  #: usable Tango rows around it more than GT_MAX_GAP_NS apa
 FLAG_GT_STALE = 1 << 8  #: its Tango row repeats the previous one (a held pose); interpolated between fresh rows
 FLAG_IMU_REORDERED = 1 << 9  #: the IMU row was stored out of time order (sorted, kept)
 FLAG_IMU_ZERO = 1 << 10  #: nexus 5: gyro or magnetometer all zero in this row (the sensor had not started)
+#: large scale: the ground truth is from a Tango file aligned by a weak but coherent fit
+#: (sequences.tango_weak; TANGO_STRONG_CORRELATION): its timing is less certain
+FLAG_GT_WEAK_ALIGNMENT = 1 << 11
 #: flags that mean the sample has no ground truth: its position and attitude are NaN
 FLAGS_NO_GT = FLAG_NO_VICON | FLAG_GT_OUTSIDE | FLAG_GT_PLACEHOLDER | FLAG_GT_GAP
 GT_MAX_GAP_NS = 100_000_000  #: Tango: longest span between usable rows that is interpolated
 GT_NEAR_NS = 100_000_000  #: Tango: samples this close to a placeholder row are flagged
 GT_MAX_SPEED = 5.0  #: Tango: a step faster than this (m/s) between usable rows is a jump
-#: Tango alignment (docs/oxiod.md): refused below this turn-band correlation
-TANGO_MIN_CORRELATION = 0.9
+#: Tango alignment (docs/oxiod.md): a fit with this turn-band correlation or more is used as
+#: it is (one walk's IMU against another walk's Tango reaches 0.83 on the real files)
+TANGO_STRONG_CORRELATION = 0.9
+#: a weaker fit is used, and flagged (FLAG_GT_WEAK_ALIGNMENT, sequences.tango_weak), where it
+#: is coherent: at least this share of its turning 20 s windows find the file's lag (the real
+#: pairs: 0.92 or more; one walk against another, covering 3/4 of the IMU: 0.40 or less) ...
+TANGO_MIN_AGREEMENT = 0.65
+TANGO_MIN_WINDOWS = 3  #: ... of at least this many such windows, ...
+#: ... the Tango rows covering at least this share of the IMU's grid at that lag (the real
+#: pairs: 0.91 or more; another walk's whose windows agree half the time or more: 0.56 or less)
+TANGO_MIN_COVER = 0.75
 
 VICON_JUMP_M = 0.1
 

@@ -110,8 +110,15 @@ SEQUENCES = pa.schema([
     _f("tango_residual", F64, doc="Tango: tango_lag_turn - tango_lag, samples", nullable=True),
     _f("tango_r", F64, doc="Tango: turn-band correlation of the phone's vertical rate and the "
        "Tango yaw rate at the lag", nullable=True),
-    _f("tango_window_std", F64, doc="Tango: std of the lags of 20 s windows, samples",
-       nullable=True),
+    _f("tango_window_std", F64, doc="Tango: std of the lags of the 20 s windows that agree "
+       "with tango_lag_turn, samples", nullable=True),
+    _f("tango_agree", F64, doc="Tango: share of the turning 20 s windows whose own lag is "
+       "tango_lag_turn (within 20 samples); null: none turns", nullable=True),
+    _f("tango_cover", F64, doc="Tango: share of the IMU's 100 Hz grid that has Tango rows at "
+       "tango_lag_turn", nullable=True),
+    _f("tango_weak", pa.bool_(), doc="Tango: aligned by a weak fit (tango_r below "
+       "names.TANGO_STRONG_CORRELATION, but coherent: tango_agree, tango_cover), its samples "
+       "flagged FLAG_GT_WEAK_ALIGNMENT", nullable=True),
     _f("carried_r", F64, doc="Tango: correlation of the phone's and the Tango's horizontal "
        "accelerations, the fit that turns the phone's attitude onto the Tango's world "
        "(ingest.carried)", nullable=True),
