@@ -42,9 +42,9 @@ TANGO_OFFSET_M = np.array([0.3, -0.2, 0.5])  #: the Tango beside the phone
 TANGO_TURN_DEG = 15.0
 LOOSE_EVERY = 3  #: large-scale sequence k is held loosely where k is a multiple of this
 #: rms swing of a loosely held Tango's heading against the phone's, degrees, in periods of
-#: about LOOSE_SWING_S or longer: a turn-band correlation of 0.68-0.81 on 1.5-minute
-#: sequences of seeds 0-5 (measured), while 83-100% of their 20 s windows still find the lag
-LOOSE_SWING_DEG = 120.0
+#: about LOOSE_SWING_S or longer: a turn-band correlation of 0.44-0.87 on 1.5-minute
+#: sequences of seeds 0-7 (measured), while 83-100% of their 20 s windows still find the lag
+LOOSE_SWING_DEG = 100.0
 LOOSE_SWING_S = 15.0
 
 

@@ -14,7 +14,7 @@ turn band's ±20 samples of scatter and snapped to 0), two are shifted by 1462 a
 A fit is used as it is where its correlation is strong (all ten: 0.96-1.00; one walk's IMU
 against another walk's Tango reaches 0.83), and used but flagged where it is weaker yet
 coherent: most of the file's 20 s windows find the same lag on their own, over most of the
-IMU (the ten: 92-100% of the windows; another walk's Tango: 40% or less where it covers the
+IMU (the ten: 92-100% of the windows; another walk's Tango: 46% or less where it covers the
 IMU). Only a fit that finds nothing coherent is refused.
 
 Then every IMU sample gets the ground truth interpolated from the usable (fresh, not
@@ -39,9 +39,10 @@ from . import oxiod
 TURN_CUTOFF_HZ = 0.3  #: the turn band: both devices turn together, their gait differs
 SNAP_SAMPLES = 20  #: a turn-band lag this small is the start-aligned file's 0
 WINDOW_SAMPLES = 2000  #: windows of 20 s, every 10 s, for the coherence of the fit
-WINDOW_SEARCH = 250  #: each window's own lag is searched within ± this of the file's, samples
-#: a window's own lag this close to the file's agrees with it (the turn band's scatter)
-WINDOW_AGREE_SAMPLES = SNAP_SAMPLES
+WINDOW_SEARCH = 250  #: samples: the file's lag is refined, and each window's searched, within ± this
+#: a window's own lag this close to the file's agrees with it: the real pairs' windows scatter
+#: by ±10 samples, those of a loosely held Tango by ±30 (synth's, measured)
+WINDOW_AGREE_SAMPLES = 30
 WINDOW_MIN_TURN = 0.05  #: rad/s, std of the phone's turn-band rate: a window with less is not scanned
 _RATE = names.SYN_RATE_HZ
 _DT_NS = names.SYN_PERIOD_NS
@@ -55,7 +56,6 @@ class Fit:
     r_turn: float  #: the correlation at lag_turn
     cover: float  #: share of the IMU's grid that has Tango rows at lag_turn
     window_lags: np.ndarray  #: (w,) each turning 20 s window's own lag, samples
-    window_r: np.ndarray  #: (w,) its correlation there
 
     @property
     def agreeing(self) -> np.ndarray:
@@ -179,16 +179,34 @@ def _xcorr_fft(a: np.ndarray, b: np.ndarray, max_lag: int) -> int:
     return int(lags[int(np.argmax(r))])
 
 
+def _pearson_at(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    """(len(lags),) the Pearson correlation of a[i] against b[i + L] over their overlap, for
+    each integer lag L; NaN where they overlap by fewer than 200 samples or one side is
+    constant there. One FFT for the products and running sums for the means and variances."""
+    a = a - a.mean()
+    b = b - b.mean()
+    n = 1 << int(np.ceil(np.log2(len(a) + len(b))))
+    cc = np.fft.irfft(np.conj(np.fft.rfft(a, n)) * np.fft.rfft(b, n), n)  # sum_i a[i] b[i + L]
+    i0 = np.clip(-lags, 0, len(a))
+    i1 = np.clip(len(b) - lags, i0, len(a))
+    m = i1 - i0
+    ca, ca2 = (np.concatenate([[0.0], np.cumsum(v)]) for v in (a, a * a))
+    cb, cb2 = (np.concatenate([[0.0], np.cumsum(v)]) for v in (b, b * b))
+    j0, j1 = np.clip(i0 + lags, 0, len(b)), np.clip(i1 + lags, 0, len(b))
+    sa, sb = ca[i1] - ca[i0], cb[j1] - cb[j0]
+    mm = np.maximum(m, 1)
+    va = ca2[i1] - ca2[i0] - sa * sa / mm
+    vb = cb2[j1] - cb2[j0] - sb * sb / mm
+    ok = (m >= 200) & (va > 1e-12 * mm) & (vb > 1e-12 * mm)
+    cov = cc[lags % n] - sa * sb / mm
+    return np.where(ok, cov / np.sqrt(np.where(ok, va * vb, 1.0)), np.nan)
+
+
 def _pearson_lag(a: np.ndarray, b: np.ndarray, center: int, half: int) -> tuple[float, float]:
-    """(sub-sample lag, correlation) of a[i] against b[i + L], L in center ± half."""
+    """(sub-sample lag, correlation) of a[i] against b[i + L], L in center ± half: the best
+    integer lag refined by a parabola; (center, NaN) where no lag correlates."""
     lags = np.arange(center - half, center + half + 1)
-    r = np.full(lags.shape[0], np.nan)
-    for i, L in enumerate(lags):
-        i0, i1 = max(0, -L), min(len(a), len(b) - L)
-        if i1 - i0 >= 200:
-            x, y = a[i0:i1], b[i0 + L:i1 + L]
-            if x.std() > 0 and y.std() > 0:
-                r[i] = np.corrcoef(x, y)[0, 1]
+    r = _pearson_at(a, b, lags)
     if not np.isfinite(r).any():
         return float(center), float("nan")
     p = int(np.nanargmax(r))
@@ -199,32 +217,20 @@ def _pearson_lag(a: np.ndarray, b: np.ndarray, center: int, half: int) -> tuple[
     return float(lags[p] + frac), float(r[p])
 
 
-def _window_lags(a: np.ndarray, b: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each turning 20 s window of ``a`` (every 10 s) against ``b``: its own (sub-sample) lag
-    within ``lag`` ± WINDOW_SEARCH, where that whole range overlaps ``b``, and the Pearson
-    correlation there: (w,) lags and (w,) correlations."""
+def _window_lags(a: np.ndarray, b: np.ndarray, lag: int) -> np.ndarray:
+    """(w,) each turning 20 s window of ``a`` (every 10 s) against ``b``: its own (sub-sample)
+    lag, within ``lag`` ± WINDOW_SEARCH, where that whole range overlaps ``b``."""
     w, h = WINDOW_SAMPLES, WINDOW_SEARCH
-    cb = np.concatenate([[0.0], np.cumsum(b)])
-    cb2 = np.concatenate([[0.0], np.cumsum(b * b)])
-    lags, rs = [], []
+    lags = []
     for s in range(0, len(a) - w + 1, w // 2):
         seg = a[s:s + w]
         lo = s + lag - h
         if seg.std() < WINDOW_MIN_TURN or lo < 0 or lo + w + 2 * h > len(b):
             continue
-        x = seg - seg.mean()
-        num = np.correlate(b[lo:lo + w + 2 * h], x, "valid")  # (2h + 1,) one a lag
-        mean = (cb[lo + w:lo + w + 2 * h + 1] - cb[lo:lo + 2 * h + 1]) / w
-        var = (cb2[lo + w:lo + w + 2 * h + 1] - cb2[lo:lo + 2 * h + 1]) / w - mean ** 2
-        r = num / (w * x.std() * np.sqrt(np.maximum(var, 1e-30)))
-        p = int(np.argmax(r))
-        frac = 0.0
-        if 0 < p < len(r) - 1:
-            den = r[p - 1] - 2 * r[p] + r[p + 1]
-            frac = 0.5 * (r[p - 1] - r[p + 1]) / den if den < 0 else 0.0
-        lags.append(lag - h + p + frac)
-        rs.append(float(r[p]))
-    return np.asarray(lags, dtype=np.float64), np.asarray(rs, dtype=np.float64)
+        found, r = _pearson_lag(seg, b[lo:lo + w + 2 * h], h, h)
+        if np.isfinite(r):  # else the Tango does not turn there: it correlates with nothing
+            lags.append(lag - h + found)
+    return np.asarray(lags, dtype=np.float64)
 
 
 def fit(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
@@ -247,8 +253,7 @@ def fit(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarra
     lag_turn, r_turn = _pearson_lag(a, b, coarse, WINDOW_SEARCH)
     lag = int(round(lag_turn))
     cover = max(0, min(len(a), len(b) - lag) - max(0, -lag)) / len(a)
-    window_lags, window_r = _window_lags(a, b, lag)
-    return Fit(lag_turn, r_turn, cover, window_lags, window_r)
+    return Fit(lag_turn, r_turn, cover, _window_lags(a, b, lag))
 
 
 def align(imu_t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, tango: np.ndarray,
