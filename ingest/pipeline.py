@@ -72,6 +72,8 @@ def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride:
                lake: Path) -> bool:
     if old is None or old.get("gt_source") is None:  # made before the ground-truth source columns
         return False
+    if old["gt_source"] == names.GT_TANGO and old.get("tango_weak") is None:
+        return False  # aligned before a weak fit was told from a strong one: align again
     same = (old["imu_sha256"], old["vicon_sha256"], old["window"], old["stride"]) == (
         imu_sha, vi_sha, window, stride)
     outputs = (lake / old["log_path"], tables.samples_path(lake, old["seq_id"]),
