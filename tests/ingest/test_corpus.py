@@ -1,8 +1,10 @@
 """The real OxIOD corpus (RIOTLOG_OXIOD_ROOT: the 32 sequences in the published layout):
 every sequence ingested, every IMU row a sample, both sources attached, distances right,
-the Tango alignments as measured (docs/oxiod.md), the oxiod split.
+the Tango alignments as measured (docs/oxiod.md), no walk's Tango fitting another walk's IMU,
+the oxiod split.
 
-The whole corpus, 32 sequences: about 15 s with --jobs 2 (measured), so no subset.
+The whole corpus, 32 sequences: about 15 s with --jobs 2 (measured), so no subset; the 100
+pairs of large-scale IMU and Tango files another 8 s.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from riotlog import geometry
-from riotlog.ingest import carried, oxiod, pipeline
+from riotlog.ingest import carried, oxiod, pipeline, tango
 from riotlog.lake import logs, splits, tables
 from riotlog.schemas import names
 from tests.conftest import ROOT_ENV, env_folder
@@ -66,6 +68,8 @@ def test_tango_alignment_and_distances(corpus):
         assert r["tango_lag"] == lag and r["tango_r"] > 0.95, r
         assert abs(r["tango_residual"]) < 15
         assert r["distance_m"] == pytest.approx(dist, abs=0.2)
+        # measured: 92-100% of the windows find the lag, the Tango covers 91-100% of the IMU
+        assert r["tango_agree"] > 0.9 and r["tango_cover"] > 0.9 and r["tango_weak"] is False
     nexus = rows["multi_devices-nexus_5-7"]
     assert nexus["imu_fields"] == "gyro,accel,mag" and nexus["n_samples"] == 18600
     assert rows["handheld-data1-2"]["distance_m"] == pytest.approx(177.2, abs=0.1)
@@ -75,6 +79,30 @@ def test_tango_alignment_and_distances(corpus):
                      "trolley-data2-2": "train"}
     assert rows["multi_users-user5-7"]["attachment"] == "handbag"
     assert rows["multi_users-user3-4"]["attachment"] == "pocket"
+
+
+def test_another_walks_tango_is_refused_every_walks_own_is_not():
+    """Every large-scale IMU file against every Tango file (docs/oxiod.md, "Strong, weak and
+    incoherent fits"): the 10 own pairs are coherent, the 90 others are not, and the figures
+    between them are those the thresholds were set between."""
+    root = env_folder(ROOT_ENV, "real OxIOD corpus")
+    found = [s for s in oxiod.discover(root).sequences if s.gt_source == names.GT_TANGO]
+    assert sorted(s.seq_id for s in found) == sorted(TANGO)
+    phones = {s.seq_id: tango.read_phone(s.imu_path) for s in found}
+    rows = {s.seq_id: (oxiod.read_csv(s.vicon_path, 9), s.vicon_path) for s in found}
+    own, other = [], []
+    for a in found:
+        for b in found:
+            fit = tango.fit(*phones[a.seq_id], *rows[b.seq_id])
+            (own if a is b else other).append(fit)
+    assert all(f.coherent and f.strong for f in own)
+    assert not any(f.coherent for f in other)
+    assert min(f.r_turn for f in own) > 0.95  # measured 0.961
+    assert max(f.r_turn for f in other) < names.TANGO_STRONG_CORRELATION  # measured 0.831
+    assert min(f.agree for f in own) > 0.9 and min(f.cover for f in own) > 0.9  # 0.92, 0.91
+    covering = [f.agree for f in other if f.cover >= names.TANGO_MIN_COVER
+                and f.window_lags.size >= names.TANGO_MIN_WINDOWS]
+    assert len(covering) > 30 and max(covering) < 0.5  # measured 42 pairs, at most 0.46
 
 
 def test_the_oxiod_split(corpus):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 
 import shutil
 import subprocess
@@ -13,8 +14,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from riotlog.errors import InputError
 from riotlog.ingest import format as fmt
-from riotlog.ingest import pipeline, synth
+from riotlog.ingest import oxiod, pipeline, synth, synth_variants, tango
 from riotlog.lake import logs, tables
 from riotlog.odometry import infer
 from riotlog.schemas import channels as ch
@@ -22,12 +24,14 @@ from riotlog.schemas import names
 
 NEXUS = "multi_devices-nexus_5-1"
 LARGE = "large_scale-floor1-1"
+LOOSE = f"large_scale-floor1-{synth_variants.LOOSE_EVERY}"  #: its Tango held loosely
 
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("variants")
-    synth.synthesize(out, seed=5, sequences=1, minutes=1.5, nexus5=1, large_scale=2)
+    synth.synthesize(out, seed=5, sequences=1, minutes=1.5, nexus5=1,
+                     large_scale=synth_variants.LOOSE_EVERY)
     return out
 
 
@@ -59,7 +63,7 @@ def test_default_synth_is_unchanged_by_the_new_options(tmp_path):
 
 def test_every_imu_row_is_a_sample_and_sources_are_attached(tree, lake):
     rows = _rows(lake)
-    assert set(rows) == {"handheld-data1-1", NEXUS, LARGE, "large_scale-floor1-2"}
+    assert set(rows) == {"handheld-data1-1", NEXUS, LARGE, "large_scale-floor1-2", LOOSE}
     root = tree / synth.OXIOD_ROOT
     for seq_id, folder, k, gt in ((NEXUS, synth.NEXUS5_FOLDER, 1, "vi1.csv"),
                                   (LARGE, synth.LARGE_SCALE_FOLDER, 1, "tango1.csv")):
@@ -140,6 +144,68 @@ def test_tango_is_aligned_interpolated_and_flagged(lake):
     assert seq.n == s.num_rows and np.isnan(gt).any() and np.isfinite(seq.pos0).all()
 
 
+def test_a_loosely_held_tango_is_aligned_used_and_flagged(tree, lake):
+    """The loose Tango's turn-band fit is weak (below TANGO_STRONG_CORRELATION) but finds
+    the true lag (0) in most windows: ingested, its figures in the sequences table, its
+    samples with ground truth flagged; the firmly held ones are not."""
+    rows = _rows(lake)
+    r = rows[LOOSE]
+    assert r["tango_weak"] is True and 0.5 < r["tango_r"] < names.TANGO_STRONG_CORRELATION, r
+    assert r["tango_lag"] == 0 and abs(r["tango_lag_turn"]) < tango.SNAP_SAMPLES, r
+    assert r["tango_agree"] >= names.TANGO_MIN_AGREEMENT and r["tango_cover"] > 0.99, r
+    assert np.isfinite(r["tango_window_std"]) and r["gt_samples"] > 0.9 * r["n_samples"]
+    flags = pq.read_table(tables.samples_path(lake, LOOSE)).column("flags").to_numpy()
+    weak = (flags & names.FLAG_GT_WEAK_ALIGNMENT) != 0
+    assert np.array_equal(weak, (flags & names.FLAGS_NO_GT) == 0)
+    for firm in (LARGE, "large_scale-floor1-2"):
+        assert rows[firm]["tango_weak"] is False and rows[firm]["tango_r"] > 0.95
+        assert rows[firm]["tango_agree"] == 1.0
+        flags = pq.read_table(tables.samples_path(lake, firm)).column("flags").to_numpy()
+        assert not (flags & names.FLAG_GT_WEAK_ALIGNMENT).any()
+    contents = logs.read_all(lake / r["log_path"])
+    meta = next(m.metadata for m in contents.metadata if m.name == names.METADATA_SEQUENCE)
+    assert meta["tango_weak"] == "True"
+    # where the loose Tango's rows land: row j at the IMU's first time + j * 10 ms (lag 0)
+    s = pq.read_table(tables.samples_path(lake, LOOSE))
+    t, row = s.column("t_ns").to_numpy(), s.column("vicon_frame").to_numpy()
+    inside = row >= 0
+    assert np.array_equal(row[inside], (t[inside] - t[0]) // names.SYN_PERIOD_NS)
+
+
+def _syn(tree: Path, name: str) -> Path:
+    return tree / synth.OXIOD_ROOT / synth.LARGE_SCALE_FOLDER / "syn" / name
+
+
+def test_coherence_is_what_tells_a_weak_fit_from_another_walks_tango(tree):
+    """The figures behind each decision (docs/oxiod.md): the loose Tango is weak but coherent;
+    another walk's Tango is incoherent by its windows (it covers the IMU); the loose Tango
+    cut short finds the lag in every window, but over too little of the IMU."""
+    loose_imu = _syn(tree, f"imu{synth_variants.LOOSE_EVERY}.csv")
+    loose_tango = _syn(tree, f"tango{synth_variants.LOOSE_EVERY}.csv")
+    own = tango.fit_files(_syn(tree, "imu1.csv"), _syn(tree, "tango1.csv"))
+    assert own.strong and own.coherent and own.agree == 1.0
+    loose = tango.fit_files(loose_imu, loose_tango)
+    assert not loose.strong and loose.coherent
+    other = tango.fit_files(loose_imu, _syn(tree, "tango1.csv"))
+    assert other.cover >= names.TANGO_MIN_COVER
+    assert other.window_lags.size >= names.TANGO_MIN_WINDOWS
+    assert other.agree < names.TANGO_MIN_AGREEMENT and not other.coherent
+    rows = oxiod.read_csv(loose_tango, fmt.TANGO_COLUMNS)
+    short = rows[:int(0.7 * rows.shape[0])]
+    phone = tango.read_phone(loose_imu)
+    cut = tango.fit(*phone, short, loose_tango)
+    assert cut.agree >= names.TANGO_MIN_AGREEMENT
+    assert cut.window_lags.size >= names.TANGO_MIN_WINDOWS
+    assert cut.cover < names.TANGO_MIN_COVER and not cut.coherent
+    assert tango.align(*phone, rows, loose_tango).weak
+    for fit, tango_rows in ((other, oxiod.read_csv(_syn(tree, "tango1.csv"), fmt.TANGO_COLUMNS)),
+                            (cut, short)):
+        assert not fit.strong
+        with pytest.raises(InputError, match=rf"^{re.escape(str(loose_tango))}: cannot be "
+                                             r"aligned to the IMU: the turn-band correlation"):
+            tango.align(*phone, tango_rows, loose_tango)
+
+
 def test_official_parts_and_the_oxiod_split(lake):
     from riotlog.lake import splits
 
@@ -208,9 +274,17 @@ def _time_backwards(p: Path) -> None:
     p.write_text("\n".join(lines) + "\n")
 
 
+def _another_walks_tango(p: Path) -> None:
+    """Another walk's Tango file in this (the loose) walk's place: real poses, other turns."""
+    shutil.copyfile(p.with_name("tango1.csv"), p)
+
+
 BAD = {
     "tango_columns": ("tango1.csv", _cut_tango_columns, r"tango1.csv:10: 8 columns, expected 9"),
     "tango_unaligned": ("tango1.csv", _scramble_tango, "tango1.csv: cannot be aligned to the IMU"),
+    "tango_of_another_walk": (f"tango{synth_variants.LOOSE_EVERY}.csv", _another_walks_tango,
+                              f"tango{synth_variants.LOOSE_EVERY}.csv: cannot be aligned to "
+                              "the IMU"),
     "imu_backwards": ("imu1.csv", _time_backwards,
                       "imu1.csv:500: time 1504279983.82 is 70 ms behind line 499's"),
 }
@@ -227,7 +301,7 @@ def test_bad_large_scale_input_fails_that_sequence_only(case, tree, tmp_path):
     errors = [line for line in r.stderr.splitlines() if line.startswith("riotlog: error:")]
     assert len(errors) == 1 and expected in errors[0], r.stderr
     assert "Traceback" not in r.stderr
-    assert "3 ingested, 0 unchanged, 1 failed" in r.stdout
+    assert "4 ingested, 0 unchanged, 1 failed" in r.stdout
 
 
 def test_eval_groups_by_ground_truth_source_and_says_why(lake, tmp_path):
