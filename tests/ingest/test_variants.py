@@ -206,6 +206,24 @@ def test_coherence_is_what_tells_a_weak_fit_from_another_walks_tango(tree):
             tango.align(*phone, tango_rows, loose_tango)
 
 
+def test_a_tango_row_from_before_weak_fits_is_aligned_again(tree, lake, tmp_path):
+    """A lake ingested before the weak/strong columns existed: its Tango rows are aligned
+    again (their figures would stay null), the other sequences are left as they are."""
+    work = tmp_path / "lake"
+    shutil.copytree(lake, work)
+    rows = tables.read_sequences(work).to_pylist()
+    for r in rows:
+        if r["gt_source"] == names.GT_TANGO:
+            r.update(tango_agree=None, tango_cover=None, tango_weak=None)
+    tables.write_sequences(work, rows)
+    report = pipeline.ingest(tree, work)
+    assert {r.seq_id: r.status for r in report.results} == {
+        r["seq_id"]: (pipeline.STATUS_INGESTED if r["gt_source"] == names.GT_TANGO
+                      else pipeline.STATUS_UNCHANGED) for r in rows}
+    again = _rows(work)
+    assert again[LOOSE]["tango_weak"] is True and again[LARGE]["tango_weak"] is False
+
+
 def test_official_parts_and_the_oxiod_split(lake):
     from riotlog.lake import splits
 
