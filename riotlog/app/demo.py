@@ -8,6 +8,7 @@ made and how to open a log in Foxglove.
 
 from __future__ import annotations
 
+import shlex
 import shutil
 from pathlib import Path
 
@@ -46,6 +47,8 @@ def run(out: Path, seed: int = 0) -> int:
         report = pipeline.ingest(data, lake, jobs=2,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
+    if report.interrupted:  # Ctrl-C: stop here (exit status 130), not train on a part
+        raise KeyboardInterrupt
     if report.failed:
         return EXIT_ERROR  # the demo's own synthetic data must all ingest
     from riotlog.lake import splits
@@ -101,8 +104,8 @@ def run(out: Path, seed: int = 0) -> int:
     console.out(f"the diff:            {d.paths['report']}")
     console.out(f"look inside a log:   riotlog info {first}")
     console.out(f"list splits, runs:   riotlog splits --lake {lake}; riotlog runs --lake {lake}")
-    console.out(f"query the tables:    duckdb -c \"select seq_id, attachment, activity, "
-                f"distance_m from '{lake / 'tables' / 'sequences.parquet'}'\"")
+    console.out(f"query the tables:    riotlog sql --lake {shlex.quote(str(lake))} \"select "
+                "seq_id, attachment, activity, distance_m from sequences\"")
     console.out(f"open in Foxglove:    drag {first} onto https://app.foxglove.dev (or open it "
                 f"in Foxglove or Lichtblick), then Layouts > Import from file: {layout_path}")
     console.out(f"replay it live:      riotlog replay {first}")

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import re
+import shlex
 from pathlib import Path
 
-from riotlog.app import demo
+from riotlog.app import cli, demo
 from riotlog.lake import catalog, tables
 from riotlog.train import runs
 
@@ -22,6 +23,14 @@ def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
     assert {r["version"] for r in runs.list_runs(lake)} == {"demo-gru", "demo-riot"}
     text = capsys.readouterr().out
     assert "open in Foxglove" in text and "riotlog info" in text
+    # the query it suggests is riotlog's own (no duckdb program is installed), and answers
+    suggested = next(x for x in text.splitlines() if x.startswith("query the tables:"))
+    argv = shlex.split(suggested.removeprefix("query the tables:"))
+    assert argv[:4] == ["riotlog", "sql", "--lake", str(lake)]
+    assert cli.main(argv[1:]) == 0
+    answer = capsys.readouterr().out
+    assert answer.splitlines()[0].split() == ["seq_id", "attachment", "activity", "distance_m"]
+    assert answer.rstrip().endswith("(4 rows)")
     # the README's questions of the demo lake run on it, and answer
     queries = re.findall(r'riotlog sql --lake riotlog-demo/lake "\n(.*?)"\n```', README.read_text(),
                          re.DOTALL)
