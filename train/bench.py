@@ -181,76 +181,128 @@ def format_result(r: dict[str, Any]) -> list[str]:
     ]
 
 
-__all__ = ["TARGET_INFER_SPEEDUP", "TARGET_LOADER_RATIO", "bench_infer", "bench_train", "format_infer",
+__all__ = ["TARGET_INFER_SHARE", "TARGET_LOADER_RATIO", "bench_infer", "bench_train", "format_infer",
            "format_result"]
 
 
 # -- riotlog bench infer --------------------------------------------------------------------------
 
-TARGET_INFER_SPEEDUP = 5.0
+#: batched inference keeps at least this share of the model's own batching speed-up (the floor
+#: measured in the same run). An absolute speed-up is the machine's, not the code's: with 8
+#: sequences it can never pass 8, and on 2 cores a riot-small forward pass is compute-bound
+#: already at a batch of one (2.0 ms of CPU against 9.9 ms for a batch of 8, one thread), so
+#: the model itself gains about 2.5x from a batch of 8 here (docs/performance.md).
+TARGET_INFER_SHARE = 0.9
 
 
-def bench_infer(feats: list, model_kind: str = "riot", *, passes: int = 3,
+def _forward_passes(model, n_windows: list[int], window: int, n_features: int, passes: int,
+                    batched: bool) -> None:
+    """The model's forward passes of recursive inference and nothing else: ``passes`` a
+    window, window w of every sequence that has one in one batch (``batched``) or each
+    sequence's windows one at a time. Inputs are fixed random tensors: a forward pass takes
+    the same time whatever the values."""
+    g = torch.Generator().manual_seed(0)
+    b = len(n_windows)
+    x = torch.randn(b, window, n_features, generator=g)  # (b, T, F)
+    p = torch.randn(b, window, 3, generator=g)  # (b, T, 3)
+    with torch.no_grad():
+        if batched:
+            for w in range(max(n_windows)):
+                active = sum(1 for n in n_windows if n > w)
+                for _ in range(passes):
+                    model(x[:active], p[:active])
+        else:
+            for n in n_windows:
+                for _ in range(n * passes):
+                    model(x[:1], p[:1])
+
+
+def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
                 seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict[str, Any]:
-    """Recursive inference of sequences given as their (n, 9) IMU features (gyro, accel,
-    mag), batched across sequences as ``riotlog infer`` does, and in the same run one
-    sequence at a time (the floor), ``repeats`` times each, interleaved
-    (:mod:`riotlog.timing`); the rates are of the medians.
+    """Recursive inference of ``seqs`` (:class:`~riotlog.odometry.estimator.SequenceInput`)
+    through :class:`~riotlog.train.estimator.RunEstimator`, what ``riotlog infer RUN`` runs,
+    in the input frame of the small configuration of ``model_kind`` (the level frame: each
+    sequence's heading filter, inputs turned window by window): batched across sequences and,
+    in the same run, one sequence at a time; ``speedup`` = alone / batched.
 
-    The model is the small configuration of ``model_kind`` with its initial weights: the
-    time of a forward pass does not depend on what the weights are. Returns model,
-    sequences, windows, windows_per_s (batched), floor_windows_per_s (one at a time),
-    speedup and target_speedup, with the spreads of both sides and of each round's ratio.
+    The floor of the speed-up: the same model's forward passes alone, the same windows and
+    passes in the same batches, against one at a time (``model_speedup``): what batching
+    gains the network itself on this machine. Target: ``speedup >= TARGET_INFER_SHARE *
+    model_speedup`` (``share`` = speedup / model_speedup), so that the estimator's own work
+    (the heading filter, frames, priors) does not eat what batching gains. All four sides
+    ``repeats`` times, interleaved (:mod:`riotlog.timing`); the rates are of the medians.
+
+    The model has its initial weights: the time of a forward pass does not depend on what
+    the weights are. Returns model, config, input_frame, sequences, windows, passes,
+    windows_per_s (batched), floor_windows_per_s (one at a time), speedup, model_speedup,
+    share, target_share, target_speedup (target_share * model_speedup), the spreads.
     """
     import numpy as np
-    import torch
 
+    from riotlog.schemas import names
     from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
-    from riotlog.train.estimator import _starts, recursive_estimate
+    from riotlog.train.estimator import RunEstimator, _starts
     from riotlog.train.models import build_model
 
     cfg = builtin_config(f"{model_kind}-small")
     torch.manual_seed(seed)
     model = build_model(cfg.model).eval()
     window, stride = cfg.model.window, cfg.model.window // 2
-    feats = [f[:, : cfg.model.n_features] for f in feats]  # the small configs take imu6
-    x = np.concatenate(feats)
+    frame = cfg.train.input_frame
+    feats = (names.FEATURES_IMU6 if cfg.train.features == names.FEATURES_IMU6_WALK
+             else cfg.train.features)
+    x = np.concatenate([s.features(feats) for s in seqs])
     norm = NormStats(cfg.train.features, tuple(x.mean(0).tolist()), tuple(x.std(0).tolist()))
-    n_windows = sum(len(_starts(f.shape[0], window, stride)) for f in feats)
-    recursive_estimate(model, norm, [feats[0][: window * 2]], window=window, stride=stride,
-                       passes=passes)  # warm-up
-
-    def batched() -> None:
-        recursive_estimate(model, norm, feats, window=window, stride=stride, passes=passes)
-
-    def alone() -> None:
-        for f in feats:
-            recursive_estimate(model, norm, [f], window=window, stride=stride, passes=passes)
-
-    times = interleaved({"alone": alone, "batched": batched}, repeats)
+    est = RunEstimator.of_model(model, norm, {"window": window, "stride": stride,
+                                              "features": cfg.train.features,
+                                              "input_frame": frame}, passes=passes)
+    n_windows = [len(_starts(s.n, window, stride)) for s in seqs]
+    est.estimate(seqs[:1])  # warm-up
+    f = cfg.model.n_features
+    times = interleaved({
+        "alone": lambda: [est.estimate([s]) for s in seqs] and None,
+        "batched": lambda: est.estimate(seqs) and None,
+        "model_alone": lambda: _forward_passes(model, n_windows, window, f, passes, False),
+        "model_batched": lambda: _forward_passes(model, n_windows, window, f, passes, True)},
+        repeats)
     s = summarise(times, "alone", "batched")
+    m = summarise(times, "model_alone", "model_batched")
+    speedup = s["alone_s"] / s["batched_s"]
+    model_speedup = m["model_alone_s"] / m["model_batched_s"]
+    total = sum(n_windows)
     return {
-        "model": model_kind, "config": f"{model_kind}-small", "sequences": len(feats),
-        "windows": n_windows, "passes": passes, "torch_threads": torch.get_num_threads(),
-        "repeats": repeats,
-        "windows_per_s": round(n_windows / s["batched_s"], 1),
-        "floor_windows_per_s": round(n_windows / s["alone_s"], 1),
-        "speedup": round(s["alone_s"] / s["batched_s"], 2), "target_speedup": TARGET_INFER_SPEEDUP,
+        "model": model_kind, "config": f"{model_kind}-small", "input_frame": frame,
+        "sequences": len(seqs), "windows": total, "passes": passes,
+        "torch_threads": torch.get_num_threads(), "repeats": repeats,
+        "windows_per_s": round(total / s["batched_s"], 1),
+        "floor_windows_per_s": round(total / s["alone_s"], 1),
+        "model_windows_per_s": round(total / m["model_batched_s"], 1),
+        "model_floor_windows_per_s": round(total / m["model_alone_s"], 1),
+        "speedup": round(speedup, 2), "model_speedup": round(model_speedup, 2),
+        "share": round(speedup / model_speedup, 3), "target_share": TARGET_INFER_SHARE,
+        "target_speedup": round(TARGET_INFER_SHARE * model_speedup, 2),
         "batched_spread": s["batched_spread"], "floor_spread": s["alone_spread"],
+        "model_spread": m["model_batched_spread"],
         "pair_speedup_median": s["pair_ratio_median"], "pair_speedup_spread": s["pair_ratio_spread"],
     }
 
 
 def format_infer(r: dict[str, Any]) -> list[str]:
-    ok = "meets" if r["speedup"] >= r["target_speedup"] else "MISSES"
+    ok = "meets" if r["share"] >= r["target_share"] else "MISSES"
     return [
-        (f"infer {r['model']} ({r['config']}), {r['sequences']} sequences, {r['windows']} windows, "
-         f"{r['passes']} passes a window, {r['torch_threads']} threads"),
-        (f"  batched across sequences  {r['windows_per_s']:10.1f} windows/s  (median of "
-         f"{r['repeats']}, spread {r['batched_spread']:.2f})"),
+        (f"infer {r['model']} ({r['config']}, {r['input_frame']} frame), {r['sequences']} "
+         f"sequences, {r['windows']} windows, {r['passes']} passes a window, "
+         f"{r['torch_threads']} threads; {r['repeats']} interleaved repeats, medians"),
+        (f"  batched across sequences  {r['windows_per_s']:10.1f} windows/s  (spread "
+         f"{r['batched_spread']:.2f})"),
         (f"  one sequence at a time    {r['floor_windows_per_s']:10.1f} windows/s  (spread "
          f"{r['floor_spread']:.2f})"),
         (f"  speed-up {r['speedup']:.2f}  (per round: median {r['pair_speedup_median']:.2f}, spread "
-         f"{r['pair_speedup_spread']:.2f}; {ok} the target >= {r['target_speedup']:g})"),
+         f"{r['pair_speedup_spread']:.2f})"),
+        (f"  floor: the model's forward passes alone, batched {r['model_windows_per_s']:.1f} "
+         f"against {r['model_floor_windows_per_s']:.1f} windows/s one at a time: speed-up "
+         f"{r['model_speedup']:.2f} (spread {r['model_spread']:.2f})"),
+        (f"  share of the model's speed-up {r['share']:.2f}  ({ok} the target >= "
+         f"{r['target_share']:g}, a speed-up >= {r['target_speedup']:.2f})"),
     ]

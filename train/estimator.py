@@ -49,15 +49,31 @@ class RunEstimator:
 
     def __init__(self, lake: Path, version: str, *, passes: int = DEFAULT_PASSES,
                  device: str = "cpu", alignment: str = heading.ALIGN_FIELD) -> None:
-        self.version = version
-        self.passes = passes
-        self.device = device
-        self.model, self.run_info, self.norm = load_run(Path(lake), version, device=device)
+        model, run_info, norm = load_run(Path(lake), version, device=device)
         if alignment not in (heading.ALIGN_FIELD, heading.ALIGN_SELF):
             raise RiotlogError(f"alignment: expected {heading.ALIGN_FIELD} or {heading.ALIGN_SELF}, "
                                f"got {alignment!r}")
+        self._setup(version, model, run_info, norm, passes, device,
+                    run_field(run_info) if alignment == heading.ALIGN_FIELD else None)
+
+    @classmethod
+    def of_model(cls, model, norm, run_info: dict, *, version: str = "in-memory",
+                 passes: int = DEFAULT_PASSES, device: str = "cpu") -> RunEstimator:
+        """The estimator of a model already in memory, ``run_info`` holding what a run's
+        ``run.json`` says of it (window, and optionally stride, features, input_frame);
+        headings self-aligned (no learned field). ``riotlog bench infer`` times it."""
+        self = cls.__new__(cls)
+        self._setup(version, model, run_info, norm, passes, device, None)
+        return self
+
+    def _setup(self, version: str, model, run_info: dict, norm, passes: int, device: str,
+               field) -> None:
+        self.version = version
+        self.passes = passes
+        self.device = device
+        self.model, self.run_info, self.norm = model, run_info, norm
         #: the field learned with the run, used where a sequence agrees with it (level frame)
-        self.field = run_field(self.run_info) if alignment == heading.ALIGN_FIELD else None
+        self.field = field
         self.window = int(self.run_info["window"])
         self.stride = int(self.run_info.get("stride") or self.window // 2)
         self.features = self.run_info.get("features", names.FEATURES_IMU9)

@@ -161,21 +161,24 @@ def bench_train(model: str, steps: int = 10, device: str = "auto", *, seed: int 
 
 
 def bench_infer(model: str, seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict:
-    """Synthetic sequences read as ingest reads them, timed by
-    :func:`riotlog.train.bench.bench_infer`."""
+    """Synthetic sequences read as ingest reads them, given as an estimator is given them (the
+    IMU stream and the first pose), timed by :func:`riotlog.train.bench.bench_infer`."""
     import numpy as np
 
     from riotlog.ingest import convert, oxiod, synth
+    from riotlog.odometry.estimator import SequenceInput
     from riotlog.train import bench
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-infer-") as tmp:
         synth.synthesize(Path(tmp), seed=seed, sequences=INFER_SEQUENCES, minutes=INFER_MINUTES)
-        feats = []
+        seqs = []
         for src in oxiod.discover(Path(tmp)).sequences:
             rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
                                        oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
-            feats.append(np.concatenate([rec.gyro, rec.accel, rec.mag], axis=1))
-    return bench.bench_infer(feats, model, seed=seed, repeats=repeats)
+            seqs.append(SequenceInput(rec.seq_id, src.imu_path, rec.t_ns, rec.gyro, rec.accel,
+                                      rec.mag, rec.attitude.astype(np.float64), rec.pos[0],
+                                      rec.quat[0], None))
+    return bench.bench_infer(seqs, model, seed=seed, repeats=repeats)
 
 
 def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,

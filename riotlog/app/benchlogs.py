@@ -1,18 +1,24 @@
 """``riotlog bench logs`` and ``riotlog bench replay``: log I/O against a floor measured in the
 same run, repeats interleaved, medians and their spread reported.
 
-``logs``: real-sized logs (sequences of an OxIOD tree given with ``root``, or synthetic ones
-of :data:`SYNTH_MINUTES` each), ingested with ``--jobs 1``, with :data:`HELD_VERSIONS` estimate
-versions written into each. Two comparisons, each repeat running both sides back to back in
-alternating order:
+``logs``: real-sized logs of Vicon-room sequences (the first ones of an OxIOD tree given with
+``root``, or synthetic ones of :data:`SYNTH_MINUTES` each), ingested with ``--jobs 1``, with
+:data:`HELD_VERSIONS` estimate versions written into each. The floor of the write and infer
+ratios is that ingest, so the sequences are Vicon-room ones, real or synthetic alike: their
+ingest costs the same a sample (4.5-5.4 µs of CPU here, real and synthetic), and so do a
+version's write and infer on any log. A large-scale sequence's ingest costs about three
+times as much a sample (its Tango ground truth is aligned by a lag search) and would
+flatter both ratios: ``docs/performance.md``. Three comparisons, each repeat running the
+sides back to back in alternating order:
 
 * reading: the channels ``infer`` reads (``/imu`` and ``/gt/pose``) through the bulk reader,
   decoded to arrays, against the ``mcap`` package's reader iterating the same channels' messages
   (not decoding them); each round's bulk time is the median of :data:`BULK_READS` reads;
   ``read_speedup`` = mcap / bulk, target >= :data:`TARGET_READ_SPEEDUP`.
 * writing: one more version written into every log (each already holding the others) against
-  ingesting the same sequences with ``--jobs 1``; ``write_ratio`` = write / ingest, target
-  <= :data:`TARGET_WRITE_RATIO`.
+  ingesting the same sequences with ``--jobs 1``; the version's positions (the ground truth
+  moved by a metre) are read before the clock starts, so the write side times the write
+  alone; ``write_ratio`` = write / ingest, target <= :data:`TARGET_WRITE_RATIO`.
 * inferring: ``riotlog infer stationary --log`` of every log (reading each, estimating,
   writing its version: :func:`riotlog.app.estimators.infer`, what the command calls), the logs
   holding :data:`HELD_VERSIONS` + 1 other versions, against the same ingest, in the same
@@ -49,34 +55,47 @@ BULK_READS = 5
 
 
 # --- the logs ------------------------------------------------------------------------------------
-def _sources(root: Path | None, sequences: int, tmp: Path, minutes: float = SYNTH_MINUTES) -> Path:
-    """An OxIOD tree of ``sequences`` sequences: the first ones under ``root`` (linked), or
-    synthetic ones."""
+def _sources(root: Path | None, sequences: int, tmp: Path,
+             minutes: float = SYNTH_MINUTES) -> tuple[Path, str]:
+    """An OxIOD tree of ``sequences`` Vicon-room sequences: the first ones under ``root``
+    (linked; large-scale ones passed over), or synthetic ones; and what they are, in words."""
     from riotlog.errors import RiotlogError
     from riotlog.ingest import oxiod, synth
+    from riotlog.schemas import names
 
     out = tmp / "oxiod"
     if root is None:
         synth.synthesize(out, seed=1, sequences=sequences, minutes=minutes)
-        return out
-    found = oxiod.discover(Path(root)).sequences[:sequences]
+        return out, f"synthetic Vicon-room sequences of {minutes:g} min"
+    found = [s for s in oxiod.discover(Path(root)).sequences if s.gt_source == names.GT_VICON]
     if len(found) < sequences:
-        raise RiotlogError(f"{root}: {len(found)} sequences, the benchmark wants {sequences}")
+        raise RiotlogError(f"{root}: {len(found)} Vicon-room sequences, the benchmark wants "
+                           f"{sequences}")
+    found = found[:sequences]
     for src in found:
         for f in (src.imu_path, src.vicon_path):
             link = out / f.relative_to(root)
             link.parent.mkdir(parents=True, exist_ok=True)
             link.symlink_to(f.resolve())
-    return out
+    return out, f"Vicon-room sequences of {root}, its first ones"
 
 
-def _write_version(lake: Path, log: Path, version: str) -> None:
-    """An estimate version of ``log``: its ground truth moved by a metre, as infer writes it."""
+Poses = tuple  #: (t_ns, pos, quat) of a log's ground truth, as logs.read_poses returns them
+
+
+def _gt_poses(log: Path) -> Poses:
     from riotlog.lake import logs
     from riotlog.schemas import names
 
-    b = logs.open_bulk(log)
-    t, pos, quat = logs.read_poses(b, names.TOPIC_GT_POSE)
+    return logs.read_poses(logs.open_bulk(log), names.TOPIC_GT_POSE)
+
+
+def _write_version(log: Path, version: str, poses: Poses | None = None) -> None:
+    """An estimate version of ``log``: its ground truth (``poses``, read if not given) moved
+    by a metre, as infer writes it."""
+    from riotlog.lake import logs
+
+    t, pos, quat = _gt_poses(log) if poses is None else poses
     logs.write_estimates(log, version, t, pos + 1.0, quat, {"made_by": "riotlog bench logs"},
                          gt=pos)
 
@@ -114,14 +133,16 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-logs-") as tmp:
         tmp = Path(tmp)
-        src = _sources(root, sequences, tmp, minutes)
+        src, data = _sources(root, sequences, tmp, minutes)
         lake, lake_b = tmp / "lake", tmp / "lake-ingest"
         pipeline.ingest(src, lake, jobs=1)
         paths = sorted((lake / "logs").glob("*.mcap"))
+        poses = [_gt_poses(p) for p in paths]
         for k in range(HELD_VERSIONS):
-            for p in paths:
-                _write_version(lake, p, f"held-{k}")
+            for p, got in zip(paths, poses):
+                _write_version(p, f"held-{k}", got)
         samples = samples_of(paths)
+        source_bytes = sum(f.stat().st_size for f in src.rglob("*.csv"))
         counts = [_read_bulk(p) for p in paths]
         assert counts == [_read_mcap(p) for p in paths], "the two readers disagree on counts"
         def bulk() -> float:
@@ -130,7 +151,8 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
         read = interleaved({"bulk": bulk,
                             "mcap": lambda: [_read_mcap(p) for p in paths] and None}, repeats)
         write = interleaved({
-            "write": lambda: [_write_version(lake, p, BENCH_VERSION) for p in paths] and None,
+            "write": lambda: [_write_version(p, BENCH_VERSION, got)
+                              for p, got in zip(paths, poses)] and None,
             "infer": lambda: estimators.infer("stationary", lake, log_paths=paths,
                                               log=None) and None,
             "ingest": lambda: pipeline.ingest(src, lake_b, jobs=1, force=True) and None},
@@ -140,7 +162,8 @@ def bench_logs(root: Path | None = None, sequences: int = 8, repeats: int = DEFA
     w = summarise(write, "write", "ingest")
     i = summarise(write, "infer", "ingest")
     return {
-        "sequences": len(paths), "samples": samples, "repeats": repeats,
+        "data": data, "sequences": len(paths), "samples": samples, "repeats": repeats,
+        "source_bytes_per_sample": round(source_bytes / samples, 1),
         "log_mb_with_versions": round(size / 2**20, 1), "held_versions": HELD_VERSIONS,
         "read_messages": int(sum(counts)),
         "read": r, "read_speedup": round(r["mcap_s"] / r["bulk_s"], 2),
@@ -156,7 +179,8 @@ def format_logs(r: dict) -> list[str]:
     rd, wr, inf = r["read"], r["write"], r["infer"]
     ok = lambda good: "meets" if good else "MISSES"
     return [
-        f"logs: {r['sequences']} sequences, {r['samples']:,} samples, {r['held_versions']} "
+        f"logs: {r['sequences']} {r['data']}, {r['samples']:,} samples "
+        f"({r['source_bytes_per_sample']:.0f} CSV bytes a sample), {r['held_versions']} "
         f"versions held ({r['log_mb_with_versions']} MB), {r['repeats']} interleaved repeats, "
         "medians (spread = (max - min) / median)",
         f"  read /imu + /gt/pose, {r['read_messages']:,} messages:",
@@ -164,7 +188,8 @@ def format_logs(r: dict) -> list[str]:
         f"    mcap reader, bytes     {rd['mcap_s']:8.3f} s  (spread {rd['mcap_spread']:.2f})",
         f"    speedup {r['read_speedup']:.1f}x  ({ok(r['read_speedup'] >= TARGET_READ_SPEEDUP)} "
         f"the target >= {TARGET_READ_SPEEDUP:g}x)",
-        "  write one more version into every log / ingest them (--jobs 1):",
+        "  write one more version into every log (its positions in memory) / the floor, "
+        "ingesting the same sequences (--jobs 1):",
         f"    write version          {wr['write_s']:8.3f} s  (spread {wr['write_spread']:.2f})",
         f"    ingest                 {wr['ingest_s']:8.3f} s  (spread {wr['ingest_spread']:.2f})",
         f"    ratio {r['write_ratio']:.3f}  (per round: median {wr['pair_ratio_median']:.3f}, "
@@ -384,12 +409,12 @@ def bench_replay(root: Path | None = None, repeats: int = DEFAULT_REPEATS,
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-replay-") as tmp:
         tmp = Path(tmp)
-        src = _sources(root, 1, tmp, minutes)
+        src, _ = _sources(root, 1, tmp, minutes)
         lake = tmp / "lake"
         pipeline.ingest(src, lake, jobs=1)
         log = next((lake / "logs").glob("*.mcap"))
         for k in range(REPLAY_VERSIONS):
-            _write_version(lake, log, f"v{k}")
+            _write_version(log, f"v{k}")
         info = logs.info(log)
         count, n_channels = info.messages, len(info.channels)
         duration = (info.end_ns - info.start_ns) / 1e9
