@@ -235,7 +235,8 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     The model has its initial weights: the time of a forward pass does not depend on what
     the weights are. Returns model, config, input_frame, sequences, windows, passes,
     windows_per_s (batched), floor_windows_per_s (one at a time), speedup, model_speedup,
-    share, target_share, target_speedup (target_share * model_speedup), the spreads.
+    share, target_share, target_speedup (target_share * model_speedup),
+    estimator_over_model (batched: the estimator's time over its model's passes), the spreads.
     """
     import numpy as np
 
@@ -281,6 +282,9 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
         "model_floor_windows_per_s": round(total / m["model_alone_s"], 1),
         "speedup": round(speedup, 2), "model_speedup": round(model_speedup, 2),
         "share": round(speedup / model_speedup, 3), "target_share": TARGET_INFER_SHARE,
+        # batched, the estimator's time over its model's passes: what the heading filter,
+        # the frames and the priors add
+        "estimator_over_model": round(s["batched_s"] / m["model_batched_s"], 3),
         "target_speedup": round(TARGET_INFER_SHARE * model_speedup, 2),
         "batched_spread": s["batched_spread"], "floor_spread": s["alone_spread"],
         "model_spread": m["model_batched_spread"],
@@ -303,6 +307,8 @@ def format_infer(r: dict[str, Any]) -> list[str]:
         (f"  floor: the model's forward passes alone, batched {r['model_windows_per_s']:.1f} "
          f"against {r['model_floor_windows_per_s']:.1f} windows/s one at a time: speed-up "
          f"{r['model_speedup']:.2f} (spread {r['model_spread']:.2f})"),
+        (f"  batched, the estimator takes {r['estimator_over_model']:.2f}x its model's forward "
+         "passes (the heading filter, frames and priors)"),
         (f"  share of the model's speed-up {r['share']:.2f}  ({ok} the target >= "
          f"{r['target_share']:g}, a speed-up >= {r['target_speedup']:.2f})"),
     ]

@@ -67,17 +67,18 @@ def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
     assert r["input_frame"] == builtin_config("gru-small").train.input_frame
     assert r["target_share"] == TARGET_INFER_SHARE
     _positive(r, "windows_per_s", "floor_windows_per_s", "model_windows_per_s",
-              "model_floor_windows_per_s", "speedup", "model_speedup", "share",
+              "model_floor_windows_per_s", "speedup", "model_speedup", "share", "estimator_over_model",
               "pair_speedup_median")
     assert min(r["batched_spread"], r["floor_spread"], r["model_spread"]) >= 0
     lines = format_infer(r)
-    assert len(lines) == 6
+    assert len(lines) == 7
     assert f"{r['windows']} windows" in lines[0] and "level frame" in lines[0]
     assert f"speed-up {r['speedup']:.2f}" in lines[3]
     assert f"speed-up {r['model_speedup']:.2f}" in lines[4]
-    assert f"share of the model's speed-up {r['share']:.2f}" in lines[5]
-    assert f"the target >= {TARGET_INFER_SHARE:g}" in lines[5]
-    assert ("meets" in lines[5]) == (r["share"] >= TARGET_INFER_SHARE)
+    assert f"takes {r['estimator_over_model']:.2f}x its model's" in lines[5]
+    assert f"share of the model's speed-up {r['share']:.2f}" in lines[6]
+    assert f"the target >= {TARGET_INFER_SHARE:g}" in lines[6]
+    assert ("meets" in lines[6]) == (r["share"] >= TARGET_INFER_SHARE)
 
 
 def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
