@@ -160,17 +160,16 @@ def bench_train(model: str, steps: int = 10, device: str = "auto", *, seed: int 
                                  **options)
 
 
-def bench_infer(model: str, seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict:
-    """Synthetic sequences read as ingest reads them, given as an estimator is given them (the
-    IMU stream and the first pose), timed by :func:`riotlog.train.bench.bench_infer`."""
+def synthetic_inputs(sequences: int, minutes: float, seed: int = 0) -> list:
+    """Synthetic sequences read as ingest reads them, given as an estimator is given them
+    (:class:`~riotlog.odometry.estimator.SequenceInput`: the IMU stream and the first pose)."""
     import numpy as np
 
     from riotlog.ingest import convert, oxiod, synth
     from riotlog.odometry.estimator import SequenceInput
-    from riotlog.train import bench
 
     with tempfile.TemporaryDirectory(prefix="riotlog-bench-infer-") as tmp:
-        synth.synthesize(Path(tmp), seed=seed, sequences=INFER_SEQUENCES, minutes=INFER_MINUTES)
+        synth.synthesize(Path(tmp), seed=seed, sequences=sequences, minutes=minutes)
         seqs = []
         for src in oxiod.discover(Path(tmp)).sequences:
             rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
@@ -178,6 +177,14 @@ def bench_infer(model: str, seed: int = 0, repeats: int = DEFAULT_REPEATS) -> di
             seqs.append(SequenceInput(rec.seq_id, src.imu_path, rec.t_ns, rec.gyro, rec.accel,
                                       rec.mag, rec.attitude.astype(np.float64), rec.pos[0],
                                       rec.quat[0], None))
+    return seqs
+
+
+def bench_infer(model: str, seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict:
+    """:func:`synthetic_inputs` timed by :func:`riotlog.train.bench.bench_infer`."""
+    from riotlog.train import bench
+
+    seqs = synthetic_inputs(INFER_SEQUENCES, INFER_MINUTES, seed)
     return bench.bench_infer(seqs, model, seed=seed, repeats=repeats)
 
 

@@ -33,33 +33,12 @@ def test_bench_train_reports_loader_and_floor() -> None:
     assert f"{r['train_windows']} train windows" in lines[4]
 
 
-def _sequences(n: int, minutes: float) -> list:
-    """Synthetic sequences as an estimator is given them."""
-    import tempfile
-    from pathlib import Path
-
-    import numpy as np
-
-    from riotlog.ingest import convert, oxiod, synth
-    from riotlog.odometry.estimator import SequenceInput
-
-    with tempfile.TemporaryDirectory() as tmp:
-        synth.synthesize(Path(tmp), seed=0, sequences=n, minutes=minutes)
-        out = []
-        for src in oxiod.discover(Path(tmp)).sequences:
-            rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
-                                       oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
-            out.append(SequenceInput(rec.seq_id, src.imu_path, rec.t_ns, rec.gyro, rec.accel,
-                                     rec.mag, rec.attitude.astype(np.float64), rec.pos[0],
-                                     rec.quat[0], None))
-    return out
-
-
 def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
+    from riotlog.app.bench import synthetic_inputs
     from riotlog.train.bench import TARGET_INFER_SHARE, bench_infer, format_infer
     from riotlog.train.config import builtin_config
 
-    seqs = _sequences(3, 0.1)  # 600 samples each: windows of 100 every 50, 11 a sequence
+    seqs = synthetic_inputs(3, 0.1)  # 600 samples each: windows of 100 every 50, 11 a sequence
     assert [s.n for s in seqs] == [600] * 3
     r = bench_infer(seqs, "gru", passes=1, repeats=2)
     assert r["sequences"] == 3 and r["repeats"] == 2 and r["passes"] == 1
