@@ -241,8 +241,8 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     import numpy as np
 
     from riotlog.schemas import names
-    from riotlog.train.config import builtin_config
     from riotlog.schemas.runinfo import RunInfo
+    from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
     from riotlog.train.estimator import RunEstimator, _starts
     from riotlog.train.models import build_model
