@@ -155,8 +155,12 @@ def test_close_frees_the_ddp_wrappers_while_the_group_is_there(tmp_path: Path) -
         net = d.wrap(torch.nn.Linear(3, 3), torch.device("cpu"))
         net(torch.zeros(2, 3)).sum().backward()
         alive = weakref.ref(net)
-        del net
-        assert alive() is not None  # the cycle: dropping the name does not free it
+        # the wrapper in a cycle: its reducer's hooks make one in a fresh process, but not
+        # always once other tests have run in it, so the test makes its own
+        cycle: list = [net]
+        cycle.append(cycle)
+        del net, cycle
+        assert alive() is not None  # dropping the names does not free it
         d.close()
         assert alive() is None
         assert dist.is_initialized()  # not this process's group to leave
