@@ -45,6 +45,9 @@ TRAIN_LIST, TEST_LIST = fmt.TRAIN_LIST, fmt.TEST_LIST
 IMU_COLUMNS, VICON_COLUMNS = fmt.IMU_COLUMNS, fmt.VICON_COLUMNS
 imu_name, vicon_name = fmt.imu_name, fmt.vicon_name
 MIN_ROWS = 5 * SYN_RATE_HZ  #: shortest sequence synthesize writes: 5 s
+#: shortest sequence with large-scale files: 10 s (their dropped and shuffled IMU rows are
+#: drawn at least 3 s from either end, synth_variants.write_large_scale)
+MIN_ROWS_LARGE_SCALE = 10 * SYN_RATE_HZ
 #: Longest: 10 h. A sequence's tables are held in memory (about 300 bytes a row) and its
 #: Vicon frame counter must stay below 10^7.
 MAX_ROWS = 10 * 3600 * SYN_RATE_HZ
@@ -366,6 +369,11 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
     for name, count in (("nexus5", nexus5), ("large_scale", large_scale)):
         if not isinstance(count, int) or isinstance(count, bool) or count < 0:
             raise RiotlogError(f"{name}={count!r}: expected an integer >= 0")
+    if large_scale and n_rows < MIN_ROWS_LARGE_SCALE:
+        raise RiotlogError(f"minutes={minutes!r}: expected at least "
+                           f"{MIN_ROWS_LARGE_SCALE / SYN_RATE_HZ / 60:.3g} minutes "
+                           f"({MIN_ROWS_LARGE_SCALE / SYN_RATE_HZ:.0f} s) per sequence with "
+                           f"large_scale={large_scale}")
     jobs = _jobs(sequences)
     strays = _stray_files(jobs)
     extra = [(NEXUS5_FOLDER, k, fmt.vicon_name(k)) for k in range(1, nexus5 + 1)]

@@ -446,7 +446,8 @@ def test_sincos_is_as_exact_as_numpy() -> None:
 # --- arguments -------------------------------------------------------------------------------
 @pytest.mark.parametrize("kwargs", [
     {"sequences": 0}, {"sequences": 1.5}, {"minutes": 0}, {"minutes": -1.0}, {"minutes": math.nan},
-    {"minutes": 0.01}, {"minutes": 1e6}, {"seed": -1}, {"seed": 1.0}],
+    {"minutes": 0.01}, {"minutes": 1e6}, {"minutes": 0.1, "large_scale": 1}, {"seed": -1},
+    {"seed": 1.0}],
     ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
 def test_bad_arguments_are_refused_in_one_line(tmp_path: Path, kwargs: dict) -> None:
     with pytest.raises(RiotlogError) as info:
