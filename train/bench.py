@@ -191,7 +191,7 @@ __all__ = ["TARGET_INFER_SHARE", "TARGET_LOADER_RATIO", "bench_infer", "bench_tr
 #: measured in the same run). An absolute speed-up is the machine's, not the code's: with 8
 #: sequences it can never pass 8, and on 2 cores a riot-small forward pass is compute-bound
 #: already at a batch of one (2.0 ms of CPU against 9.9 ms for a batch of 8, one thread), so
-#: the model itself gains about 2.5x from a batch of 8 here (docs/performance.md).
+#: on one thread the model itself gains 1.6x from a batch of 8 here (docs/performance.md).
 TARGET_INFER_SHARE = 0.9
 
 
