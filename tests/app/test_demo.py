@@ -27,8 +27,10 @@ def test_demo_runs_every_stage_and_runs_again(tmp_path, monkeypatch, capsys):
     held = [set(logs.log_versions(p)) for p in sorted((lake / names.LAKE_LOGS).glob("*.mcap"))]
     assert any(trained <= versions for versions in held)  # infer, on the test sequences
     reports = lake / names.LAKE_REPORTS
-    assert (reports / "demo-eval" / names.REPORT_MARKDOWN).is_file()  # eval
-    assert [p.name for p in reports.glob("demo-diff-*")] != []  # diff
+    eval_dir = reports / f"{names.REPORT_EVAL_PREFIX}{demo.REPORT_NAME}"
+    assert (eval_dir / names.REPORT_MARKDOWN).is_file()  # eval
+    diffs = [p for p in reports.glob(names.report_diff_dir("*", "*"))]
+    assert [(p / names.DIFF_MARKDOWN).is_file() for p in diffs] == [True]  # diff
     assert (lake / "layout.json").is_file()  # and the Foxglove layout
     text = capsys.readouterr().out
     assert "open in Foxglove" in text and "riotlog info" in text

@@ -20,7 +20,7 @@ from riotlog.eval import evaluate, metrics
 from riotlog.lake import catalog, estimates, logs, tables
 from riotlog.odometry import baselines
 from riotlog.odometry import infer as odometry_infer
-from tests.conftest import vicon_rows, write_pair, write_rows
+from tests.helpers.raw import vicon_rows, write_pair, write_rows
 
 VERSIONS = (names.VERSION_STATIONARY, "pdr")
 OUTLIER_ROW = 150  #: a single-frame Vicon outlier, 0.5 m off, in the first sequence
