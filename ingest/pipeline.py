@@ -19,6 +19,7 @@ import contextlib
 import hashlib
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -248,10 +249,18 @@ def _warm_up() -> None:
         protobulk.warm_up()
 
 
+def _ignore_interrupts() -> None:
+    """A worker's start: a terminal's Ctrl-C reaches the whole process group, and the
+    interrupt is the parent's to handle (it cancels what has not started and says so in one
+    line); a worker that took it too printed its traceback, dozens of lines."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_parallel(args: list[tuple], jobs: int, done: Callable[[SequenceResult], None]) -> None:
     # spawn, not fork: a fork of a process running polars' or zstd's threads can deadlock
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(args), os.cpu_count() or 1),
-                               mp_context=multiprocessing.get_context("spawn"))
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_interrupts)
     try:
         pending: set[Future] = {pool.submit(ingest_sequence, *a) for a in args}
         while pending:

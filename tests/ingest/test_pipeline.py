@@ -217,6 +217,39 @@ def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_pat
     check_lake_against_sources(root, lake)
 
 
+def test_ctrl_c_of_a_parallel_ingest_is_one_line_and_the_next_run_completes(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, the workers too: the ingest
+    still says so in one line (a worker that took the interrupt printed its traceback) and
+    exits 130, and the next run completes the lake."""
+    import time
+
+    root = tmp_path / "root"
+    for k in range(1, 25):
+        write_pair(root, "handheld/data1", k, n=3000, seed=k)
+    lake = tmp_path / "lake"
+    p = subprocess.Popen([sys.executable, "-m", "riotlog.app.cli", "ingest", str(root),
+                          "--lake", str(lake), "--jobs", "2"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((lake / names.LAKE_LOGS).glob("*.mcap")):  # the workers are at work
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.01)
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, err
+    assert err.splitlines() == ["riotlog: interrupted: run the same command again to finish"]
+    done = {r["seq_id"] for r in tables.read_sequences(lake).to_pylist()}
+    assert len(done) < 24  # it did stop
+    r = _riotlog("ingest", str(root), "--lake", str(lake))
+    assert r.returncode == 0, r.stderr
+    assert not _hidden(lake)
+    check_lake_against_sources(root, lake)
+
+
 def test_synth_output_end_to_end_and_logs_grow_linearly(tmp_path):
     from riotlog.ingest import synth
 
