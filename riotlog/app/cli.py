@@ -386,7 +386,8 @@ def _add_synth(sub) -> None:
     s.add_argument("--nexus5", type=int, default=0, metavar="N",
                    help="also N nexus 5 sequences (10-column Android imuK.csv; default 0)")
     s.add_argument("--large-scale", type=int, default=0, metavar="N",
-                   help="also N large-scale sequences (imuK.csv + tangoK.csv; default 0)")
+                   help="also N large-scale sequences (imuK.csv + tangoK.csv; every third "
+                        "with a loosely held Tango, whose weak fit ingest flags; default 0)")
     s.set_defaults(func=_cmd_synth)
 
 

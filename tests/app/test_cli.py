@@ -93,11 +93,19 @@ def test_os_errors_are_one_line_and_bugs_keep_their_traceback_both_exit_2(tmp_pa
     assert "Traceback" in err and "KeyError" in err and "a bug in riotlog" in err
 
 
-def test_the_cli_knows_the_models_the_trainer_knows():
-    from riotlog.app.cli import MODELS
-    from riotlog.train.config import MODEL_KINDS
+def test_every_model_train_offers_is_one_the_trainer_builds():
+    import argparse
 
-    assert tuple(MODEL_KINDS) == MODELS
+    from riotlog.train.config import builtin_config
+    from riotlog.train.models import build_model
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    model = next(a for a in sub.choices["train"]._actions if a.dest == "model")
+    assert list(model.choices) == ["riot", "ariot", "gru"]  # the paper's three
+    for kind in model.choices:
+        cfg = builtin_config(f"{kind}-small")
+        assert cfg.model.kind == kind
+        assert sum(p.numel() for p in build_model(cfg.model).parameters()) > 0
 
 
 def test_every_log_option_of_infer_counts() -> None:
