@@ -85,6 +85,13 @@ class View:
     needs: tuple[str, ...] = ()
 
 
+#: every Parquet read: a float column may hold NaN whatever its statistics say. pyarrow's
+#: min/max leave NaN out, as the format asks; without this DuckDB takes them to mean there is
+#: none and folds isnan() to false, isfinite() to true (duckdb/duckdb#25521), so the errors
+#: view gave NaN for NULL and `WHERE isnan(ate_m)` found no row of a metrics table with two
+_NAN = "can_have_nan = true"
+
+
 def _str(name: str) -> pa.Field:
     return pa.field(name, pa.string())
 
@@ -103,15 +110,15 @@ def _views(window: int) -> dict[str, View]:
     err = names.VIEW_ERRORS
     est_version = f"regexp_extract(filename, '{_LAST_DIR}', 1)"
     out = [
-        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet({FILES})",
+        View(names.TABLE_SEQUENCES, seqs, f"SELECT * FROM read_parquet({FILES}, {_NAN})",
              ts.SEQUENCES, "one row a sequence"),
-        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet({FILES})",
+        View(names.TABLE_SAMPLES, samples, f"SELECT * FROM read_parquet({FILES}, {_NAN})",
              ts.SAMPLES, "one row a 100 Hz sample"),
-        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet({FILES})",
+        View(names.TABLE_WINDOWS, windows, f"SELECT * FROM read_parquet({FILES}, {_NAN})",
              ts.windows_schema(window), "one row a window"),
         View(names.VIEW_SPLITS, splits,
              f"SELECT regexp_extract(filename, '{_STEM}', 1) AS name, seq_id, win, start, "
-             f"split AS label FROM read_parquet({FILES}, filename = true)",
+             f"split AS label FROM read_parquet({FILES}, {_NAN}, filename = true)",
              pa.schema([_str("name"), _str("seq_id"), pa.field("win", pa.int32()),
                         pa.field("start", pa.int32()), _str("label")]),
              "one row a labelled window of a saved split"),
@@ -120,12 +127,12 @@ def _views(window: int) -> dict[str, View]:
              runinfo.ARROW_SCHEMA, "one row a trained run (run.json)"),
         View(names.TABLE_ESTIMATES, est,
              f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
-             f"FROM read_parquet({FILES}, filename = true)",
+             f"FROM read_parquet({FILES}, {_NAN}, filename = true)",
              est_schema, "one row an estimated sample of a version"),
         View(names.VIEW_METRICS, mets,
              f"SELECT regexp_extract(filename, '{_LAST_DIR}', 1) AS report, "
              f"* EXCLUDE (filename), {_honest()} "
-             f"FROM read_parquet({FILES}, filename = true, union_by_name = true)",
+             f"FROM read_parquet({FILES}, {_NAN}, filename = true, union_by_name = true)",
              pa.schema([_str("report"), *ts.EVAL_SCHEMA, pa.field("honest", pa.bool_())]),
              "one row a (report, sequence, version) of riotlog eval"),
     ]

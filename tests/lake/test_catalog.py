@@ -202,3 +202,31 @@ def test_views_of_a_fresh_lake_are_empty_with_their_columns(lake, tmp_path):
     assert _q(fresh, "select count(version) from errors") == [(0,)]
     assert set(catalog.write_catalog(fresh).empty) == {
         names.VIEW_RUNS, names.VIEW_METRICS, names.VIEW_SPLITS, names.TABLE_ESTIMATES}
+
+
+def test_a_nan_in_a_table_is_nan_to_every_query(lake, tmp_path):
+    """pyarrow's statistics leave NaN out of a column's min and max, as Parquet asks: the
+    views still find every NaN (isnan, isfinite), and the errors view is NULL where the
+    truth has none."""
+    import shutil
+
+    copy = tmp_path / "lake"
+    shutil.copytree(lake, copy)
+    mets = copy / names.LAKE_REPORTS / "eval-all" / names.REPORT_METRICS
+    t = pq.read_table(mets)
+    ate = np.array(t["ate_m"].to_pylist(), dtype=float)
+    ate[:2] = np.nan
+    pq.write_table(t.set_column(t.schema.get_field_index("ate_m"), "ate_m", pa.array(ate)), mets)
+    assert _q(copy, "select count(*) from metrics where isnan(ate_m)") == [(2,)]
+    assert _q(copy, "select count(*) from metrics where isfinite(ate_m)") == [(t.num_rows - 2,)]
+
+    seq_id = tables.read_sequences(copy)["seq_id"][0].as_py()
+    path = tables.samples_path(copy, seq_id)
+    s = pq.read_table(path)
+    x = np.array(s["pos_x"].to_pylist(), dtype=float)
+    x[100:130] = np.nan  # the truth lost for 0.3 s
+    pq.write_table(s.set_column(s.schema.get_field_index("pos_x"), "pos_x", pa.array(x)), path)
+    assert _q(copy, f"select count(*) from samples where seq_id = '{seq_id}' and isnan(pos_x)") \
+        == [(30,)]
+    assert _q(copy, f"select count(*) from errors where seq_id = '{seq_id}' "
+                    "and error_m is null") == [(30,)]
