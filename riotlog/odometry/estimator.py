@@ -61,6 +61,10 @@ class Estimate:
     #: what this sequence's estimate alone used (a heading source chosen for it), added to the
     #: estimator's record in its log
     info: dict[str, str] = field(default_factory=dict)
+    #: (n, 3, 3) m², the covariance of each position in the world frame, where the estimator
+    #: knows how sure it is (a run with a covariance head, an ensemble's spread, a filter);
+    #: None where it does not
+    cov: np.ndarray | None = None
 
 
 @runtime_checkable
