@@ -239,6 +239,16 @@ REPORT_METRICS = "metrics.parquet"  #: one row a (sequence, version): riotlog.ev
 REPORT_MARKDOWN = "report.md"
 REPORT_CDF_PLOT = "cdf.png"  #: CDF of the 2D position error, every version over every sequence
 DIFF_MARKDOWN = "diff.md"
+REPORT_CROSSVAL_PREFIX = "crossval-"  #: LAKE/reports/crossval-<name>/ of riotlog crossval
+#: one row a (sequence, pooled version): the fold that held it out and the version that estimated it
+REPORT_CROSSVAL_POOLED = "pooled.parquet"
+#: one row a (scope: pooled or a fold, ground-truth source, version): weighted means, ratios to standing still
+REPORT_CROSSVAL_WEIGHTED = "weighted.parquet"
+CROSSVAL_FOLD_INFIX = "-fold"  #: riotlog crossval's split and run of fold I: <name>-fold<I>
+#: riotlog.estimate key riotlog crossval stamps on the estimates it makes: what they were made
+#: from (the run and when it was last trained, the code), so that a later crossval knows them current
+ESTIMATE_MADE_FROM_KEY = "made_from"
+VERSION_PDR = "pdr"  #: the pedestrian dead-reckoning baseline (riotlog.odometry.baselines.pdr)
 DIFF_TABLE = "diff.parquet"  #: one row a (sequence or the weighted mean, metric)
 #: the estimate version that never moves from the first pose (riotlog.odometry.baselines.stationary):
 #: every evaluation shows it beside the models (OXIOD.md, "What the numbers mean")

@@ -265,6 +265,36 @@ def _cmd_diff(a: argparse.Namespace) -> int:
     return EXIT_GATE if r.failed else EXIT_OK
 
 
+def _cmd_crossval(a: argparse.Namespace) -> int:
+    from riotlog.app import console, crossval
+    from riotlog.eval import crossval as pooled
+
+    def progress_for(label: str):
+        return _bar(console.progress(label, "steps"))
+
+    r = crossval.crossval(Path(a.lake), folds=a.folds, model=a.model, config=a.config,
+                          seeds=a.seeds, name=a.name, variants=a.variant or [],
+                          fold_seed=a.fold_seed, out=Path(a.out) if a.out else None,
+                          plots=not a.no_plots, dry_run=a.dry_run, wait=not a.no_wait,
+                          log=console.out, progress_for=progress_for)
+    if r is not None:
+        for line in pooled.format_summary(r):
+            console.out(line)
+    return 0
+
+
+def _bar(cm):
+    """A console.progress context manager yielding its bar's update callback."""
+    from contextlib import contextmanager
+
+    @contextmanager
+    def wrapped():
+        with cm as bar:
+            yield bar.update
+
+    return wrapped()
+
+
 def _cmd_export(a: argparse.Namespace) -> int:
     from riotlog.app import console
     from riotlog.eval import export
@@ -534,6 +564,38 @@ def _add_diff(sub) -> None:
     s.set_defaults(func=_cmd_diff)
 
 
+def _add_crossval(sub) -> None:
+    s = sub.add_parser("crossval", help="K-fold cross-validation of a model: every sequence "
+                                        "estimated by a model that never saw it, one report",
+                       description="Whole sequences in K folds stratified by placement group "
+                                   "(built-in split kfold as NAME-foldI), run NAME-foldI trained "
+                                   "on the other folds (val from them only), inferred on its "
+                                   "fold (and NAME-foldI-VARIANT for each --variant), the "
+                                   "stationary and pdr baselines on every sequence, and one "
+                                   "pooled report (LAKE/reports/crossval-NAME/): per sequence and "
+                                   "weighted per ground-truth source, each fold beside the pool, "
+                                   "ATE and RTE over standing still's. Each stage done and current "
+                                   "is skipped, so a killed crossval continues where it stopped.")
+    _lake(s)
+    s.add_argument("--folds", type=int, required=True, metavar="K", help="the number of folds (2 or more)")
+    s.add_argument("--model", required=True, choices=MODELS, help="the model kind to train")
+    s.add_argument("--config", help="a JSON file or a built-in config (default MODEL-small)")
+    s.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="train an ensemble of N seeds a fold (default 1: one run)")
+    s.add_argument("--name", help="name of the splits, runs and report: NAME-foldI (default: the "
+                                  "config's name, e.g. riot-small; a JSON file's stem)")
+    _list(s, "--variant", metavar="V",
+          help="also infer the version NAME-foldI-V on each fold (ekf: the filter over the run)")
+    s.add_argument("--fold-seed", type=int, default=0, metavar="S",
+                   help="seed of kfold's order within each placement group (default 0)")
+    s.add_argument("--out", help="report folder (default LAKE/reports/crossval-NAME)")
+    s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    s.add_argument("--dry-run", action="store_true",
+                   help="print what each stage would do (done, or to do and why); write nothing")
+    _no_wait(s)
+    s.set_defaults(func=_cmd_crossval)
+
+
 def _add_export(sub) -> None:
     s = sub.add_parser("export", help="write a trajectory of a log as a TUM file (for evo)",
                        description="TUM trajectory text: timestamp tx ty tz qx qy qz qw.")
@@ -711,7 +773,7 @@ def _add_bench(sub) -> None:
 
 #: the commands, in the order ``riotlog --help`` lists them: each adds its own parser
 COMMANDS = (_add_synth, _add_ingest, _add_info, _add_split, _add_splits, _add_train, _add_runs,
-            _add_infer, _add_eval, _add_diff, _add_export, _add_replay, _add_layout,
+            _add_infer, _add_eval, _add_diff, _add_crossval, _add_export, _add_replay, _add_layout,
             _add_reproduce, _add_attention, _add_sql, _add_catalog, _add_demo, _add_bench)
 
 
