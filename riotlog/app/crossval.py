@@ -110,6 +110,14 @@ def plan(lake: Path, *, folds: int, model: str, config: str | None = None, seeds
                                "'_' (ekf: the version RUN-ekf)")
     if len(set(variants)) != len(variants):
         raise RiotlogError(f"--variant {' '.join(variants)}: a variant given twice")
+    if seeds > 1:
+        import inspect
+
+        from riotlog.train import trainer
+
+        if "seeds" not in inspect.signature(trainer.train_run).parameters:
+            raise RiotlogError(f"--seeds {seeds}: this riotlog trains no ensembles "
+                               "(riotlog.train.trainer.train_run takes no seeds)")
     cfg = resolve_config(model, config)
     name = runs.check_version(name or default_name(model, config))
     if not lake.is_dir():

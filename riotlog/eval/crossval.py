@@ -118,6 +118,12 @@ def _ratios(means: dict[str, dict[str, float]], labels: list[str]) -> dict[str, 
     return out
 
 
+def _source_order(source: str) -> tuple[int, str]:
+    """The Vicon room first, then the Tango walks, then any other source."""
+    known = (names.GT_VICON, names.GT_TANGO)
+    return (known.index(source) if source in known else len(known), source)
+
+
 def pool(folds: list[Fold], sequences: list[SequenceInfo], labels: list[str],
          ms: list[SequenceMetrics]) -> tuple[dict, dict]:
     """(weighted, ratios) of :class:`CrossvalResult` from ``ms``, the per-sequence metrics
@@ -130,7 +136,7 @@ def pool(folds: list[Fold], sequences: list[SequenceInfo], labels: list[str],
     ratios: dict = {}
     for scope, ids in scopes.items():
         mine = [m for m in ms if m.seq_id in ids]
-        srcs = sorted({source[i] for i in ids})
+        srcs = sorted({source[i] for i in ids}, key=_source_order)
         groups = {src: [m for m in mine if source[m.seq_id] == src] for src in srcs}
         if len(srcs) > 1:
             groups[ALL_SOURCES] = mine
