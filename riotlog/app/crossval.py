@@ -122,9 +122,15 @@ def plan(lake: Path, *, folds: int, model: str, config: str | None = None, seeds
     name = runs.check_version(name or default_name(model, config))
     if not lake.is_dir():
         raise RiotlogError(f"{lake}: no such lake (make one with riotlog ingest ROOT --lake {lake})")
-    n = tables.read_sequences(lake).num_rows
+    seqs = tables.read_sequences(lake)
+    n = seqs.num_rows
     if n == 0:
         raise RiotlogError(f"{tables.sequences_path(lake)}: no sequences (run riotlog ingest first)")
+    windows = sorted({int(w) for w in seqs["window"].to_pylist()})
+    if windows != [cfg.model.window]:
+        raise RiotlogError(f"config model.window is {cfg.model.window}, but the lake's windows are "
+                           f"{', '.join(map(str, windows))} samples long (ingest with --window "
+                           f"{cfg.model.window}, or give a config of the lake's window)")
     if folds > n:
         raise RiotlogError(f"--folds {folds}: fold {n + 1} would hold out no sequence (the lake "
                            f"has {n}); give at most {n} folds")

@@ -345,11 +345,15 @@ def test_seeds_without_ensembles_in_train_run_is_a_clear_error(base, monkeypatch
     (["--folds", "3", "--seeds", "0"], "--seeds 0: expected 1 or more"),
     (["--folds", "3", "--variant", "e/kf"], "--variant 'e/kf': expected a suffix"),
     (["--folds", "3", "--name", "a/b"], "run name 'a/b': expected letters"),
+    (["--folds", "3", "--config", "riot-small"],
+     "config model.window is 100, but the lake's windows are 20 samples long"),
 ], ids=["one-fold", "more-folds-than-sequences", "unknown-config", "config-of-another-model",
-        "no-seeds", "bad-variant", "bad-name"])
+        "no-seeds", "bad-variant", "bad-name", "window-of-another-lake"])
 def test_bad_input_is_one_line_and_writes_nothing(base, tmp_path, capsys, args, message):
     lake = _copy(base, tmp_path)
     before = sorted(p.relative_to(lake) for p in lake.rglob("*"))
+    if "--config" not in args:
+        args = [*args, "--config", str(base / f"{NAME}.json")]
     assert main(["crossval", "--lake", str(lake), "--model", "riot", *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("riotlog: error: ") and message in err, err
