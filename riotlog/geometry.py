@@ -173,3 +173,26 @@ def position_error_sql(est: str, gt: str, dims: int = 2) -> str:
     terms = [f"({est}.pos_{c} - {gt}.pos_{c}) * ({est}.pos_{c} - {gt}.pos_{c})"
              for c in "xyz"[:dims]]
     return f"sqrt({' + '.join(terms)})"
+
+
+# --- an estimate's covariance in the x-y plane: the covariance channel, the metrics ---
+def xy_sigma(cov: np.ndarray) -> np.ndarray:
+    """(n,) m: the x-y sigma ``sqrt((cov_xx + cov_yy) / 2)`` of (n, 3, 3) (or (n, 2, 2))
+    position covariances (m²): the root of the mean variance over x and y, the one width of
+    the x-y ellipse that the covariance channel (``sigma_xy_m``) and ``riotlog eval``
+    (``sigma_xy_m``: its median over a sequence) give."""
+    c = np.asarray(cov, dtype=np.float64)
+    return np.sqrt(0.5 * (c[:, 0, 0] + c[:, 1, 1]))
+
+
+def xy_ellipse(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 1-sigma ellipse of the x-y block of (n, 3, 3) (or (n, 2, 2)) covariances (m²):
+    (semi-major (n,) m, semi-minor (n,) m, angle (n,) rad in [-pi/2, pi/2] of the major axis
+    from x towards y), the square roots of the block's eigenvalues and its first eigenvector's
+    direction (a rounding below zero of the smaller eigenvalue is taken as zero)."""
+    c = np.asarray(cov, dtype=np.float64)
+    a, b, d = c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]
+    mean = 0.5 * (a + d)
+    r = np.hypot(0.5 * (a - d), b)
+    return (np.sqrt(mean + r), np.sqrt(np.maximum(mean - r, 0.0)),
+            0.5 * np.arctan2(2.0 * b, a - d))

@@ -81,6 +81,31 @@ ERROR_FIELDS = (
 )
 
 
+#: riotlog.PositionCovariance: how sure an estimate is of its position (foxglove.PoseInFrame has
+#: no covariance), one message a sample of ``/est/V/covariance``. The six entries of the
+#: symmetric 3 x 3 covariance (world frame; ROS's PoseWithCovariance holds the same numbers
+#: row-major), then what a Plot panel draws without arithmetic: the x-y figures of
+#: :func:`riotlog.geometry.xy_sigma` and :func:`riotlog.geometry.xy_ellipse` (one sigma; the
+#: 95.45% ellipse of ``riotlog eval``'s ``cover_2sigma`` is 2.486 times as wide).
+COVARIANCE_FIELDS = (
+    (1, "timestamp", ".google.protobuf.Timestamp", "sample time"),
+    (2, "frame_id", "string", "the frame of the covariance: world"),
+    (3, "cov_xx_m2", "double", "variance of x, m^2"),
+    (4, "cov_xy_m2", "double", "covariance of x and y, m^2"),
+    (5, "cov_xz_m2", "double", "covariance of x and z, m^2"),
+    (6, "cov_yy_m2", "double", "variance of y, m^2"),
+    (7, "cov_yz_m2", "double", "covariance of y and z, m^2"),
+    (8, "cov_zz_m2", "double", "variance of z, m^2"),
+    (9, "sigma_x_m", "double", "standard deviation of x, m"),
+    (10, "sigma_y_m", "double", "standard deviation of y, m"),
+    (11, "sigma_xy_m", "double", "x-y sigma sqrt((cov_xx + cov_yy) / 2), m"),
+    (12, "sigma_major_m", "double", "x-y 1-sigma ellipse: semi-major axis, m"),
+    (13, "sigma_minor_m", "double", "x-y 1-sigma ellipse: semi-minor axis, m"),
+    (14, "major_angle_rad", "double", "x-y ellipse: angle of the major axis from x towards y, "
+     "rad in [-pi/2, pi/2]"),
+)
+
+
 def _with_timestamp(f: descriptor_pb2.FileDescriptorProto) -> bytes:
     from google.protobuf import timestamp_pb2
 
@@ -93,6 +118,12 @@ def _with_timestamp(f: descriptor_pb2.FileDescriptorProto) -> bytes:
 def error_schema() -> ChannelSchema:
     data = _with_timestamp(_message_file("PositionError", ERROR_FIELDS))
     return ChannelSchema(names.SCHEMA_ERROR, names.ENCODING_PROTOBUF, data)
+
+
+@cache
+def covariance_schema() -> ChannelSchema:
+    data = _with_timestamp(_message_file("PositionCovariance", COVARIANCE_FIELDS))
+    return ChannelSchema(names.SCHEMA_COVARIANCE, names.ENCODING_PROTOBUF, data)
 
 
 @cache

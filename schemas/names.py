@@ -67,6 +67,12 @@ def topic_est_error(version: str) -> str:
     return f"{EST_PREFIX}{version}/error"
 
 
+def topic_est_covariance(version: str) -> str:
+    """riotlog.PositionCovariance, one a sample, beside ``/est/V/pose`` where the estimator
+    gives its covariance (``Estimate.cov``): how sure it is of each position."""
+    return f"{EST_PREFIX}{version}/covariance"
+
+
 #: Transforms at 20 Hz: viewers interpolate between them, and the poses are at 100 Hz.
 TF_RATE_HZ = 20
 
@@ -80,6 +86,7 @@ TRAIL_STEP = 20  #: samples between two poses of a trail (0.2 s at 100 Hz)
 # --- channel schemas --------------------------------------------------------------------
 SCHEMA_IMU = "riotlog.Imu"
 SCHEMA_ERROR = "riotlog.PositionError"
+SCHEMA_COVARIANCE = "riotlog.PositionCovariance"
 SCHEMA_POSE = "foxglove.PoseInFrame"
 SCHEMA_POSES = "foxglove.PosesInFrame"
 SCHEMA_TF = "foxglove.FrameTransform"

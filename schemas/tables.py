@@ -154,6 +154,10 @@ HISTORY_SCHEMA = pa.schema([
 ])
 
 
+#: the covariance columns of the estimates table, ``cov_<a>``: the six entries of the symmetric
+#: 3 x 3 (rows and columns x, y, z)
+ESTIMATE_COVARIANCE = ("xx", "xy", "xz", "yy", "yz", "zz")
+
 #: ``LAKE/tables/estimates/<version>/<seq_id>.parquet``: one row an estimated sample.
 ESTIMATES_SCHEMA = pa.schema([
     _f("seq_id", pa.string()),
@@ -161,6 +165,9 @@ ESTIMATES_SCHEMA = pa.schema([
     _f("t_ns", pa.int64(), "ns", "the recording's unix time (the log time)"),
     *_xyz("pos", F64, "m", "estimated position, world frame"),
     *_wxyz("quat", F64, "estimated attitude of the phone in the world (w, x, y, z)"),
+    *(_f(f"cov_{a}", F64, "m^2", "covariance of the estimated position, world frame (the "
+         "/est/V/covariance channel's); null: the estimator gives none", True)
+      for a in ESTIMATE_COVARIANCE),
 ])
 
 
@@ -185,6 +192,13 @@ METRICS_SCHEMA = pa.schema([
              metadata={"unit": "deg", "doc": "median absolute heading error; NaN: no attitude"}),
     pa.field("heading_p90_deg", pa.float64(), nullable=False,
              metadata={"unit": "deg", "doc": "90th percentile of the absolute heading error"}),
+    pa.field("cover_2sigma", pa.float64(), nullable=True,
+             metadata={"doc": "share of samples whose true x-y position lies inside the "
+                              "estimate's 2-sigma (95.45%) x-y ellipse; null: no covariance"}),
+    pa.field("sigma_xy_m", pa.float64(), nullable=True,
+             metadata={"unit": "m", "doc": "median over the samples of the estimate's x-y "
+                                           "sigma sqrt((cov_xx + cov_yy) / 2); null: no "
+                                           "covariance"}),
 ])
 
 

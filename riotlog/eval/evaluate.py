@@ -4,7 +4,9 @@ For each sequence of the lake (or each with windows labelled ``part`` in a split
 sequence's log is read whole: its ground truth ``/gt/pose``, the quality flags of ``/imu``
 and each version's ``/est/V/pose``. An estimate is matched to the ground truth sample by
 sample on its timestamps (an estimate may cover part of the sequence, e.g. from the end of
-its first window; every estimate time must be a ground-truth time). The metrics are
+its first window; every estimate time must be a ground-truth time). A version with a
+``/est/V/covariance`` channel also gets its 2-sigma coverage and x-y sigma
+(``cover_2sigma``, ``sigma_xy_m``; NaN, shown blank, for the others). The metrics are
 :func:`riotlog.eval.metrics.evaluate_sequence` on the matched samples: x-y plane, the ground
 truth first repaired by :func:`riotlog.eval.metrics.repair_jumps` with the ``/imu`` flags (the
 log keeps the original). Weighted means over sequences weigh each by its number of
@@ -157,21 +159,25 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     without ground truth, gives a row of NaNs and a note."""
     contents = logs.open_bulk(seq.log)
     channels = contents.topics_messages(  # the chunks they share are read once
-        [names.TOPIC_IMU, names.TOPIC_GT_POSE, *(names.topic_est_pose(v) for v in versions)])
+        [names.TOPIC_IMU, names.TOPIC_GT_POSE, *(names.topic_est_pose(v) for v in versions),
+         *(names.topic_est_covariance(v) for v in versions)])
     info: dict[str, dict[str, str]] = {}
     for m in contents.metadata:
         if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") in versions:
             info[m.metadata["version"]] = {k: v for k, v in m.metadata.items() if k != "version"}
     est: dict[str, Trajectory] = {}
     est_quat: dict[str, np.ndarray] = {}
+    est_cov: dict[str, np.ndarray] = {}  # the versions with a covariance
     for v in versions:
-        topic = names.topic_est_pose(v)
-        c = logs.read_poses(contents, topic, channels[topic]) if topic in channels else None
+        mine = (names.topic_est_pose(v), names.topic_est_covariance(v))
+        c = logs.read_estimate(contents, v, {t: channels[t] for t in mine if t in channels})
         if c is not None:
-            t, pos, quat = c
+            t, pos, quat, cov = c
             order = np.argsort(t, kind="stable")
             est[v] = Trajectory(t[order], pos[order])
             est_quat[v] = quat[order]
+            if cov is not None:
+                est_cov[v] = cov[order]
     result = SequenceEval(seq, None, est, {}, [], estimate_info=info)
     gt_poses = (logs.read_poses(contents, names.TOPIC_GT_POSE, channels[names.TOPIC_GT_POSE])
                 if names.TOPIC_GT_POSE in channels else None)
@@ -201,11 +207,14 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
             keep = np.isin(e.t_ns, t_gt)
             e = est[v] = Trajectory(e.t_ns[keep], e.pos[keep])  # plots and errors alike
             est_quat[v] = est_quat[v][keep]
+            if v in est_cov:
+                est_cov[v] = est_cov[v][keep]
         idx = _match(seq.log, v, e.t_ns, t_gt)
         full = idx.shape[0] == t_gt.shape[0]
         g, f = (gt_raw, flags) if full else (gt_raw[idx], flags[idx])
         result.metrics.append(metrics.evaluate_sequence(seq.seq_id, v, e.t_ns, e.pos, g, f,
-                                                        est_quat[v], gt_quat[idx]))
+                                                        est_quat[v], gt_quat[idx],
+                                                        est_cov.get(v)))
         result.heading_errors[v] = metrics.heading_errors(est_quat[v], gt_quat[idx])
         repaired = track.pos if full else metrics.repair_jumps(g, f).pos
         result.errors[v] = metrics.position_errors(e.pos, repaired)

@@ -10,6 +10,9 @@ would only blur the comparison.
 - RTE (m) at Δt (1 s by default): ``sqrt(mean_k ||(p̂[k+Δ] - p̂[k]) - (p[k+Δ] - p[k])||^2)``.
 - final drift: ``||p̂[-1] - p[-1]||`` over the 2D distance the ground truth travelled.
 - the per-sample 2D position error and its empirical CDF.
+- where the estimate gives its covariance: the share of samples whose true x-y position lies
+  inside its 2-sigma ellipse (:func:`cover_2sigma`; 95.45% when the covariance is right) and
+  the median width of that ellipse (:func:`sigma_xy_median`).
 - the absolute heading error (degrees; median and 90th percentile over the sequence) of an
   estimate's attitude: the difference of the headings of the estimated and the true marker
   attitude, each the twist about world z of its swing-twist split
@@ -22,6 +25,7 @@ the log and the tables keep the original. Inputs are never modified.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
@@ -289,6 +293,60 @@ def heading_errors(est_quat: np.ndarray, gt_quat: np.ndarray) -> np.ndarray:
     return out
 
 
+# --- how sure the estimate is: its covariance against its error -----------------------------
+#: The Mahalanobis² bound of the x-y 2-sigma ellipse: the chi-square quantile with 2 degrees
+#: of freedom at 95.45% (the share of a Gaussian within 2 sigma in one dimension),
+#: ``-2 ln(1 - 0.9545) = 6.18``. An estimate whose covariance is right has this share of its
+#: samples' true positions inside.
+COVER_CHI2 = -2.0 * math.log(math.erfc(math.sqrt(2.0)))
+
+
+def _cov_xy(cov: np.ndarray, n: int) -> np.ndarray:
+    c = np.asarray(cov, dtype=np.float64)
+    if c.ndim != 3 or c.shape[0] != n or c.shape[1] < 2 or c.shape[1] != c.shape[2]:
+        raise RiotlogError(f"covariance: expected shape ({n}, 3, 3) or ({n}, 2, 2) to match "
+                           f"the positions, got {c.shape}")
+    return c[:, :2, :2]
+
+
+def mahalanobis2_xy(est: np.ndarray, gt: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(n,): the squared Mahalanobis distance ``dᵀ Σ⁻¹ d`` of each sample's x-y error
+    ``d = p̂ - p`` under the x-y block Σ of its covariance ``cov`` (n, 3, 3) m².
+
+    A singular Σ (determinant not above 0: the first pose's zero, a degenerate ellipse) gives
+    0 where the error is exactly 0 and infinity elsewhere: a point (or a line) covers only
+    what lies on it, and the truth lies on a line with probability 0. NaN where the error is
+    NaN."""
+    e, g = _pair(est, gt)
+    c = _cov_xy(cov, e.shape[0])
+    d = e - g
+    a, b, cc = c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]
+    det = a * cc - b * b
+    ok = np.isfinite(det) & (det > 0)
+    dx, dy = d[:, 0], d[:, 1]
+    out = np.full(e.shape[0], np.inf)
+    out[ok] = (cc[ok] * dx[ok] ** 2 - 2.0 * b[ok] * dx[ok] * dy[ok]
+               + a[ok] * dy[ok] ** 2) / det[ok]
+    out[~ok & (dx == 0) & (dy == 0)] = 0.0
+    out[np.isnan(dx) | np.isnan(dy)] = np.nan
+    return out
+
+
+def cover_2sigma(est: np.ndarray, gt: np.ndarray, cov: np.ndarray) -> float:
+    """The share of samples whose true x-y position lies inside the estimate's 2-sigma
+    ellipse: :func:`mahalanobis2_xy` ``<= COVER_CHI2`` (95.45% for a covariance that is
+    right; a NaN error counts as outside). NaN if there are no samples."""
+    m2 = mahalanobis2_xy(est, gt, cov)
+    return float(np.mean(m2 <= COVER_CHI2)) if m2.size else float("nan")
+
+
+def sigma_xy_median(cov: np.ndarray) -> float:
+    """m: the median over the samples of :func:`riotlog.geometry.xy_sigma` (how wide the
+    ellipse is: a huge one covers everything and says nothing). NaN if empty."""
+    c = np.asarray(cov, dtype=np.float64)
+    return float(np.median(geometry.xy_sigma(c))) if c.shape[0] else float("nan")
+
+
 # --- per sequence, and over sequences --------------------------------------------------------
 @dataclass(frozen=True)
 class SequenceMetrics:
@@ -309,14 +367,19 @@ class SequenceMetrics:
     #: degrees, median of the absolute heading error (:func:`heading_errors`); NaN: no attitude
     heading_median_deg: float = float("nan")
     heading_p90_deg: float = float("nan")  #: degrees, its 90th percentile
+    #: share of samples inside the 2-sigma x-y ellipse (:func:`cover_2sigma`); NaN: no covariance
+    cover_2sigma: float = float("nan")
+    sigma_xy_m: float = float("nan")  #: m, :func:`sigma_xy_median`; NaN: no covariance
 
 
 def evaluate_sequence(seq_id: str, version: str, t_ns: np.ndarray, est: np.ndarray,
                       gt: np.ndarray, flags: np.ndarray, est_quat: np.ndarray | None = None,
-                      gt_quat: np.ndarray | None = None) -> SequenceMetrics:
+                      gt_quat: np.ndarray | None = None,
+                      est_cov: np.ndarray | None = None) -> SequenceMetrics:
     """All metrics of ``est`` (n, 2|3) m against ``gt`` (n, 3) m after :func:`repair_jumps`
     with ``flags`` (n,); ``t_ns`` (n,) int64 ns. With both attitudes ``est_quat`` and
-    ``gt_quat`` (n, 4), the heading error too (the attitudes are not repaired)."""
+    ``gt_quat`` (n, 4), the heading error too (the attitudes are not repaired); with the
+    estimate's covariance ``est_cov`` (n, 3, 3) m², its 2-sigma coverage and x-y sigma."""
     t = np.asarray(t_ns, dtype=np.int64)
     track = repair_jumps(gt, flags)
     e, g = _pair(est, track.pos)
@@ -331,15 +394,22 @@ def evaluate_sequence(seq_id: str, version: str, t_ns: np.ndarray, est: np.ndarr
         h = h[np.isfinite(h)]
         if h.size:
             head = (float(np.median(h)), float(np.percentile(h, 90)))
+    cover = (float("nan"), float("nan"))
+    if est_cov is not None:
+        _cov_xy(est_cov, e.shape[0])
+        cover = (cover_2sigma(e, g, est_cov), sigma_xy_median(est_cov))
     return SequenceMetrics(
         seq_id=seq_id, version=version, n_samples=int(e.shape[0]),
         duration_s=float(t[-1] - t[0]) / names.NS_PER_S if t.size else 0.0,
         distance_m=distance(g), ate_m=ate(e, g), rte_m=rte(e, g, t), drift=final_drift(e, g),
         mean_error_m=float(stats[0]), median_error_m=float(stats[1]),
         p90_error_m=float(stats[2]), repaired_rows=track.n_repaired,
-        heading_median_deg=head[0], heading_p90_deg=head[1])
+        heading_median_deg=head[0], heading_p90_deg=head[1], cover_2sigma=cover[0],
+        sigma_xy_m=cover[1])
 
 
+#: the fields of SequenceMetrics a covariance gives: NaN in Python, null in the tables, without one
+COVER_FIELDS = ("cover_2sigma", "sigma_xy_m")
 _NUMERIC = tuple(f.name for f in fields(SequenceMetrics) if f.name not in ("seq_id", "version"))
 
 
@@ -358,6 +428,11 @@ def weighted_mean(metrics: list[SequenceMetrics], field: str) -> float:
 
 
 def metrics_table(metrics: list[SequenceMetrics]) -> pa.Table:
-    """One row a :class:`SequenceMetrics`, schema :data:`METRICS_SCHEMA`."""
+    """One row a :class:`SequenceMetrics`, schema :data:`METRICS_SCHEMA`; the covariance's
+    figures null (not NaN) where the estimate gives none, so that SQL's aggregates skip them."""
     rows = [asdict(m) for m in metrics]
+    for r in rows:
+        for f in COVER_FIELDS:
+            if math.isnan(r[f]):
+                r[f] = None
     return pa.Table.from_pylist(rows, schema=METRICS_SCHEMA)

@@ -28,7 +28,8 @@ import numpy as np
 
 from riotlog import __version__, atomic
 from riotlog.eval import metrics
-from riotlog.eval.results import (DIFF_METRICS, HEADING_METRICS, TABLE_METRICS, DiffResult,
+from riotlog.eval.results import (COVER_METRICS, DIFF_METRICS, HEADING_METRICS, TABLE_METRICS,
+                                  DiffResult,
                                   EvalResult, SequenceEval, Trajectory, truth_prior_versions)
 from riotlog.schemas import names
 
@@ -334,13 +335,18 @@ def sequence_plots(out: Path, ev: SequenceEval, styles: dict[str, dict],
 
 
 # --- Markdown -----------------------------------------------------------------------------------------
+_COVER = {f for f, _ in COVER_METRICS}
+
+
 def fmt_metric(field: str, value: float) -> str:
     """A metric as the tables print it: metres with 3 decimals, drift in % with 2, degrees
-    with 1."""
+    with 1, the 2-sigma cover in % with 1; the covariance's figures blank where there is none."""
     if value is None or not math.isfinite(value):
-        return MISSING
+        return "" if field in _COVER else MISSING
     if field == "drift":
         return f"{100.0 * value:.2f}"
+    if field == "cover_2sigma":
+        return f"{100.0 * value:.1f}"
     if field.endswith("_deg"):
         return f"{value:.1f}"
     return f"{value:.3f}" if abs(value) < 1000 else f"{value:.0f}"
@@ -357,7 +363,7 @@ def _best(field: str, values: list[float]) -> set[int]:
 
 
 def _cells(field: str, values: list[float]) -> list[str]:
-    best = _best(field, values)
+    best = set() if field in _COVER else _best(field, values)  # lowest is not best there
     return [f"**{fmt_metric(field, v)}**" if i in best else fmt_metric(field, v)
             for i, v in enumerate(values)]
 
@@ -490,6 +496,43 @@ def heading_table_lines(result: EvalResult) -> list[str]:
     return lines
 
 
+def has_covariance(result: EvalResult) -> bool:
+    """Whether any version of the evaluation gives a covariance (a finite 2-sigma cover)."""
+    return any(math.isfinite(m.cover_2sigma) for m in result.metrics)
+
+
+def cover_table_lines(result: EvalResult) -> list[str]:
+    """A row a sequence, columns version x (2-sigma cover, x-y sigma), blank for versions
+    without a covariance; then the weighted means, each ground-truth source's first."""
+    vs = result.versions
+    head = ["Sequence", *(f"{_esc(v)} {h}" for v in vs for _, h in COVER_METRICS)]
+    lines = [_row(head), _row(["---"] + ["--:"] * (len(head) - 1))]
+    by = {(m.seq_id, m.version): m for m in result.metrics}
+
+    def cells(values: dict[str, dict[str, float]]) -> list[str]:
+        return [fmt_metric(f, values[v][f]) for v in vs for f, _ in COVER_METRICS]
+
+    for s in table_order(result.sequences):
+        lines.append(_row([_esc(s.seq_id), *cells(
+            {v: {f: getattr(by[(s.seq_id, v)], f) for f, _ in COVER_METRICS} for v in vs})]))
+    for src, means in result.weighted_by_source.items():
+        lines.append(_row([f"**Weighted mean, {_esc(src)}**", *cells(means)]))
+    lines.append(_row(["**Weighted mean**", *cells(result.weighted)]))
+    return lines
+
+
+COVER_NOTE = (
+    "**2σ cover**: the share of samples whose true x-y position lies inside the estimate's "
+    "2-sigma ellipse, the x-y block Σ of its covariance (`/est/V/covariance`): the squared "
+    "Mahalanobis distance dᵀ Σ⁻¹ d of the x-y error d at most {chi2:.2f} (chi-square, 2 degrees "
+    "of freedom, 95.45%). A covariance that is right covers 95.45%; less: the estimate is "
+    "surer than it should be; more: too careful. A singular Σ (the first pose's zero) covers "
+    "a sample only where its error is 0. **σ x-y**: the median over the samples of "
+    "sqrt((Σxx + Σyy) / 2), how wide the ellipse is: one that covers everything by being huge "
+    "says nothing. Blank: the version gives no covariance. The weighted cover is the share "
+    "over every sample of those sequences.")
+
+
 HEADING_NOTE = (
     "**Heading error**: the absolute difference, in degrees, between the heading of each "
     "version's attitude and the ground truth's (Vicon marker), each the twist about world z "
@@ -541,10 +584,17 @@ def evaluation_markdown(result: EvalResult) -> str:
     out += ["## Heading error per sequence", "", HEADING_NOTE, ""]
     out += heading_table_lines(result)
     out += [""]
+    cover = has_covariance(result)
+    if cover:
+        out += ["## How sure the estimates are", "", COVER_NOTE.format(chi2=metrics.COVER_CHI2),
+                ""]
+        out += cover_table_lines(result)
+        out += [""]
     out += ["## Weighted means", ""]
     fields = [("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%)"),
               ("mean_error_m", "mean error (m)"), ("median_error_m", "median error (m)"),
-              ("p90_error_m", "90% error (m)"), *HEADING_METRICS]
+              ("p90_error_m", "90% error (m)"), *HEADING_METRICS,
+              *(COVER_METRICS if cover else ())]
     out += _weighted_table(vs, result.weighted, fields)
     for src, means in result.weighted_by_source.items():
         out += ["", f"Ground truth {_esc(src)} only:", ""]
@@ -583,18 +633,28 @@ def evaluation_markdown(result: EvalResult) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+COVER_HEADER = "2σ cover (%) / σ x-y (m)"
+
+
 def weighted_lines(versions: list[str], weighted: dict[str, dict[str, float]]) -> list[str]:
-    """Plain-text lines of the weighted means, for the CLI."""
+    """Plain-text lines of the weighted means, for the CLI; where any version gives a
+    covariance, its 2-sigma cover and x-y sigma too (blank for the versions without)."""
     w = max([len(v) for v in versions] + [len("version")])
+    cover = any(math.isfinite(weighted[v].get("cover_2sigma", math.nan)) for v in versions)
     lines = [f"{'version':<{w}}  {'ATE (m)':>9}  {'RTE (m)':>9}  {'drift (%)':>9}  "
-             f"{'heading med/p90 (°)':>19}"]
+             f"{'heading med/p90 (°)':>19}" + (f"  {COVER_HEADER}" if cover else "")]
     for v in versions:
         m = weighted[v]
         head = (f"{fmt_metric('heading_median_deg', m['heading_median_deg'])} / "
                 f"{fmt_metric('heading_p90_deg', m['heading_p90_deg'])}")
-        lines.append(f"{v:<{w}}  {fmt_metric('ate_m', m['ate_m']):>9}  "
-                     f"{fmt_metric('rte_m', m['rte_m']):>9}  {fmt_metric('drift', m['drift']):>9}  "
-                     f"{head:>19}")
+        line = (f"{v:<{w}}  {fmt_metric('ate_m', m['ate_m']):>9}  "
+                f"{fmt_metric('rte_m', m['rte_m']):>9}  {fmt_metric('drift', m['drift']):>9}  "
+                f"{head:>19}")
+        if cover and math.isfinite(m["cover_2sigma"]):
+            sure = (f"{fmt_metric('cover_2sigma', m['cover_2sigma'])} / "
+                    f"{fmt_metric('sigma_xy_m', m['sigma_xy_m'])}")
+            line += f"  {sure:>{len(COVER_HEADER)}}"
+        lines.append(line)
     return lines
 
 

@@ -11,9 +11,13 @@ relative to the lake folder:
                :class:`riotlog.schemas.runinfo.RunInfo` (version, model, split, hashes, config
                as JSON, epochs, best validation loss, ...)
 ``estimates``  ``tables/estimates/<version>/*.parquet``: (version, seq_id, sample, t_ns,
-               pos_*, quat_*, honest), one row an estimated sample
+               pos_*, quat_*, cov_* (the position's covariance, m²; NULL where the estimator
+               gives none, or the table is older than the columns), honest), one row an
+               estimated sample
 ``metrics``    ``reports/*/metrics.parquet`` (what ``riotlog eval`` writes under the lake):
-               (report, seq_id, version, ATE, RTE, drift, heading errors, ..., honest)
+               (report, seq_id, version, ATE, RTE, drift, heading errors, ...,
+               cover_2sigma and sigma_xy_m (NULL without a covariance, and in reports
+               older than the columns), honest)
 ``errors``     estimates joined to samples on (seq_id, t_ns): the position error in the x-y
                plane (``error_m``) and in 3D, and the sample's quality ``flags``, per sample and
                version; NULL where the sample has no ground truth (so aggregates skip it).
@@ -127,7 +131,7 @@ def _views(window: int) -> dict[str, View]:
              runinfo.ARROW_SCHEMA, "one row a trained run (run.json)"),
         View(names.TABLE_ESTIMATES, est,
              f"SELECT {est_version} AS version, * EXCLUDE (filename), {_honest(est_version)} "
-             f"FROM read_parquet({FILES}, {_NAN}, filename = true)",
+             f"FROM read_parquet({FILES}, {_NAN}, filename = true, union_by_name = true)",
              est_schema, "one row an estimated sample of a version"),
         View(names.VIEW_METRICS, mets,
              f"SELECT regexp_extract(filename, '{_LAST_DIR}', 1) AS report, "

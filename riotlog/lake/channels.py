@@ -12,6 +12,7 @@ import numpy as np
 from riotlog import geometry
 from riotlog.mcap import protobulk as pb
 from riotlog.schemas import names
+from riotlog.schemas.tables import ESTIMATE_COVARIANCE
 
 
 def _timestamp(field: int, t_ns: np.ndarray) -> pb.Encoded:
@@ -102,6 +103,24 @@ def encode_error(t_ns: np.ndarray, est: np.ndarray, gt: np.ndarray) -> pb.Encode
     return pb.concat(_timestamp(1, t_ns), pb.fields_double(2, np.column_stack([err, d])))
 
 
+#: the covariance entries of riotlog.PositionCovariance (fields 3-8) and of the estimates
+#: table's columns, as (row, column) of the 3 x 3
+COVARIANCE_ENTRIES = tuple(("xyz".index(a[0]), "xyz".index(a[1])) for a in ESTIMATE_COVARIANCE)
+
+
+def encode_covariance(t_ns: np.ndarray, cov: np.ndarray) -> pb.Encoded:
+    """riotlog.PositionCovariance of (n, 3, 3) position covariances (m², world frame): the six
+    entries of each, its x-y sigmas and its x-y 1-sigma ellipse."""
+    c = np.asarray(cov, dtype=np.float64)
+    n = len(t_ns)
+    major, minor, angle = geometry.xy_ellipse(c)
+    values = np.column_stack([*(c[:, i, j] for i, j in COVARIANCE_ENTRIES),
+                              np.sqrt(c[:, 0, 0]), np.sqrt(c[:, 1, 1]), geometry.xy_sigma(c),
+                              major, minor, angle])
+    return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD),
+                     pb.fields_double(3, values))
+
+
 def trail_indices(n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where trail messages go and which samples each one draws.
 
@@ -155,6 +174,18 @@ def decode_imu(msgs, schema, path="") -> dict[str, np.ndarray]:
             "attitude": stack([f"orientation.{c}" for c in _QUAT_FIELDS]),
             "sample": cols["sample"], "flags": cols["flags"],
             "has_orientation": cols["orientation"]}
+
+
+def decode_covariance(msgs, schema, path="") -> np.ndarray:
+    """riotlog.PositionCovariance messages as (n, 3, 3) covariances, m² (symmetric)."""
+    from riotlog.mcap.bulkread import Layout
+
+    fields = [f"cov_{'xyz'[i]}{'xyz'[j]}_m2" for i, j in COVARIANCE_ENTRIES]
+    cols = Layout.of_schema(schema, fields).decode(msgs, path=path)
+    cov = np.empty((len(msgs), 3, 3))
+    for (i, j), f in zip(COVARIANCE_ENTRIES, fields):
+        cov[:, i, j] = cov[:, j, i] = cols[f]
+    return cov
 
 
 def decode_pose_in_frame(msgs, schema, path="") -> tuple[np.ndarray, np.ndarray]:

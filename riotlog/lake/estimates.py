@@ -6,8 +6,8 @@ A process killed between them would leave the table behind its log, so a journal
 (``LAKE/.riotlog-journal/``) names the pair before the log is touched and goes once the
 table is written; :func:`repair` finishes what such an entry names: the table is rebuilt
 from the log's ``/est/V/pose`` channel (it holds the same times, positions and attitudes,
-in float64) where the log has the version, and left as it was where the log was not
-replaced.
+in float64) and ``/est/V/covariance`` (the covariance columns, where there is one) where
+the log has the version, and left as it was where the log was not replaced.
 """
 
 from __future__ import annotations
@@ -21,16 +21,20 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from riotlog import atomic
+from riotlog.errors import RiotlogError
 from riotlog.lake import logs, tables
 from riotlog.schemas import names
-from riotlog.schemas.tables import ESTIMATES_SCHEMA
+from riotlog.schemas.tables import ESTIMATE_COVARIANCE, ESTIMATES_SCHEMA
 
 
 def estimates_path(lake: Path, version: str, seq_id: str) -> Path:
     return tables.tables_dir(lake) / names.TABLE_ESTIMATES / version / f"{seq_id}.parquet"
 
 
-def estimates_table(seq_id: str, t_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> pa.Table:
+def estimates_table(seq_id: str, t_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray,
+                    cov: np.ndarray | None = None) -> pa.Table:
+    """The estimates table's rows of one sequence; ``cov`` (n, 3, 3) m² or None (the
+    covariance columns null)."""
     n = int(t_ns.shape[0])
     cols = {"seq_id": pa.array([seq_id] * n, pa.string()),
             "sample": np.arange(n, dtype=np.int32), "t_ns": np.asarray(t_ns, dtype=np.int64)}
@@ -38,23 +42,50 @@ def estimates_table(seq_id: str, t_ns: np.ndarray, pos: np.ndarray, quat: np.nda
         cols[f"pos_{c}"] = np.asarray(pos[:, i], dtype=np.float64)
     for i, c in enumerate("wxyz"):
         cols[f"quat_{c}"] = np.asarray(quat[:, i], dtype=np.float64)
+    for a in ESTIMATE_COVARIANCE:
+        i, j = "xyz".index(a[0]), "xyz".index(a[1])
+        cols[f"cov_{a}"] = (pa.nulls(n, pa.float64()) if cov is None
+                            else np.asarray(cov[:, i, j], dtype=np.float64))
     return pa.table(cols, schema=ESTIMATES_SCHEMA)
 
 
+def check_covariance(where: str, n: int, cov: np.ndarray | None) -> None:
+    """A RiotlogError naming ``where`` unless ``cov`` is None or (n, 3, 3) finite covariances
+    (no negative variance)."""
+    if cov is None:
+        return
+    c = np.asarray(cov)
+    if c.shape != (n, 3, 3):
+        raise RiotlogError(f"{where}: expected a covariance of shape ({n}, 3, 3), one a "
+                           f"position, got {c.shape}")
+    if not np.isfinite(c).all():
+        k = int(np.flatnonzero(~np.isfinite(c).all(axis=(1, 2)))[0])
+        raise RiotlogError(f"{where}: the covariance of sample {k} is not finite")
+    neg = (np.diagonal(c, axis1=1, axis2=2) < 0).any(axis=1)
+    if neg.any():
+        raise RiotlogError(f"{where}: the covariance of sample {int(np.flatnonzero(neg)[0])} "
+                           "has a negative variance")
+
+
 def write(lake: Path, log: Path, seq_id: str, version: str, t_ns: np.ndarray, pos: np.ndarray,
-          quat: np.ndarray, info: dict[str, str], gt: np.ndarray | None = None) -> None:
+          quat: np.ndarray, info: dict[str, str], gt: np.ndarray | None = None,
+          cov: np.ndarray | None = None) -> None:
     """Version ``version``'s estimates of one sequence: into its log (replacing that
     version's channels, every other record kept) and into the estimates table. The caller
     holds the lake's lock; the log is read again here, under it.
 
-    ``gt`` (n, 3): the ground truth, for the ``/est/V/error`` channel only.
+    ``gt`` (n, 3): the ground truth, for the ``/est/V/error`` channel only. ``cov`` (n, 3,
+    3) m²: the positions' covariance, into ``/est/V/covariance`` and the table's ``cov_*``
+    columns (None: neither has one). Both go in the one rewrite of the log: a kill leaves
+    the pose and its covariance together, or neither.
     """
+    check_covariance(f"{log}: {version}", int(t_ns.shape[0]), cov)
     entry = _journal_entry(lake, version, seq_id)
     table = estimates_path(lake, version, seq_id)
     atomic.write_bytes(entry, json.dumps({"version": version, "seq_id": seq_id,
                                           "log": str(log), "table": str(table)}).encode())
-    logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt)
-    atomic.write_parquet(table, estimates_table(seq_id, t_ns, pos, quat))
+    logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt, cov=cov)
+    atomic.write_parquet(table, estimates_table(seq_id, t_ns, pos, quat, cov))
     entry.unlink()
 
 
@@ -81,8 +112,8 @@ def repair(lake: Path) -> list[str]:
             entry.unlink(missing_ok=True)  # written atomically: only another program makes this
             continue
         if log.is_file() and version in logs.log_versions(log):
-            t_ns, pos, quat = logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))
-            want = estimates_table(seq_id, t_ns, pos, quat)
+            t_ns, pos, quat, cov = logs.read_estimate(logs.open_bulk(log), version)
+            want = estimates_table(seq_id, t_ns, pos, quat, cov)
             if not (table.is_file() and pq.read_table(table).equals(want)):
                 atomic.write_parquet(table, want)
                 lines.append(f"repaired {table}: rebuilt from {log}, whose {version} estimates "

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import riotlog
+from riotlog.errors import RiotlogError
 from riotlog.mcap import bulkread
 # commands read logs through the bulk reader: columns, no Python loop over messages
 from riotlog.mcap.bulkread import BulkLog, open_bulk  # noqa: F401
@@ -191,6 +192,38 @@ def read_poses(log: BulkLog, topic: str, got=None) -> tuple[np.ndarray, np.ndarr
     return msgs.log_time, pos, quat
 
 
+def read_covariance(log: BulkLog, topic: str, got=None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t_ns (n,), cov (n, 3, 3) m²) of a riotlog.PositionCovariance channel, in file order;
+    None: the log has no such channel. ``got``: its (messages, schema) if read already."""
+    got = log.topic(topic) if got is None else got
+    if got is None:
+        return None
+    msgs, schema = got
+    return msgs.log_time, enc.decode_covariance(msgs, schema, log.path)
+
+
+def read_estimate(log: BulkLog, version: str, channels: dict | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None:
+    """(t_ns (n,), pos (n, 3), quat (n, 4), cov (n, 3, 3) or None) of version ``version``, in
+    file order: its ``/est/V/pose`` and, where the log has it, its ``/est/V/covariance``
+    (one a pose, at the same times: a RiotlogError naming the log where not). None: the log
+    has no such version. ``channels``: :meth:`BulkLog.topics_messages` of both topics if
+    read already (a topic it lacks is not in the log)."""
+    pose_t, cov_t = names.topic_est_pose(version), names.topic_est_covariance(version)
+    if channels is None:
+        channels = log.topics_messages([pose_t, cov_t])
+    if pose_t not in channels:
+        return None
+    t, pos, quat = read_poses(log, pose_t, channels[pose_t])
+    got = read_covariance(log, cov_t, channels[cov_t]) if cov_t in channels else None
+    if got is None:
+        return t, pos, quat, None
+    if not np.array_equal(got[0], t):
+        raise RiotlogError(f"{log.path}: {cov_t} has {got[0].shape[0]} messages that are not "
+                           f"at the times of the {t.shape[0]} of {pose_t}: expected one a pose")
+    return t, pos, quat, got[1]
+
+
 def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t_ns (n,), pos (n, 3), quat (n, 4) w,x,y,z) of a foxglove.PoseInFrame channel."""
     decode = ch.decoder(msgs.schema.name, msgs.schema.data)
@@ -205,13 +238,16 @@ def decode_poses(msgs: ChannelMessages) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def write_estimates(log: Path | LogContents, version: str, t_ns: np.ndarray, pos: np.ndarray,
-                    quat: np.ndarray, meta: dict[str, str], gt: np.ndarray | None = None) -> int:
+                    quat: np.ndarray, meta: dict[str, str], gt: np.ndarray | None = None,
+                    cov: np.ndarray | None = None) -> int:
     """Replace version ``version``'s channels in the log with these estimates.
 
-    Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V) and, where
-    the ground truth ``gt`` (n, 3) is given, ``/est/V/error``; a ``riotlog.estimate``
-    metadata record says what made them. Every other record is kept unchanged, the chunks
-    of other channels copied as they are (:func:`rewrite_log`).
+    Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V), where
+    the ground truth ``gt`` (n, 3) is given ``/est/V/error``, and where the covariance
+    ``cov`` (n, 3, 3) m² is given ``/est/V/covariance`` (one a pose, in the same rows); a
+    ``riotlog.estimate`` metadata record says what made them. The version's earlier
+    channels all go (a covariance the new estimate lacks too). Every other record is kept
+    unchanged, the chunks of other channels copied as they are (:func:`rewrite_log`).
     """
     path = log.path if isinstance(log, LogContents) else Path(log)
     prefix = names.est_prefix(version)
@@ -221,6 +257,9 @@ def write_estimates(log: Path | LogContents, version: str, t_ns: np.ndarray, pos
         if gt is not None:
             eid = w.add_channel(names.topic_est_error(version), ch.error_schema())
             extra.append((eid, enc.encode_error(t_ns, pos, gt)))
+        if cov is not None:
+            cid = w.add_channel(names.topic_est_covariance(version), ch.covariance_schema())
+            extra.append((cid, enc.encode_covariance(t_ns, cov)))
         add_pose_channels(w, t_ns, pos, quat, pose_topic=names.topic_est_pose(version),
                           trail_topic=names.topic_est_trail(version),
                           tf_topic=names.topic_est_tf(version), frame=names.frame_est(version),

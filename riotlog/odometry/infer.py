@@ -143,6 +143,8 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
     else:
         results = estimator.estimate(inputs)
         info = estimator.info()  # after estimating: it may say what the estimation found
+    for s, e in zip(inputs, results):  # an estimator's bad covariance, before any write
+        estimates.check_covariance(f"{s.log}: {version}", s.n, e.cov)
     with lock.lake_locked(lake, f"riotlog infer {version}", wait=wait):
         for line in estimates.repair(lake):
             if log:
@@ -151,7 +153,7 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
             logs.check_log(s.log)
         for s, (_, gt), e in zip(inputs, read, results):
             estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
-                            {**info, **e.info}, gt=gt)
+                            {**info, **e.info}, gt=gt, cov=e.cov)
             if log:
                 log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(version, [s.seq_id for s in inputs], paths,

@@ -19,7 +19,10 @@ from riotlog.lake import splits
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline, synth
 from riotlog.schemas import names
+from riotlog.eval.results import COVER_METRICS
 from tests.helpers.lakes import VERSIONS, add_baseline, make_lake, samples, seq_ids, write_version
+
+COVER_FIELDS = tuple(f for f, _ in COVER_METRICS)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +72,8 @@ def loop_weighted_means(report: Path, field: str, seq_ids: list[str] | None = No
     from pyarrow's min/max statistics, which leave NaN out, it folds isnan() to false.)"""
     sums: dict[str, list[float]] = {}
     for row in pq.read_table(report / names.REPORT_METRICS).to_pylist():
-        if math.isnan(row[field]) or (seq_ids is not None and row["seq_id"] not in seq_ids):
+        if (row[field] is None or math.isnan(row[field])  # null: no covariance
+                or (seq_ids is not None and row["seq_id"] not in seq_ids)):
             continue
         total = sums.setdefault(row["version"], [0.0, 0.0])
         total[0] += row[field] * row["n_samples"]
@@ -92,6 +96,9 @@ def test_metrics_are_evaluate_sequence_on_the_logs_and_the_report_is_there(lake,
             assert same(by[(seq_id, v)], expected(lake, seq_id, v)), (seq_id, v)
     for f in evaluate.WEIGHTED_FIELDS:
         want = loop_weighted_means(out, f)
+        if f in COVER_FIELDS:  # no baseline gives a covariance: no value, a NaN mean
+            assert want == {} and all(math.isnan(r.weighted[v][f]) for v in VERSIONS), f
+            continue
         assert set(want) == set(VERSIONS), f
         for v in VERSIONS:
             assert r.weighted[v][f] == pytest.approx(want[v], rel=1e-12), (v, f)
