@@ -334,3 +334,97 @@ def test_heading_error_is_the_turn_about_z_whatever_the_tilt() -> None:
     assert m.heading_p90_deg == pytest.approx(np.percentile(np.degrees(np.abs(off)), 90))
     assert math.isnan(M.evaluate_sequence("s", "v", t, pos, pos,
                                           np.zeros(n, dtype=np.int64)).heading_median_deg)
+
+
+# --- how sure an estimate is: its covariance against its error -----------------------------------
+def gaussian_errors(n: int, cov2: np.ndarray, seed: int) -> np.ndarray:
+    """(n, 2) x-y errors drawn from N(0, cov2)."""
+    return np.random.default_rng(seed).multivariate_normal(np.zeros(2), cov2, size=n)
+
+
+def as3(cov2: np.ndarray, n: int, z: float = 0.04) -> np.ndarray:
+    """(n, 3, 3): the x-y block ``cov2`` and a z variance ``z`` (which no x-y figure reads)."""
+    c = np.zeros((n, 3, 3))
+    c[:, :2, :2] = cov2
+    c[:, 2, 2] = z
+    return c
+
+
+def test_cover_is_95_percent_for_a_right_covariance_and_near_0_shrunk_100x() -> None:
+    """Errors drawn from the very covariance (a tilted 0.5 x 0.2 m ellipse): 95.45% inside,
+    within what 20,000 draws allow (3 standard errors: 0.44 points); the covariance 100x too
+    small (sigma 10x): P(chi2_2 <= 0.0618) = 3.0%; 100x too large: all of them."""
+    r = rot2(0.7)
+    cov2 = r @ np.diag([0.5 ** 2, 0.2 ** 2]) @ r.T
+    n = 20_000
+    gt = line(n)
+    est = gt.copy()
+    est[:, :2] += gaussian_errors(n, cov2, seed=1)
+    assert M.cover_2sigma(est, gt, as3(cov2, n)) == pytest.approx(0.9545, abs=0.0044)
+    assert M.cover_2sigma(est, gt, as3(cov2 / 100, n)) == pytest.approx(0.030, abs=0.004)
+    assert M.cover_2sigma(est, gt, as3(cov2 * 100, n)) == 1.0
+    # the same errors under the untilted ellipse of the same axes: too few inside
+    assert M.cover_2sigma(est, gt, as3(np.diag([0.5 ** 2, 0.2 ** 2]), n)) < 0.85
+    assert M.COVER_CHI2 == pytest.approx(6.18, abs=0.001)
+
+
+def test_mahalanobis_by_hand_and_the_singular_rule(monkeypatch) -> None:
+    gt = np.zeros((6, 3))
+    est = np.array([[2.0, 0.0, 9.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1e-9, 0.0, 0.0],
+                    [1.0, 0.0, 0.0], [np.nan, 0.0, 0.0]])
+    cov = np.zeros((6, 3, 3))
+    cov[0, :2, :2] = np.diag([4.0, 1.0])  # (2, 0) under sigma_x 2: 1, the z error ignored
+    cov[1, :2, :2] = [[2.0, 1.0], [1.0, 2.0]]  # (1, 1): (2 - 1 - 1 + 2) / 3
+    cov[4, :2, :2] = [[1.0, 0.0], [0.0, 0.0]]  # a line along x, the error on it: singular
+    cov[5, :2, :2] = np.eye(2)
+    m2 = M.mahalanobis2_xy(est, gt, cov)
+    assert m2[0] == pytest.approx(1.0) and m2[1] == pytest.approx(2.0 / 3.0)
+    assert m2[2] == 0.0  # zero covariance, zero error (the first pose): inside
+    assert m2[3] == math.inf and m2[4] == math.inf  # singular, an error: outside
+    assert math.isnan(m2[5])
+    assert M.cover_2sigma(est, gt, cov) == pytest.approx(3 / 6)
+    # on the boundary: inside (a bound that 2² meets exactly)
+    monkeypatch.setattr(M, "COVER_CHI2", 4.0)
+    edge = np.array([[2.0, 0.0]])
+    assert M.cover_2sigma(edge, np.zeros((1, 2)), np.eye(2)[None]) == 1.0
+    assert M.cover_2sigma(edge * 1.0001, np.zeros((1, 2)), np.eye(2)[None]) == 0.0
+    monkeypatch.undo()
+    assert math.isnan(M.cover_2sigma(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3, 3))))
+    with pytest.raises(RiotlogError, match=r"covariance: expected shape \(6, 3, 3\)"):
+        M.mahalanobis2_xy(est, gt, cov[:5])
+
+
+def test_sigma_and_ellipse_of_the_xy_block() -> None:
+    from riotlog import geometry
+
+    r = rot2(0.4)
+    cov = as3(r @ np.diag([0.3 ** 2, 0.1 ** 2]) @ r.T, 2, z=5.0)
+    assert geometry.xy_sigma(cov) == pytest.approx(math.sqrt((0.09 + 0.01) / 2))
+    major, minor, angle = geometry.xy_ellipse(cov)
+    assert major == pytest.approx(0.3) and minor == pytest.approx(0.1)
+    assert angle == pytest.approx(0.4)
+    flat = geometry.xy_ellipse(as3(np.diag([0.0, 4.0]), 1))  # along y: +-pi/2
+    assert flat[0] == pytest.approx(2.0) and flat[1] == 0.0 and abs(flat[2][0]) == pytest.approx(math.pi / 2)
+    assert M.sigma_xy_median(np.stack([as3(np.eye(2) * v, 1)[0] for v in (1.0, 4.0, 9.0)])) == 2.0
+
+
+def test_evaluate_sequence_gives_cover_and_sigma_with_a_covariance_only() -> None:
+    n = 4000
+    gt = line(n)
+    est = gt.copy()
+    est[1:, :2] += np.random.default_rng(3).normal(0.0, 0.2, (n - 1, 2))
+    cov = as3(np.eye(2) * 0.04, n)
+    cov[0] = 0.0
+    flags = np.zeros(n, dtype=np.uint16)
+    m = M.evaluate_sequence("s", "v", clock(n), est, gt, flags, est_cov=cov)
+    assert m.cover_2sigma == M.cover_2sigma(est, gt, cov)
+    assert m.cover_2sigma == pytest.approx(0.9545, abs=0.01)
+    assert m.sigma_xy_m == pytest.approx(0.2)
+    bare = M.evaluate_sequence("s", "w", clock(n), est, gt, flags)
+    assert math.isnan(bare.cover_2sigma) and math.isnan(bare.sigma_xy_m)
+    table = M.metrics_table([m, bare])
+    assert table.column("cover_2sigma").to_pylist() == [m.cover_2sigma, None]  # null: none
+    assert table.column("sigma_xy_m").to_pylist() == [m.sigma_xy_m, None]
+    assert M.weighted_mean([m, bare], "cover_2sigma") == m.cover_2sigma
+    with pytest.raises(RiotlogError, match="covariance: expected shape"):
+        M.evaluate_sequence("s", "v", clock(n), est, gt, flags, est_cov=cov[:, :1, :1])
