@@ -15,7 +15,7 @@ import pytest
 from riotlog.eval import evaluate
 from riotlog.lake import logs
 from riotlog.eval import metrics
-from riotlog.lake import splits
+from riotlog.lake import catalog, splits
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline, synth
 from riotlog.schemas import names
@@ -318,6 +318,78 @@ def test_each_ground_truth_source_gets_its_own_weighted_means(tmp_path):
     lines = evaluate.format_summary(result)
     assert any(line.startswith("ground truth vicon only (2 sequences)") for line in lines)
     assert any(line.startswith("ground truth tango only (1 sequence)") for line in lines)
+
+
+def test_cover_of_a_known_covariance_per_sequence_and_source(tmp_path):
+    """The stand-in of known sigma (0.3 m) and that sigma as its covariance covers 95.45% of
+    its samples, the same shrunk 100x 3.0% (P(chi2_2 <= 6.18 / 100)); per sequence, and
+    weighted per ground-truth source as the share of all their samples; blank for the
+    baselines, which give no covariance, in report.md, metrics.parquet and the console."""
+    from riotlog.odometry import infer
+    from tests.helpers.uncertain import NoisyTruth
+
+    synth.synthesize(tmp_path / "src", seed=3, sequences=2, minutes=0.5, large_scale=1)
+    lake = tmp_path / "lake"
+    assert not pipeline.ingest(tmp_path / "src", lake).failed
+    for seq_id in seq_ids(lake):
+        add_baseline(lake, seq_id, "stationary")
+    infer.infer(NoisyTruth("noisy"), lake, log=None)
+    infer.infer(NoisyTruth("tight", shrink=0.01), lake, log=None)
+    out = lake / names.LAKE_REPORTS / "eval-cover"  # where the catalog's metrics view reads
+    r = evaluate.evaluate(lake, out=out, plots=False)
+    assert r.versions == ["stationary", "noisy", "tight"]
+    source = {s.seq_id: s.gt_source for s in r.sequences}
+    for m in r.metrics:
+        if m.version == "stationary":
+            assert math.isnan(m.cover_2sigma) and math.isnan(m.sigma_xy_m)
+            continue
+        # 3000 samples a sequence (fewer with Tango drop-outs): 3 standard errors, 1.2 points
+        want = 0.9545 if m.version == "noisy" else 0.030
+        assert m.cover_2sigma == pytest.approx(want, abs=0.012), (m.seq_id, m.version)
+        assert m.sigma_xy_m == pytest.approx(0.3 if m.version == "noisy" else 0.03)
+    assert set(r.weighted_by_source) == {names.GT_TANGO, names.GT_VICON}
+    for src, means in r.weighted_by_source.items():
+        ids = [s for s, of in source.items() if of == src]
+        for f in COVER_FIELDS:
+            want = loop_weighted_means(out, f, ids)
+            assert set(want) == {"noisy", "tight"}, (src, f)
+            for v in ("noisy", "tight"):
+                assert means[v][f] == pytest.approx(want[v], rel=1e-12), (src, v, f)
+            assert math.isnan(means["stationary"][f])
+    # the weighted cover is the share over every sample of the sequences
+    ms = [m for m in r.metrics if m.version == "noisy"]
+    inside = sum(round(m.cover_2sigma * m.n_samples) for m in ms)
+    assert r.weighted["noisy"]["cover_2sigma"] == pytest.approx(
+        inside / sum(m.n_samples for m in ms), rel=1e-12)
+
+    table = pq.read_table(out / names.REPORT_METRICS)
+    by = {(row["seq_id"], row["version"]): row for row in table.to_pylist()}
+    assert all(row["cover_2sigma"] is None and row["sigma_xy_m"] is None
+               for (_, v), row in by.items() if v == "stationary")
+    assert all(0.9 < row["cover_2sigma"] < 1.0 for (_, v), row in by.items() if v == "noisy")
+    got = catalog.run_query(lake, "SELECT version, count(cover_2sigma) AS n FROM metrics "
+                            "GROUP BY version ORDER BY version").to_pylist()
+    assert got == [{"version": "noisy", "n": 3}, {"version": "stationary", "n": 0},
+                   {"version": "tight", "n": 3}]
+
+    md = r.report.read_text()
+    part = md.split("## How sure the estimates are", 1)[1].split("\n## ", 1)[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")]
+            for line in part.splitlines() if line.startswith("|")]
+    head = rows[0]
+    cols = {v: head.index(f"{v} 2σ cover (%)") for v in r.versions}
+    for row in rows[2:]:
+        assert row[cols["stationary"]] == "" and row[cols["stationary"] + 1] == ""  # blank
+        assert 90 < float(row[cols["noisy"]]) < 100 and float(row[cols["tight"]]) < 6
+        assert float(row[cols["noisy"] + 1]) == 0.3
+    assert [row[0] for row in rows[2:]][-3:] == [
+        "**Weighted mean, tango**", "**Weighted mean, vicon**", "**Weighted mean**"]
+    lines = evaluate.format_summary(r)
+    assert lines[1].endswith("2σ cover (%) / σ x-y (m)")
+    noisy = [line for line in lines if line.startswith("noisy ")]
+    assert len(noisy) == 3  # all, vicon, tango
+    assert all(line.endswith(" / 0.300") and 90 < float(line.split()[-3]) < 100 for line in noisy)
+    assert all(len(line) < len(lines[1]) for line in lines if line.startswith("stationary "))
 
 
 def test_one_ground_truth_source_one_weighted_mean(lake, tmp_path):

@@ -29,10 +29,13 @@ class NoisyTruth:
         pass
 
     def truth(self, s: SequenceInput) -> tuple[np.ndarray, np.ndarray]:
-        bulk = logs.open_bulk(s.log)
-        t, pos, quat = logs.read_poses(bulk, names.TOPIC_GT_POSE)
-        assert np.array_equal(t, s.t_ns), "the stand-in wants ground truth at every sample"
-        return pos, quat
+        """The log's ground truth at every sample: interpolated (positions) or the nearest
+        (attitudes) where it has none (Tango drop-outs: no metric reads those samples)."""
+        t, pos, quat = logs.read_poses(logs.open_bulk(s.log), names.TOPIC_GT_POSE)
+        if np.array_equal(t, s.t_ns):
+            return pos, quat
+        at = np.clip(np.searchsorted(t, s.t_ns), 0, t.shape[0] - 1)
+        return np.column_stack([np.interp(s.t_ns, t, pos[:, i]) for i in range(3)]), quat[at]
 
     def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
         out = []
