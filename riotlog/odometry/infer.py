@@ -6,7 +6,9 @@ ground truth is returned apart and goes to the ``/est/V/error`` channel only, af
 estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`) is given
 the inputs and nothing else.
 
-Every input is read and checked before any log is touched: on an error no log changes.
+Every input is read and checked before any log is touched: on an error no log changes. An
+estimate's covariance (``Estimate.cov``) is checked too (shape, finite, no negative variance)
+and written with its poses (:func:`riotlog.lake.estimates.write`).
 The estimates are written under the lake's lock (:mod:`riotlog.lake.lock`): two ``infer``
 runs of one lake estimate at the same time and write one after the other, each log read
 again under the lock, so neither loses the other's version. The writer first finishes what

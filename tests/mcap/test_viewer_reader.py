@@ -83,3 +83,31 @@ def test_log_rewritten_by_infer_reads_and_decodes(node_reader, tmp_path):
     pose = out["decoded"][names.topic_est_pose("stationary")]["pose"]["position"]
     first = out["decoded"][names.TOPIC_GT_POSE]["pose"]["position"]
     assert np.isclose(pose["y"], 1.5, atol=0.01) and np.isclose(first["y"], 1.5, atol=0.01)
+
+
+def test_the_covariance_channel_reads_and_decodes_as_the_viewers_read_it(node_reader, tmp_path):
+    """``/est/V/covariance`` (riotlog.PositionCovariance) decoded by @mcap/support's protobuf
+    with the schema the log carries: every field a Plot panel would draw, the values written."""
+    from riotlog.odometry import infer
+    from tests.helpers.uncertain import NoisyTruth
+
+    write_pair(tmp_path / "root", "pocket/data1", 1, n=2000)
+    lake = tmp_path / "lake"
+    pipeline.ingest(tmp_path / "root", lake)
+    log = lake / "logs" / "pocket-data1-1.mcap"
+    infer.infer(NoisyTruth("noisy", sigma=0.25), lake, log_paths=[log], log=None)
+    v = "noisy"
+    out = read_with_mcap_core(node_reader, log, names.topic_est_pose(v),
+                              names.topic_est_covariance(v))
+    assert out["done"] is True
+    assert out["counts"][names.topic_est_covariance(v)] == out["counts"][names.topic_est_pose(v)] == 2000
+    cov = out["decoded"][names.topic_est_covariance(v)]  # the second sample's
+    assert cov["frame_id"] == names.FRAME_WORLD
+    assert cov["timestamp"] == out["decoded"][names.topic_est_pose(v)]["timestamp"]
+    for f in ("cov_xx_m2", "cov_yy_m2", "cov_zz_m2"):
+        assert cov[f] == pytest.approx(0.25 ** 2, rel=1e-15)
+    for f in ("sigma_x_m", "sigma_y_m", "sigma_xy_m", "sigma_major_m", "sigma_minor_m"):
+        assert cov[f] == pytest.approx(0.25, rel=1e-15)
+    # proto3 leaves fields of value 0 out of toObject: the off-diagonal terms and the angle
+    assert all(cov.get(f, 0) == 0 for f in ("cov_xy_m2", "cov_xz_m2", "cov_yz_m2",
+                                             "major_angle_rad"))
