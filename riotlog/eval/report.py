@@ -28,9 +28,9 @@ import numpy as np
 
 from riotlog import __version__, atomic
 from riotlog.eval import metrics
-from riotlog.eval.results import (COVER_METRICS, DIFF_METRICS, HEADING_METRICS, TABLE_METRICS,
-                                  DiffResult,
-                                  EvalResult, SequenceEval, Trajectory, truth_prior_versions)
+from riotlog.eval.results import (COVERAGE_METRICS, DIFF_METRICS, HEADING_METRICS,
+                                  TABLE_METRICS, DiffResult, EvalResult, SequenceEval, Trajectory,
+                                  truth_prior_versions)
 from riotlog.schemas import names
 
 if TYPE_CHECKING:
@@ -335,7 +335,7 @@ def sequence_plots(out: Path, ev: SequenceEval, styles: dict[str, dict],
 
 
 # --- Markdown -----------------------------------------------------------------------------------------
-_COVER = {f for f, _ in COVER_METRICS}
+_COVER = {f for f, _ in COVERAGE_METRICS}
 
 
 def fmt_metric(field: str, value: float) -> str:
@@ -505,16 +505,16 @@ def cover_table_lines(result: EvalResult) -> list[str]:
     """A row a sequence, columns version x (2-sigma cover, x-y sigma), blank for versions
     without a covariance; then the weighted means, each ground-truth source's first."""
     vs = result.versions
-    head = ["Sequence", *(f"{_esc(v)} {h}" for v in vs for _, h in COVER_METRICS)]
+    head = ["Sequence", *(f"{_esc(v)} {h}" for v in vs for _, h in COVERAGE_METRICS)]
     lines = [_row(head), _row(["---"] + ["--:"] * (len(head) - 1))]
     by = {(m.seq_id, m.version): m for m in result.metrics}
 
     def cells(values: dict[str, dict[str, float]]) -> list[str]:
-        return [fmt_metric(f, values[v][f]) for v in vs for f, _ in COVER_METRICS]
+        return [fmt_metric(f, values[v][f]) for v in vs for f, _ in COVERAGE_METRICS]
 
     for s in table_order(result.sequences):
         lines.append(_row([_esc(s.seq_id), *cells(
-            {v: {f: getattr(by[(s.seq_id, v)], f) for f, _ in COVER_METRICS} for v in vs})]))
+            {v: {f: getattr(by[(s.seq_id, v)], f) for f, _ in COVERAGE_METRICS} for v in vs})]))
     for src, means in result.weighted_by_source.items():
         lines.append(_row([f"**Weighted mean, {_esc(src)}**", *cells(means)]))
     lines.append(_row(["**Weighted mean**", *cells(result.weighted)]))
@@ -524,8 +524,8 @@ def cover_table_lines(result: EvalResult) -> list[str]:
 COVER_NOTE = (
     "**2σ cover**: the share of samples whose true x-y position lies inside the estimate's "
     "2-sigma ellipse, the x-y block Σ of its covariance (`/est/V/covariance`): the squared "
-    "Mahalanobis distance dᵀ Σ⁻¹ d of the x-y error d at most {chi2:.2f} (chi-square, 2 degrees "
-    "of freedom, 95.45%). A covariance that is right covers 95.45%; less: the estimate is "
+    "Mahalanobis distance dᵀ Σ⁻¹ d of the x-y error d at most {chi2:.2f} (chi-square, 2 "
+    "degrees of freedom, 95.45%). A covariance that is right covers 95.45%; less: the estimate is "
     "surer than it should be; more: too careful. A singular Σ (the first pose's zero) covers "
     "a sample only where its error is 0. **σ x-y**: the median over the samples of "
     "sqrt((Σxx + Σyy) / 2), how wide the ellipse is: one that covers everything by being huge "
@@ -594,7 +594,7 @@ def evaluation_markdown(result: EvalResult) -> str:
     fields = [("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%)"),
               ("mean_error_m", "mean error (m)"), ("median_error_m", "median error (m)"),
               ("p90_error_m", "90% error (m)"), *HEADING_METRICS,
-              *(COVER_METRICS if cover else ())]
+              *(COVERAGE_METRICS if cover else ())]
     out += _weighted_table(vs, result.weighted, fields)
     for src, means in result.weighted_by_source.items():
         out += ["", f"Ground truth {_esc(src)} only:", ""]

@@ -18,8 +18,9 @@ TABLE_METRICS = (("ate_m", "ATE (m)"), ("rte_m", "RTE (m)"), ("drift", "drift (%
 #: the heading error's metrics, with their headers (a table of their own in the report)
 HEADING_METRICS = (("heading_median_deg", "heading median (°)"),
                    ("heading_p90_deg", "heading p90 (°)"))
-#: how sure the estimates are, where they give a covariance (blank for versions without)
-COVER_METRICS = (("cover_2sigma", "2σ cover (%)"), ("sigma_xy_m", "σ x-y (m)"))  # metrics.COVER_FIELDS
+#: how sure the estimates are, where they give a covariance (metrics.COVER_FIELDS, with their
+#: headers; blank for versions without)
+COVERAGE_METRICS = (("cover_2sigma", "2σ cover (%)"), ("sigma_xy_m", "σ x-y (m)"))
 #: the fields of SequenceMetrics averaged over sequences (weighted by n_samples: the
 #: weighted cover_2sigma is the share of all their samples)
 WEIGHTED_FIELDS = ("ate_m", "rte_m", "drift", "mean_error_m", "median_error_m", "p90_error_m",

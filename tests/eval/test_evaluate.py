@@ -19,10 +19,10 @@ from riotlog.lake import catalog, splits
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline, synth
 from riotlog.schemas import names
-from riotlog.eval.results import COVER_METRICS
+from riotlog.eval.results import COVERAGE_METRICS
 from tests.helpers.lakes import VERSIONS, add_baseline, make_lake, samples, seq_ids, write_version
 
-COVER_FIELDS = tuple(f for f, _ in COVER_METRICS)
+COVER_FIELDS = tuple(f for f, _ in COVERAGE_METRICS)
 
 
 @pytest.fixture(scope="module")

@@ -404,7 +404,8 @@ def test_sigma_and_ellipse_of_the_xy_block() -> None:
     assert major == pytest.approx(0.3) and minor == pytest.approx(0.1)
     assert angle == pytest.approx(0.4)
     flat = geometry.xy_ellipse(as3(np.diag([0.0, 4.0]), 1))  # along y: +-pi/2
-    assert flat[0] == pytest.approx(2.0) and flat[1] == 0.0 and abs(flat[2][0]) == pytest.approx(math.pi / 2)
+    assert flat[0] == pytest.approx(2.0) and flat[1] == 0.0
+    assert abs(flat[2][0]) == pytest.approx(math.pi / 2)
     assert M.sigma_xy_median(np.stack([as3(np.eye(2) * v, 1)[0] for v in (1.0, 4.0, 9.0)])) == 2.0
 
 

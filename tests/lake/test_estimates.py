@@ -173,7 +173,8 @@ def test_the_catalog_and_info_show_the_covariance(lake, capsys):
     assert cli.main(["info", str(log), "--json"]) == 0
     chans = {c["topic"]: c for c in json.loads(capsys.readouterr().out)["channels"]}
     assert chans[names.topic_est_covariance(V)]["schema"] == names.SCHEMA_COVARIANCE
-    assert chans[names.topic_est_covariance(V)]["messages"] == chans[names.topic_est_pose(V)]["messages"]
+    cov, pose = chans[names.topic_est_covariance(V)], chans[names.topic_est_pose(V)]
+    assert cov["messages"] == pose["messages"]
     assert names.topic_est_covariance("stationary") not in chans
 
 

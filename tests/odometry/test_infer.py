@@ -12,14 +12,21 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
 from riotlog import atomic
 from riotlog.app import estimators
 from riotlog.lake import estimates, lock, logs, tables
+from riotlog.odometry import infer as infer_module
+from riotlog.schemas import channels as ch
 from riotlog.schemas import names
+from riotlog.schemas.tables import ESTIMATE_COVARIANCE
 from tests.helpers.lakes import make_lake
+from tests.helpers.uncertain import NoisyTruth
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -61,13 +68,32 @@ def read_line_with(stream, text: str, deadline_s: float = 120) -> str:
     raise AssertionError(f"no line with {text!r}")
 
 
+def decode_covariances(msgs) -> np.ndarray:
+    """(n, 3, 3) of a riotlog.PositionCovariance channel read by the mcap package's reader,
+    message by message with protobuf's own decoder (not the bulk reader under test)."""
+    decode = ch.decoder(msgs.schema.name, msgs.schema.data)
+    out = np.empty((len(msgs.data), 3, 3))
+    for k, raw in enumerate(msgs.data):
+        m = decode(raw)
+        for a in ESTIMATE_COVARIANCE:
+            i, j = "xyz".index(a[0]), "xyz".index(a[1])
+            out[k, i, j] = out[k, j, i] = getattr(m, f"cov_{a}_m2")
+    return out
+
+
 def table_matches_log(lake: Path, seq_id: str, version: str) -> bool:
-    """The estimates table of (seq_id, version) holds exactly the log's /est/V/pose."""
-    log = logs.log_path(lake, seq_id)
-    t, pos, quat = logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))
+    """The estimates table of (seq_id, version) holds exactly the log's /est/V/pose and, where
+    it has one, its /est/V/covariance (at the pose's times)."""
+    contents = logs.read_all(logs.log_path(lake, seq_id))
+    t, pos, quat = logs.decode_poses(contents.topic(names.topic_est_pose(version)))
+    c = contents.topic(names.topic_est_covariance(version))
+    cov = None
+    if c is not None:
+        assert np.array_equal(np.asarray(c.log_time), t)
+        cov = decode_covariances(c)
     path = estimates.estimates_path(lake, version, seq_id)
     return path.is_file() and pq.read_table(path).equals(
-        estimates.estimates_table(seq_id, t, pos, quat))
+        estimates.estimates_table(seq_id, t, pos, quat, cov))
 
 
 def seq_ids(lake: Path) -> list[str]:
@@ -178,3 +204,69 @@ def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake,
     assert any("removed" in line and "temporary files" in line for line in said)  # kills' temps
     check(lake)
     consistent(lake)
+
+
+def test_killed_at_any_write_the_covariance_goes_with_its_pose(lake, tmp_path, monkeypatch):
+    """An estimator with a covariance (the stand-in of known sigma) into a lake holding
+    ``stationary``, killed (SIGKILL) at every write of its run (each on a copy): in every log
+    ``/est/noisy/pose`` and ``/est/noisy/covariance`` are both there, one a sample at the same
+    times, or neither; no table without its log's covariance, or different from it; the next
+    run repairs a table behind its log with its covariance columns and leaves all consistent."""
+    import shutil
+
+    estimators.infer("stationary", lake, log_paths=logs_of(lake), log=None)
+    v = "noisy"
+
+    def run(at_lake: Path, env: dict) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "tests.helpers.uncertain", str(at_lake), v],
+                              cwd=REPO, capture_output=True, text=True, timeout=300,
+                              env={**os.environ, **env})
+
+    def check(at: Path) -> bool:
+        behind = False
+        for s in seq_ids(at):
+            contents = logs.read_all(logs.log_path(at, s))  # CRCs checked
+            pose = contents.topic(names.topic_est_pose(v))
+            cov = contents.topic(names.topic_est_covariance(v))
+            assert (pose is None) == (cov is None), (at, s)
+            table = estimates.estimates_path(at, v, s)
+            if pose is None:
+                assert not table.exists(), s
+                continue
+            assert np.array_equal(np.asarray(cov.log_time), np.asarray(pose.log_time))
+            assert (decode_covariances(cov)[1:] > -1).all() and len(cov.data) == len(pose.data)
+            if not table_matches_log(at, s, v):
+                assert not table.exists(), s
+                behind = True
+        return behind
+
+    def consistent(at: Path) -> None:
+        for s in seq_ids(at):
+            assert logs.log_versions(logs.log_path(at, s)) == [v, "stationary"]
+            for version in (v, "stationary"):
+                assert table_matches_log(at, s, version)
+            assert pq.read_table(estimates.estimates_path(at, v, s))["cov_xx"].null_count == 0
+        assert not list((at / names.LAKE_JOURNAL).iterdir())
+        assert not list(at.rglob(f"*{atomic.TMP_MARK}*"))
+
+    counted = Path(shutil.copytree(lake, tmp_path / "counted"))
+    writes: list[int] = []
+    with monkeypatch.context() as m:
+        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
+        infer_module.infer(NoisyTruth(v), counted, log_paths=logs_of(counted), log=None)
+    consistent(counted)
+    assert len(writes) == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
+    for at in range(1, len(writes) + 2):
+        copy = Path(shutil.copytree(lake, tmp_path / f"at-{at}"))
+        p = run(copy, {atomic.KILL_AT_ENV: str(at)})
+        if at > len(writes):
+            assert p.returncode == 0, p.stderr  # no write left to be killed at
+            consistent(copy)
+            continue
+        assert p.returncode == -9, (at, p.stderr)
+        behind = check(copy)
+        said: list[str] = []
+        infer_module.infer(NoisyTruth(v), copy, log_paths=logs_of(copy), log=said.append)
+        assert any("repaired" in line for line in said) is behind, (at, said)
+        consistent(copy)
+        shutil.rmtree(copy)
