@@ -6,7 +6,9 @@ ground truth is returned apart and goes to the ``/est/V/error`` channel only, af
 estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`) is given
 the inputs and nothing else.
 
-Every input is read and checked before any log is touched: on an error no log changes.
+Every input is read and checked before any log is touched: on an error no log changes. An
+estimate's covariance (``Estimate.cov``) is checked too (shape, finite, no negative variance)
+and written with its poses (:func:`riotlog.lake.estimates.write`).
 The estimates are written under the lake's lock (:mod:`riotlog.lake.lock`): two ``infer``
 runs of one lake estimate at the same time and write one after the other, each log read
 again under the lock, so neither loses the other's version. The writer first finishes what
@@ -143,6 +145,8 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
     else:
         results = estimator.estimate(inputs)
         info = estimator.info()  # after estimating: it may say what the estimation found
+    for s, e in zip(inputs, results):  # an estimator's bad covariance, before any write
+        estimates.check_covariance(f"{s.log}: {version}", s.n, e.cov)
     with lock.lake_locked(lake, f"riotlog infer {version}", wait=wait):
         for line in estimates.repair(lake):
             if log:
@@ -151,7 +155,7 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
             logs.check_log(s.log)
         for s, (_, gt), e in zip(inputs, read, results):
             estimates.write(lake, s.log, s.seq_id, version, s.t_ns, e.pos, e.quat,
-                            {**info, **e.info}, gt=gt)
+                            {**info, **e.info}, gt=gt, cov=e.cov)
             if log:
                 log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(version, [s.seq_id for s in inputs], paths,
