@@ -76,14 +76,15 @@ PDR_PEAK_MIN = 0.25
 PDR_SWING_MIN = 0.6
 #: PDR: a step after a longer pause than this (s) is taken to start this long before its peak.
 PDR_MAX_STEP_S = 1.0
-#: PDR: Weinberg's step length model, L = K (a_max - a_min)^(1/4), a in m/s^2, L in m.
-#: K is fitted once, on the synthetic generator (riotlog.ingest.synth_motion), never on a
-#: sequence being evaluated: the phone's 2D path length over the sum of swing^(1/4) of the
-#: steps :func:`detect_steps` finds, handheld walking, 8 simulated walks of 3 min (random
-#: streams [s, 1234], s = 0..7): 0.420 (0.41-0.43 per walk; pocket 0.37, handbag 0.44,
-#: running 0.46). Literature values for a in m/s^2 are about 0.4-0.5.
-#: tests/test_baselines.py::test_weinberg_k_on_synth refits it on shorter walks.
-WEINBERG_K = 0.42
+#: PDR: the mean step length, m. Measured on the 19 real walking Vicon sequences of an OxIOD
+#: root (all but the two trolleys, which take no steps, and running): their ground-truth path
+#: (2D, every 0.5 s) over the steps :func:`detect_steps` finds, 0.547 m (per sequence 0.45-0.58;
+#: pocket and handbag as long as in the hand). Chosen there only; checked on the ten
+#: large-scale walks, whose walker steps 0.61-0.64 m: PDR walks 86-88% of their Tango path.
+PDR_STEP_M = 0.547
+#: PDR: Weinberg's exponent, L ~ (a_max - a_min)^(1/4): within a walk a step's length follows
+#: its swing about the walk's median swing (:func:`step_lengths`).
+WEINBERG_EXPONENT = 0.25
 
 
 phone_to_marker = heading_sources.phone_to_marker
@@ -229,6 +230,26 @@ def detect_steps(t_ns: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.nd
     return steps[keep], swing[keep]
 
 
+def step_lengths(swing: np.ndarray) -> np.ndarray:
+    """(steps,) m: each step's length, :data:`PDR_STEP_M` times Weinberg's
+    ``(swing / median(swing))^(1/4)`` over the walk's own steps (``swing`` from
+    :func:`detect_steps`, m/s^2).
+
+    Weinberg's model ``K swing^(1/4)`` with one K (fitted on the generator, 0.42) ties the
+    step to the bounce, and on the real sequences the bounce is the placement's, not the
+    step's: the walking Vicon sequences step 0.45-0.58 m in every placement (median 0.55)
+    while their median swing^(1/4) spans 1.18-1.46 (pocket and handbag bounce most), and the
+    large-scale walker's 0.63 m steps swing like the room's. Normalised by the walk's own
+    median the swing still shortens and lengthens the steps within a walk (turns, a
+    change of pace: with one constant length the room's weighted ATE is 2.66 m against 2.60),
+    and the scale is the one a pedometer takes, a step length. Offline: the median is the
+    whole sequence's."""
+    sw = np.asarray(swing, dtype=np.float64)
+    if sw.size == 0:
+        return np.zeros(0)
+    return PDR_STEP_M * (sw / float(np.median(sw))) ** WEINBERG_EXPONENT
+
+
 def heading(q_world_phone: np.ndarray) -> np.ndarray:
     """(n,) rad: the heading in the world x-y plane of :data:`PDR_FORWARD_BODY`, from the
     rotation itself (no Euler angles, so no gimbal lock with the phone upright)."""
@@ -271,7 +292,7 @@ def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
         attitude: np.ndarray, pos0: np.ndarray,
         quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pedestrian dead reckoning: steps from the specific-force magnitude
-    (:func:`detect_steps`), each of Weinberg's length ``WEINBERG_K * swing^(1/4)`` m along
+    (:func:`detect_steps`), each of the length :func:`step_lengths` gives it, along
     the mean walking heading over the step: the phone's heading from the self-aligned
     magnetometer-aided filter (:func:`riotlog.odometry.heading.estimate`) plus the walking
     direction in the phone's level frame (:func:`walking_direction`).
@@ -290,7 +311,7 @@ def pdr(t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray,
     starts = np.searchsorted(t, t[peaks] - PDR_MAX_STEP_S, side="left")
     if peaks.size:
         starts = np.maximum(starts, np.r_[0, peaks[:-1]])
-    length = WEINBERG_K * swing ** 0.25  # (steps,) m
+    length = step_lengths(swing)  # (steps,) m
     cc, cs = np.r_[0.0, np.cumsum(c)], np.r_[0.0, np.cumsum(s)]
     dirs = np.stack([cc[peaks + 1] - cc[starts + 1], cs[peaks + 1] - cs[starts + 1]], axis=1)
     norm = np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -324,7 +345,8 @@ BASELINE_INFO: dict[str, dict[str, str]] = {
             "heading_tau_s": f"{heading_sources.SELF_GAINS.tau_s:g}",
             "heading_bias_tau_s": f"{heading_sources.SELF_GAINS.bias_tau_s:g}",
             "heading_align_s": f"{heading_sources.SELF_GAINS.align_s:g}",
-            "forward": "principal axis, sign from gait phase"},
+            "forward": "principal axis, sign from gait phase",
+            "step_length": f"{PDR_STEP_M:g} m x (swing / median swing)^{WEINBERG_EXPONENT:g}"},
 }
 
 

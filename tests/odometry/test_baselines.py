@@ -1,6 +1,7 @@
 """riotlog.odometry.baselines: honesty (the first pose and the IMU are all they use), the world
-alignment, strapdown against the analytic answer, PDR's steps and Weinberg's K on the
-synthetic generator, and the three on the real sample."""
+alignment, strapdown against the analytic answer, PDR's steps and step lengths on the
+synthetic generator, and the three on the real sample (PDR's step length the real room's).
+PDR on the real large-scale walks: tests/odometry/test_pdr_large_scale.py."""
 
 from __future__ import annotations
 
@@ -219,24 +220,40 @@ def test_pdr_takes_no_steps_on_a_trolley() -> None:
 
 
 def test_pdr_on_a_synthetic_handheld_walk(walk: Walk) -> None:
+    """PDR walks its steps: as many as the walk takes, each about PDR_STEP_M long (the
+    real room's step, not the generator's walker's: this one steps 0.67 m), the direction
+    averaged over a step taking little off."""
     pos, _ = run("pdr", walk)
-    travelled = metrics.distance(walk.pos)
-    assert metrics.distance(pos) == pytest.approx(travelled, rel=0.15)
+    peaks = B.detect_steps(walk.t_ns, walk.accel)[0]
+    assert len(peaks) == pytest.approx(walk.steps, rel=0.05)
+    assert metrics.distance(pos) == pytest.approx(walk.steps * B.PDR_STEP_M, rel=0.10)
     assert np.isfinite(metrics.rte(pos, walk.pos, walk.t_ns))
     # between steps and while standing the estimate holds: no motion before the first step
-    first = B.detect_steps(walk.t_ns, walk.accel)[0][0]
-    still = max(0, first - int(B.PDR_MAX_STEP_S * names.SYN_RATE_HZ))
+    still = max(0, peaks[0] - int(B.PDR_MAX_STEP_S * names.SYN_RATE_HZ))
     assert (pos[:still + 1] == walk.pos[0]).all()
 
 
-def test_weinberg_k_on_synth() -> None:
-    """WEINBERG_K is what the generator's handheld walks give (see its comment)."""
-    path = swing_sum = 0.0
-    for s in range(2):
-        w = simulate(HANDHELD, WALKING, 90.0, [s, 1234])
-        path += metrics.distance(w.pos)
-        swing_sum += float((B.detect_steps(w.t_ns, w.accel)[1] ** 0.25).sum())
-    assert path / swing_sum == pytest.approx(B.WEINBERG_K, rel=0.10)
+def test_step_lengths_follow_the_swing_about_the_walks_own_median() -> None:
+    """Weinberg's swing^(1/4) within a walk, PDR_STEP_M at the walk's median swing: a
+    placement that bounces more (every swing scaled) takes the same steps."""
+    swing = np.array([1.0, 2.0, 2.0, 4.0, 16.0])
+    lengths = B.step_lengths(swing)
+    assert lengths == pytest.approx(B.PDR_STEP_M * (swing / 2.0) ** 0.25)
+    assert np.median(lengths) == pytest.approx(B.PDR_STEP_M)
+    assert B.step_lengths(3.0 * swing) == pytest.approx(lengths)
+    assert B.step_lengths(np.zeros(0)).shape == (0,)
+
+
+def test_pdr_steps_do_not_follow_the_placements_bounce() -> None:
+    """A pocket bounces about 1.5 times a hand on the generator (swing 5.8 against 3.9 m/s^2)
+    and on real pockets; the steps PDR takes are as long in both."""
+    mean_step = {}
+    for attachment in (HANDHELD, POCKET):
+        w = simulate(attachment, WALKING, 60.0, [5, 2])
+        pos, _ = run("pdr", w)
+        mean_step[attachment] = metrics.distance(pos) / len(B.detect_steps(w.t_ns, w.accel)[0])
+    assert mean_step[POCKET] == pytest.approx(mean_step[HANDHELD], rel=0.05)
+    assert mean_step[HANDHELD] == pytest.approx(B.PDR_STEP_M, rel=0.10)
 
 
 # --- the real sample --------------------------------------------------------------------------
@@ -296,3 +313,17 @@ def test_pdr_and_strapdown_on_the_real_sample(real: list[Recording]) -> None:
         known = B.strapdown(rec.t_ns, gyro, accel, mag, att, rec.pos[0], quat0)[0]
         assert np.allclose(known, rec.pos[0] + 0.5 * a * seconds[:, None] ** 2, rtol=1e-8,
                            atol=1e-6), rec.seq_id
+
+
+def test_pdr_step_length_is_the_real_rooms(real: list[Recording]) -> None:
+    """PDR_STEP_M was measured on the real walking Vicon sequences (its comment): the two
+    handheld ones of the sample step 0.557 and 0.561 m (path every 0.5 s over the steps
+    found), and PDR walks their path within 5%."""
+    walked = [r for r in real if r.metadata.get("attachment") == HANDHELD]
+    assert walked
+    for rec in walked:
+        path = metrics.distance(rec.pos[::names.SYN_RATE_HZ // 2])
+        steps = B.detect_steps(rec.t_ns, rec.accel)[0]
+        assert path / len(steps) == pytest.approx(B.PDR_STEP_M, rel=0.05), rec.seq_id
+        _, walked_m = evaluate(rec, "pdr")
+        assert walked_m == pytest.approx(path, rel=0.05), rec.seq_id
