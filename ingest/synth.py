@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +67,8 @@ class SynthSequence:
     imu_path: Path
     vi_path: Path
     path_length_m: float  #: distance the phone travelled in the ground truth, m
+    #: the mount family of a pocket or bag phone (synth_motion.Mount.name), else None
+    mount: str | None = None
 
 
 # --- what goes where -----------------------------------------------------------------------
@@ -81,6 +83,7 @@ class _Scene:
 
 #: Sequence i goes to scene i mod 8, so the first four cover every attachment. (The
 #: first six scene folders are named as the attachment or activity they hold.)
+#: ``synthesize(scenes=...)`` cycles through others of these, named by folder.
 _SCENES = (
     *(_Scene(f"{a}/data1", WALKING, a) for a in (HANDHELD, POCKET, HANDBAG, TROLLEY)),
     _Scene(f"{SLOW_WALKING}/data1", SLOW_WALKING, HANDHELD),
@@ -99,21 +102,49 @@ class _Job:
     scene: _Scene
     index: int  #: K
     attachment: str
+    mount: sm.Mount | None = None  #: pocket and bag: the mount family
 
     @property
     def syn(self) -> Path:
         return Path(OXIOD_ROOT, self.scene.folder, SYN_DIR)
 
 
-def _jobs(sequences: int) -> list[_Job]:
+SCENE_FOLDERS = tuple(scene.folder for scene in _SCENES)  #: in synthesize's default order
+
+
+def _mount_orders(seed: int) -> dict[str, np.ndarray]:
+    """Per upright placement, the order (a permutation of synth_motion.MOUNTS' indices) in
+    which its sequences take the mount families: drawn from the seed, so that two seeds
+    carry the same sequence differently, and cycled, so that every family comes round."""
+    return {a: np.random.default_rng([seed, 0x3017, zlib.crc32(a.encode())])
+            .permutation(len(sm.MOUNTS)) for a in sm.UPRIGHT}
+
+
+def _jobs(sequences: int, seed: int, scenes: tuple[_Scene, ...] = _SCENES) -> list[_Job]:
     jobs: list[_Job] = []
     count: dict[str, int] = {}
+    carried: dict[str, int] = {}
+    orders = _mount_orders(seed)
     for number in range(sequences):
-        scene = _SCENES[number % len(_SCENES)]
+        scene = scenes[number % len(scenes)]
         k = count[scene.folder] = count.get(scene.folder, 0) + 1
         attachment = scene.attachment or _USER_ATTACHMENTS[(k - 1) % len(_USER_ATTACHMENTS)]
-        jobs.append(_Job(number, scene, k, attachment))
+        mount = None
+        if attachment in orders:  # the placement's j-th sequence takes its order's j-th family
+            j = carried[attachment] = carried.get(attachment, -1) + 1
+            mount = sm.MOUNTS[int(orders[attachment][j % len(sm.MOUNTS)])]
+        jobs.append(_Job(number, scene, k, attachment, mount))
     return jobs
+
+
+def _scenes(folders: Sequence[str] | None) -> tuple[_Scene, ...]:
+    if folders is None:
+        return _SCENES
+    known = {scene.folder: scene for scene in _SCENES}
+    if isinstance(folders, str) or not folders or any(f not in known for f in folders):
+        raise RiotlogError(f"scenes={folders!r}: expected a list of scene folders out of "
+                           f"{', '.join(SCENE_FOLDERS)}")
+    return tuple(known[f] for f in folders)
 
 
 def _stray_files(jobs: list[_Job]) -> dict[Path, str]:
@@ -238,11 +269,11 @@ def _phone_to_marker(rng: np.random.Generator) -> np.ndarray:
 
 
 def _sequence_tables(seed: int, job_number: int, attachment: str, activity: str, device: str,
-                     n_rows: int, excel: bool) -> _Tables:
+                     n_rows: int, excel: bool, mount: sm.Mount | None = None) -> _Tables:
     """Everything one sequence's two files hold, with every quirk in place, simulated
     SIM_CHUNK rows at a time."""
     rng = np.random.default_rng([seed, job_number])
-    model = sm.MotionModel.draw(rng, attachment, activity, n_rows)
+    model = sm.MotionModel.draw(rng, attachment, activity, n_rows, mount)
     sensors = sm.ImuModel.draw(rng, _device_errors(seed, device), attachment, model.heading0)
     q_phone_to_marker = _phone_to_marker(rng)
     imu_table = np.empty((IMU_COLUMNS - 1, n_rows))
@@ -351,13 +382,16 @@ LARGE_SCALE_FOLDER = f"{_LARGE_SCALE}/floor1"
 
 
 def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float = 1.0,
-               nexus5: int = 0, large_scale: int = 0,
+               nexus5: int = 0, large_scale: int = 0, scenes: Sequence[str] | None = None,
                progress: Callable[[int, int], None] | None = None) -> list[SynthSequence]:
     """Write ``sequences`` synthetic sequences of ``minutes`` each (100 Hz rows) under
     ``out`` in OxIOD's on-disk format; call ``progress(done, total)`` after each.
 
     Sequence i goes to the i-th scene of handheld, pocket, handbag, trolley, slow walking,
-    running, multi users/user2 and multi devices/iPhone 6, cyclically. ``out`` may exist and
+    running, multi users/user2 and multi devices/iPhone 6, cyclically (``scenes``: through
+    these folders instead, :data:`SCENE_FOLDERS`' names, repeats allowed). A placement's
+    pocket or bag sequences take the mount families (``synth_motion.MOUNTS``) in turn, in an
+    order drawn from ``seed``; ``SynthSequence.mount`` says which. ``out`` may exist and
     hold other things, but no file synthesize would write may exist already: it refuses
     before writing anything. Every file is written atomically.
 
@@ -374,7 +408,7 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
                            f"{MIN_ROWS_LARGE_SCALE / SYN_RATE_HZ / 60:.3g} minutes "
                            f"({MIN_ROWS_LARGE_SCALE / SYN_RATE_HZ:.0f} s) per sequence with "
                            f"large_scale={large_scale}")
-    jobs = _jobs(sequences)
+    jobs = _jobs(sequences, seed, _scenes(scenes))
     strays = _stray_files(jobs)
     extra = [(NEXUS5_FOLDER, k, fmt.vicon_name(k)) for k in range(1, nexus5 + 1)]
     extra += [(LARGE_SCALE_FOLDER, k, fmt.tango_name(k)) for k in range(1, large_scale + 1)]
@@ -388,14 +422,15 @@ def synthesize(out: Path, *, seed: int = 0, sequences: int = 4, minutes: float =
     written: list[SynthSequence] = []
     for job in jobs:
         tables = _sequence_tables(seed, job.number, job.attachment, job.scene.activity,
-                                 job.scene.device, n_rows, job.attachment == TROLLEY)
+                                 job.scene.device, n_rows, job.attachment == TROLLEY, job.mount)
         imu_path = out / job.syn / imu_name(job.index)
         vi_path = out / job.syn / vicon_name(job.index)
         _write_tables(tables, imu_path, vi_path)
         scene = job.scene
         written.append(SynthSequence(scene.folder, job.index, job.attachment, scene.activity,
                                      scene.user, scene.device, n_rows, imu_path, vi_path,
-                                     tables.path_length_m))
+                                     tables.path_length_m,
+                                     job.mount.name if job.mount is not None else None))
         if progress is not None:
             progress(len(written), len(jobs) + len(extra))
     for number, (folder, k, gt) in enumerate(extra, start=sequences):

@@ -523,17 +523,80 @@ def _handheld(rng: np.random.Generator, gait: Gait, running: bool) -> Pose:
     return pose
 
 
-def _pocket(rng: np.random.Generator, gait: Gait) -> Pose:
-    """Upright in the right front trouser pocket (pitch near 90°, screen facing ahead or
-    towards the thigh), swinging with the thigh about the hip once per stride while the
-    pelvis yaws and rolls a little."""
-    swing = np.radians(22.0 if gait.speed > 0.8 else 14.0)
+# --- how an upright phone is mounted: pocket and bag ------------------------------------------
+@dataclass(frozen=True)
+class Mount:
+    """One way of carrying an upright phone (in a trouser pocket, against a bag's wall): which
+    way its screen faces and whether its top is up. The four of a placement share the plane
+    of the thigh or the wall; ``screen_out``: the screen faces away from the walker's body."""
+
+    screen_out: bool
+    top_up: bool
+
+    @property
+    def name(self) -> str:
+        return f"screen {'out' if self.screen_out else 'in'}, top {'up' if self.top_up else 'down'}"
+
+
+#: Every placement's mount families, in a fixed order (synth cycles through them).
+MOUNTS = tuple(Mount(out, up) for up in (True, False) for out in (True, False))
+#: The placements that are mounted upright, one of MOUNTS each sequence.
+UPRIGHT = (POCKET, HANDBAG)
+#: rad: the phone's heading (the x axis of its level frame, its tilt removed) against the
+#: walker's heading, screen out and top up: the walking direction in the level frame is minus
+#: this. Measured on the real recordings (docs/odometry.md, "The walking direction from the
+#: IMU"; 1 s steps of the Vicon path against the phone's heading, circular mean): the two
+#: pockets walk at -35° and -56° (the screen faces ahead and 45° out, right front pocket),
+#: the three bags at 154°, 162° and 175° (the phone stands against the bag's wall, its edge
+#: ahead, its screen towards the body: the real bags hold the "screen in, top up" family).
+#: Set so that the generator's own walks, measured the same way, come out at the real means
+#: (-45° and 164°; the bag's pendulum and the phone's lean turn its measured direction by
+#: about -10°, hence 6°, not 16°).
+MOUNT_YAW = {POCKET: np.radians(45.0), HANDBAG: np.radians(6.0)}
+#: rad: a sequence's own mount turns about the vertical by up to this off its family's: the
+#: real pockets' walking directions lie 20° apart, the bags' within 21°
+MOUNT_YAW_SPREAD = np.radians(10.0)
+#: rad, (lo, hi): the phone's lean off upright, tipping its top over the screen (about its x
+#: axis) and sideways (about its z axis), drawn per sequence. The real pockets' mean up vector
+#: leans 4-5° off the phone's y axis, the bags' 13° (the top 9° back over the screen, 10°
+#: sideways).
+MOUNT_LEAN = {POCKET: ((np.radians(-1.0), np.radians(7.0)), (np.radians(0.0), np.radians(6.0))),
+              HANDBAG: ((np.radians(3.0), np.radians(11.0)), (np.radians(5.0), np.radians(13.0)))}
+
+
+def mount_attitude(rng: np.random.Generator, attachment: str, mount: Mount) -> np.ndarray:
+    """The phone's attitude (4,) in the thigh's or the bag's frame (x ahead, z up) for one
+    sequence: its family's, turned about the vertical by up to MOUNT_YAW_SPREAD and leaned
+    within MOUNT_LEAN.
+
+    Screen in or top down turns the phone half a turn about its y axis or its z axis, so
+    its heading (its level frame's x) turns by a half turn for each: the walking direction
+    in its level frame is the same for (out, up) and (in, down), opposite for the other two."""
+    flips = (not mount.screen_out) + (not mount.top_up)
+    yaw = MOUNT_YAW[attachment] + np.pi * flips + rng.uniform(-MOUNT_YAW_SPREAD, MOUNT_YAW_SPREAD)
+    (p_lo, p_hi), (r_lo, r_hi) = MOUNT_LEAN[attachment]
+    tip, side = rng.uniform(p_lo, p_hi), rng.uniform(r_lo, r_hi)
+    # Rz(yaw) Rx(±90°) stands the phone's y axis up (top down: -y) with its heading at yaw
+    pitch = 0.5 * np.pi + tip if mount.top_up else -0.5 * np.pi - tip
+    return qmul(qmul(qaxis(2, yaw), qaxis(0, pitch)), qaxis(2, side))
+
+
+def draw_mount(rng: np.random.Generator) -> Mount:
+    """A mount family at random (a caller that cycles through MOUNTS passes its own)."""
+    return MOUNTS[int(rng.integers(len(MOUNTS)))]
+
+
+def _pocket(rng: np.random.Generator, gait: Gait, mount: Mount) -> Pose:
+    """Upright in the right front trouser pocket as ``mount`` says (:func:`mount_attitude`),
+    swinging with the thigh about the hip once per stride while the pelvis yaws and rolls a
+    little."""
+    # the thigh's flexion as the phone sees it: the real pockets lean 8-9° off upright (median)
+    # and 12-17° (p90) while walking
+    swing = np.radians(12.0 if gait.speed > 0.8 else 8.0)
     lever = np.array([rng.uniform(0.05, 0.08), 0.0, -rng.uniform(0.18, 0.24)])[:, None]
     hip = np.array([0.0, -rng.uniform(0.08, 0.12), 0.0])[:, None]
     hip_height = rng.uniform(0.9, 0.98)
-    facing = 0.5 * np.pi if rng.random() < 0.5 else -0.5 * np.pi
-    q_mount = qmul(qmul(qaxis(2, facing), qaxis(0, 0.5 * np.pi + rng.uniform(-0.15, 0.15))),
-                   qaxis(1, rng.uniform(-0.15, 0.15)))
+    q_mount = mount_attitude(rng, POCKET, mount)
 
     def pose(st: _Stride) -> tuple[np.ndarray, np.ndarray]:
         q_pelvis = qmul(qaxis(2, np.radians(4.0) * st.move * st.sin),
@@ -547,18 +610,17 @@ def _pocket(rng: np.random.Generator, gait: Gait) -> Pose:
     return pose
 
 
-def _handbag(rng: np.random.Generator, gait: Gait) -> Pose:
+def _handbag(rng: np.random.Generator, gait: Gait, mount: Mount) -> Pose:
     """In a bag hanging from the right hand: a pendulum swinging fore and aft once per
-    stride, rocking sideways once per step and slowly twisting; the phone lies in the bag
-    at a random, fixed angle."""
+    stride, rocking sideways once per step and slowly twisting; the phone stands in the bag
+    against its wall as ``mount`` says (:func:`mount_attitude`)."""
     hand = np.array([rng.uniform(0.0, 0.08), -rng.uniform(0.22, 0.3),
                      rng.uniform(0.82, 0.9)])[:, None]
     strap = np.array([0.0, 0.0, -rng.uniform(0.2, 0.28)])[:, None]
     fore_aft, fore_aft_phase = np.radians(rng.uniform(8.0, 14.0)), rng.uniform(0, 2 * np.pi)
     sideways, sideways_phase = np.radians(rng.uniform(2.0, 5.0)), rng.uniform(0, 2 * np.pi)
-    twist = _Wave.draw(rng, np.radians(15.0), 0.03, 0.3)
-    q_mount = qmul(qmul(qaxis(2, rng.uniform(-np.pi, np.pi)), qaxis(0, rng.uniform(0.9, 1.45))),
-                   qaxis(1, rng.uniform(-0.3, 0.3)))
+    twist = _Wave.draw(rng, np.radians(10.0), 0.03, 0.3)
+    q_mount = mount_attitude(rng, HANDBAG, mount)
 
     def pose(st: _Stride) -> tuple[np.ndarray, np.ndarray]:
         q_bag = qmul(qmul(qaxis(2, st.settle * twist(st.t)),
@@ -603,13 +665,13 @@ _SPEED_FACTOR = {TROLLEY: 0.75}
 _REVERSE_P = {TROLLEY: 0.15}
 
 
-def _pose(rng: np.random.Generator, attachment: str, activity: str, gait: Gait) -> Pose:
+def _pose(rng: np.random.Generator, attachment: str, activity: str, gait: Gait,
+          mount: Mount | None) -> Pose:
     if attachment == HANDHELD:
         return _handheld(rng, gait, activity == RUNNING)
-    if attachment == POCKET:
-        return _pocket(rng, gait)
-    if attachment == HANDBAG:
-        return _handbag(rng, gait)
+    if attachment in UPRIGHT:
+        assert mount is not None
+        return (_pocket if attachment == POCKET else _handbag)(rng, gait, mount)
     return _trolley(rng)
 
 
@@ -649,10 +711,15 @@ class MotionModel:
     y: np.ndarray
     pose: Pose
     rest_s: float
+    mount: Mount | None = None  #: how the phone is mounted (UPRIGHT placements), else None
 
     @classmethod
     def draw(cls, rng: np.random.Generator, attachment: str, activity: str,
-             n_rows: int) -> MotionModel:
+             n_rows: int, mount: Mount | None = None) -> MotionModel:
+        """``mount``: the family of an UPRIGHT placement (None: one at random); other
+        placements have one way of being carried and take none."""
+        if mount is not None and attachment not in UPRIGHT:
+            raise ValueError(f"{attachment}: only {', '.join(UPRIGHT)} take a mount")
         gait = GAITS[activity]
         gait = replace(gait, speed=gait.speed * _SPEED_FACTOR.get(attachment, 1.0))
         t = (np.arange(n_rows + 2 * PAD) - PAD) * DT
@@ -668,8 +735,10 @@ class MotionModel:
             heading += np.pi
         stride_hz = 0.5 * gait.step_hz * (0.6 + 0.4 * speed / gait.speed)
         psi = rng.uniform(0, 2 * np.pi) + 2.0 * np.pi * _cumtrapz(stride_hz)
-        return cls(n_rows, t, speed, psi, heading, x, y, _pose(rng, attachment, activity, gait),
-                   plan.rest_s)
+        if attachment in UPRIGHT and mount is None:
+            mount = draw_mount(rng)
+        return cls(n_rows, t, speed, psi, heading, x, y,
+                   _pose(rng, attachment, activity, gait, mount), plan.rest_s, mount)
 
     @property
     def heading0(self) -> float:
@@ -698,9 +767,10 @@ class MotionModel:
 
 
 def simulate_motion(rng: np.random.Generator, attachment: str, activity: str,
-                    n_rows: int) -> Motion:
-    """A walk of ``n_rows`` samples with the phone carried as ``attachment``, in one piece."""
-    return MotionModel.draw(rng, attachment, activity, n_rows).chunk(0, n_rows)
+                    n_rows: int, mount: Mount | None = None) -> Motion:
+    """A walk of ``n_rows`` samples with the phone carried as ``attachment`` (and
+    ``mount``, :meth:`MotionModel.draw`), in one piece."""
+    return MotionModel.draw(rng, attachment, activity, n_rows, mount).chunk(0, n_rows)
 
 
 def _body_rate(q: np.ndarray) -> np.ndarray:

@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from riotlog import geometry
 from riotlog.errors import RiotlogError
 from riotlog.ingest import synth
 from riotlog.ingest import synth_motion as sm
 from riotlog.ingest.synth import SynthSequence, synthesize
 from riotlog.schemas.names import (ACTIVITIES, ATTACHMENTS, DEFAULT_DEVICE, DEFAULT_USER, G,
-                                   SYN_RATE_HZ, VICON_JUMP_M)
+                                   GT_VICON, SYN_RATE_HZ, VICON_JUMP_M)
 
 HANDHELD, POCKET, HANDBAG, TROLLEY = ATTACHMENTS
 WALKING, SLOW_WALKING, RUNNING = ACTIVITIES
@@ -425,6 +426,98 @@ def test_a_trolley_phone_points_its_top_ahead_as_the_real_ones_do() -> None:
         offsets.append(float(np.median(off)))
     assert max(abs(o) for o in offsets) <= sm.TROLLEY_YAW_SPREAD + np.radians(0.5)
     assert np.ptp(offsets) > np.radians(1.0)  # drawn per sequence, not one constant
+
+
+def walk_direction_deg(position: np.ndarray, q_phone: np.ndarray) -> float:
+    """The walking direction in the phone's level frame (its tilt removed, heading 0), as
+    docs/odometry.md measures it on the real files: 1 s steps of the path (n, 2) longer than
+    0.5 m against the phone's heading (q_phone (n, 4) body -> world) at the step's start,
+    circular mean, degrees."""
+    step = SYN_RATE_HZ
+    d = position[step:] - position[:-step]
+    moving = np.linalg.norm(d, axis=1) > 0.5
+    h = geometry.heading(q_phone[:-step])
+    walk = ((d[:, 0] + 1j * d[:, 1]) * np.exp(-1j * h))[moving]
+    return math.degrees(float(np.angle(np.mean(walk / np.abs(walk)))))
+
+
+def family_direction_deg(attachment: str, mount: sm.Mount) -> float:
+    """Where a phone of this family walks in its level frame: minus its heading against
+    the walker's."""
+    flips = (not mount.screen_out) + (not mount.top_up)
+    return -math.degrees(sm.MOUNT_YAW[attachment] + math.pi * flips)
+
+
+def off_deg(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+#: degrees: how far a sequence's measured walking direction may lie from its family's: the
+#: drawn MOUNT_YAW_SPREAD plus what the gait's swing and the loop's turns add to a minute and
+#: a half's mean (the generator's walks here: 4-19° off in all; the real pockets and bags lie
+#: within 10° and 11° of their means), well short of the 180° between the families
+FAMILY_TOLERANCE_DEG = math.degrees(sm.MOUNT_YAW_SPREAD) + 20.0
+
+
+@pytest.mark.parametrize("attachment", sm.UPRIGHT)
+def test_an_upright_phone_walks_along_its_mount_family(attachment: str) -> None:
+    """A pocket or bag sequence's walking direction relative to the phone lies near its
+    mount family's, and so nearer it than any other family's of a different direction."""
+    for mount in sm.MOUNTS:
+        for seed in range(3):
+            m = sm.simulate_motion(np.random.default_rng(seed), attachment, WALKING,
+                                   N_ROWS, mount)
+            walk = walk_direction_deg(m.position[:2].T, m.attitude.T)
+            want = family_direction_deg(attachment, mount)
+            assert off_deg(walk, want) < FAMILY_TOLERANCE_DEG, (mount.name, seed, walk, want)
+            up = sm.rotate_inv(m.attitude, np.array([0.0, 0.0, 1.0])[:, None])
+            assert np.sign(np.median(up[1])) == (1 if mount.top_up else -1)  # top up or down
+
+
+def test_the_mount_families_are_those_of_the_real_pockets_and_bags() -> None:
+    """Each real pocket and bag recording of the OxIOD root walks, relative to the phone,
+    near one of its placement's families' directions (MOUNT_YAW was measured on them), and
+    upright, leaning as little as the generator's upright phones do."""
+    from riotlog.ingest import convert, oxiod
+    from riotlog.odometry import heading
+    from tests.helpers.raw import ROOT_ENV, env_folder
+
+    root = env_folder(ROOT_ENV, "OxIOD root")
+    found = [s for s in oxiod.discover(root).sequences if s.attachment in sm.UPRIGHT
+             and s.gt_source == GT_VICON]
+    if not found:
+        pytest.skip(f"{root} holds no pocket or bag recording")
+    for src in found:
+        rec = convert.to_recording(src, oxiod.read_csv(src.imu_path, oxiod.IMU_COLUMNS),
+                                   oxiod.read_csv(src.vicon_path, oxiod.VICON_COLUMNS))
+        good = np.isfinite(rec.pos[:, 0])
+        q_phone = heading.phone_from_marker(rec.quat[good])
+        walk = walk_direction_deg(rec.pos[good, :2], q_phone)
+        nearest = min(off_deg(walk, family_direction_deg(src.attachment, m)) for m in sm.MOUNTS)
+        assert nearest < FAMILY_TOLERANCE_DEG, (src.seq_id, walk)
+        up = geometry.rotate(geometry.quat_conj(q_phone), np.array([0.0, 0.0, 1.0]))
+        lean = np.degrees(np.arccos(np.clip(np.abs(up[:, 1]), 0.0, 1.0)))
+        assert np.median(lean) < 20.0, (src.seq_id, np.median(lean))  # upright
+
+
+def test_a_placement_takes_every_mount_family_in_turn_and_seeds_differ(tmp_path: Path) -> None:
+    """The pocket and bag sequences of a dataset take the four families in turn (the fifth
+    as the first), in an order the seed draws: two seeds carry the same sequences
+    differently. SynthSequence.mount says which; the hand and the trolley have none."""
+    scenes = ("pocket/data1", "handbag/data1", "handheld/data1")
+    drawn = {}
+    for seed in (0, 1):
+        made = synthesize(tmp_path / str(seed), seed=seed, sequences=15, minutes=0.1,
+                          scenes=scenes)
+        for attachment in sm.UPRIGHT:
+            mounts = [s.mount for s in made if s.attachment == attachment]
+            assert sorted(mounts[:4]) == sorted(m.name for m in sm.MOUNTS), (seed, mounts)
+            assert mounts[4] == mounts[0]
+        assert {s.mount for s in made if s.attachment == HANDHELD} == {None}
+        drawn[seed] = [s.mount for s in made]
+    assert drawn[0] != drawn[1]
+    with pytest.raises(RiotlogError, match="scene folders"):
+        synthesize(tmp_path / "bad", sequences=1, minutes=0.1, scenes=("pocket/data9",))
 
 
 def test_chunks_join_without_seams() -> None:
