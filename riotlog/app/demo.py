@@ -1,9 +1,10 @@
 """``riotlog demo``: the main job on the built-in default, a synthetic OxIOD dataset.
 
-Synthesise a dataset in OxIOD's format, ingest it into a lake, build the ``by-sequence``
-split, train the small GRU and RIOT configurations, estimate the test sequences with both
-runs and the baselines, evaluate them, diff the two learned versions, and report what was
-made and how to open a log in Foxglove.
+Synthesise a dataset in OxIOD's format, ingest it into a lake, build the demo's split (one
+sequence of each placement to test, on a mount family its training holds), train the small
+GRU and RIOT configurations, estimate the test sequences with both runs and the baselines,
+evaluate them, diff the two learned versions, and report what was made and how to open a
+log in Foxglove.
 """
 
 from __future__ import annotations
@@ -11,19 +12,28 @@ from __future__ import annotations
 import shlex
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from riotlog.app import console
 from riotlog.errors import EXIT_ERROR, RiotlogError
 from riotlog.schemas import names
+
+if TYPE_CHECKING:
+    from riotlog.ingest.synth import SynthSequence
 
 MARKER = ".riotlog-demo"
 DATA_FOLDER = "oxiod"  #: OUT/oxiod/: the synthetic dataset, in OxIOD's format
 LAKE_FOLDER = "lake"  #: OUT/lake/: the lake made from it
 LAYOUT_FILE = "layout.json"  #: LAKE/layout.json: the Foxglove layout of the demo's runs
 REPORT_NAME = "demo"  #: LAKE/reports/eval-demo/ (the diff's folder is named by its versions)
-SEQUENCES = 6
-MINUTES = 2.0
-SPLIT = "by-sequence"
+#: The scene folders the demo's sequences cycle through (synth.SCENE_FOLDERS): two in the
+#: hand and two on a trolley, then five in a pocket and five in a bag, one more than there are
+#: mount families (synth_motion.MOUNTS, which a placement's sequences take in turn), so that
+#: the last pocket and the last bag are carried as the first ones are.
+SCENES = ("handheld/data1", "trolley/data1") * 2 + ("pocket/data1", "handbag/data1") * 5
+SEQUENCES = len(SCENES)
+MINUTES = 1.0
+SPLIT = "demo"
 MODELS = ("gru", "riot")  #: trained with their small configurations (gru-small, riot-small)
 BASELINES = ("stationary", "pdr")
 STEPS = 7
@@ -45,7 +55,7 @@ def run(out: Path, seed: int = 0) -> int:
                 f"-> {data}")
     with console.progress("synth", "sequences") as bar:
         made = synth.synthesize(data, seed=seed, sequences=SEQUENCES, minutes=MINUTES,
-                                progress=bar.update)
+                                scenes=SCENES, progress=bar.update)
     console.out(f"2/{STEPS} ingest -> {lake}")
     with console.progress("ingest", "sequences") as bar:
         report = pipeline.ingest(data, lake, jobs=2,
@@ -58,7 +68,7 @@ def run(out: Path, seed: int = 0) -> int:
     from riotlog.lake import splits
     from riotlog.train import runs, trainer
 
-    info = splits.make_split(lake, SPLIT)
+    info = splits.make_split(lake, SPLIT, sql=split_sql(made))
     console.out(f"3/{STEPS} split {SPLIT}: " + ", ".join(f"{k} {v}" for k, v in info.counts.items())
                 + " windows")
     versions = []
@@ -114,3 +124,40 @@ def run(out: Path, seed: int = 0) -> int:
                 f"in Foxglove or Lichtblick), then Layouts > Import from file: {layout_path}")
     console.out(f"replay it live:      riotlog replay {first}")
     return 0
+
+
+def held_out(made: list[SynthSequence]) -> list[SynthSequence]:
+    """The sequences the demo tests on: of each placement, the last whose placement and mount
+    family (``SynthSequence.mount``; None for the hand and the trolley) another sequence
+    has, which then trains. A placement none of whose families repeats is trained on only."""
+    held = []
+    for attachment in dict.fromkeys(s.attachment for s in made):
+        same = [s for s in made if s.attachment == attachment]
+        twins = [s for s in same if sum(o.mount == s.mount for o in same) >= 2]
+        if twins:
+            held.append(twins[-1])
+    return held
+
+
+def split_sql(made: list[SynthSequence]) -> str:
+    """The demo's split: :func:`held_out`'s sequences test; of every other sequence its last
+    round(0.15 n) windows are val (n its window count), the rest train, as in the built-in
+    one-per-placement (whose md5 pick could test a mount family no training sequence has)."""
+    from riotlog.ingest import oxiod
+
+    ids = [oxiod.sequence_id(s.folder, s.index) for s in held_out(made)]
+    listed = ", ".join("'" + i.replace("'", "''") + "'" for i in ids) or "NULL"
+    return f"""-- demo: of each placement, one sequence to test on a mount family its training holds
+-- (riotlog.app.demo.held_out); the others train, their last 15% of windows val.
+WITH others AS (
+    SELECT seq_id, win, count(*) OVER (PARTITION BY seq_id) AS n
+    FROM windows
+    WHERE seq_id NOT IN ({listed})
+)
+SELECT seq_id, win, 'test' AS split
+FROM windows
+WHERE seq_id IN ({listed})
+UNION ALL
+SELECT seq_id, win, CASE WHEN win >= n - round(0.15 * n) THEN 'val' ELSE 'train' END
+FROM others
+"""
