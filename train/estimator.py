@@ -26,6 +26,7 @@ marker's attitude), as the baselines write theirs.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,27 @@ from riotlog.train.runs import load_run
 #: refinement passes a window: each fills one more step of the unknown priors exactly (for
 #: a causal model) and the rest approximately
 DEFAULT_PASSES = 3
+
+
+@dataclass
+class WindowSteps:
+    """One sequence's network displacements, one row a window of the recursion, in order.
+
+    Window w, anchored at sample ``a[w]`` (its first sample, estimated by earlier windows),
+    gives the samples after the ones already known; its step runs from ``a[w]`` to ``b[w]``,
+    the window's last new sample. ``disp[w]`` is ``est[b] - est[a]`` in the window's frame:
+    in the level frame before the turn by the world heading ``psi[w]`` (so
+    ``rotate_z(disp, psi) == est[b] - est[a]``), in the body frame as the model gave it (then
+    already the world's). A filter fuses these (:mod:`riotlog.odometry`'s EKF estimator).
+    """
+
+    a: np.ndarray  #: (k,) int, the sample a step starts at (the window's anchor)
+    b: np.ndarray  #: (k,) int, the sample it ends at (the window's last new sample)
+    disp: np.ndarray  #: (k, 3) m, est[b] - est[a] in the window's frame
+    #: (k, 3, 3) m², the covariance of disp in that frame (diagonal: the model's ``pos_var``
+    #: at step b - a); None where the model has no covariance head
+    cov: np.ndarray | None
+    psi: np.ndarray | None  #: (k,) rad, the world heading that turned it (level frame), else None
 
 
 class RunEstimator:
@@ -89,25 +111,30 @@ class RunEstimator:
                                    f"run {self.version} was trained on windows of {self.window}")
 
     def estimate(self, seqs: list[SequenceInput]) -> list[Estimate]:
+        return [e for e, _ in self._estimate(seqs, None)]
+
+    def estimate_steps(self, seqs: list[SequenceInput]) -> list[tuple[Estimate, WindowSteps]]:
+        """As :meth:`estimate` (honest), with each sequence's window steps beside its estimate."""
         return self._estimate(seqs, None)
 
     def estimate_with_truth(self, seqs: list[SequenceInput],
                             truth: list[np.ndarray]) -> list[Estimate]:
         """NOT honest: each window's position priors from the ground truth ``truth`` (n, 3)
         a sequence, as in training cycle 1 (``riotlog infer RUN --priors truth``)."""
-        return self._estimate(seqs, [t - t[:1] for t in truth])
+        return [e for e, _ in self._estimate(seqs, [t - t[:1] for t in truth])]
 
-    def _estimate(self, seqs: list[SequenceInput], truth: list[np.ndarray] | None) -> list[Estimate]:
+    def _estimate(self, seqs: list[SequenceInput],
+                  truth: list[np.ndarray] | None) -> list[tuple[Estimate, WindowSteps]]:
         if self.frame == names.FRAME_INPUT_BODY:
-            rel = recursive_estimate(self.model, self.norm,
-                                     [s.features(self.features) for s in seqs],
-                                     window=self.window, stride=self.stride, passes=self.passes,
-                                     device=self.device, truth=truth)
+            rec = recursion(self.model, self.norm, [s.features(self.features) for s in seqs],
+                            window=self.window, stride=self.stride, passes=self.passes,
+                            device=self.device, truth=truth)
             # in the ground truth's terms: the marker's attitude (the phone's, turned by the
             # phone-to-marker rotation), as the baselines write it
-            return [Estimate(s.pos0[None, :] + r,
-                             heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)))
-                    for s, r in zip(seqs, rel)]
+            return [(Estimate(s.pos0[None, :] + r.pos,
+                              heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)),
+                              cov=r.cov), r.steps)
+                    for s, r in zip(seqs, rec)]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
         tilted, rel_heading, world_heading, attitudes, infos = [], [], [], [], []
@@ -132,14 +159,14 @@ class RunEstimator:
             rel_heading.append(h)
             world_heading.append(psi)
             attitudes.append(heading.marker_attitude(src.quat))
-        rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
-                                 stride=self.stride, passes=self.passes, device=self.device,
-                                 rel_heading=rel_heading, world_heading=world_heading, truth=truth)
+        rec = recursion(self.model, self.norm, tilted, window=self.window, stride=self.stride,
+                        passes=self.passes, device=self.device, rel_heading=rel_heading,
+                        world_heading=world_heading, truth=truth)
         self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": (
             heading.ALIGN_SELF if self.field is None else
             f"{heading.ALIGN_FIELD} where it agrees with the sequence, else {heading.ALIGN_SELF}")}
-        return [Estimate(s.pos0[None, :] + r, q, i)
-                for s, r, q, i in zip(seqs, rel, attitudes, infos)]
+        return [(Estimate(s.pos0[None, :] + r.pos, q, i, cov=r.cov), r.steps)
+                for s, r, q, i in zip(seqs, rec, attitudes, infos)]
 
     def info(self) -> dict[str, str]:
         return {"method": self.version, "kind": "run", "model": self.run_info.model,
@@ -161,12 +188,36 @@ def _starts(n: int, window: int, stride: int) -> list[int]:
     return starts
 
 
+@dataclass
+class Recursed:
+    """One sequence's result of :func:`recursion`."""
+
+    pos: np.ndarray  #: (n, 3) m, relative to the first pose, in the world frame
+    #: (n, 3, 3) m², each position's covariance in the world frame (0 at the first pose), where
+    #: the model returns ``"pos_var"``; else None
+    cov: np.ndarray | None
+    steps: WindowSteps
+
+
 def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, stride: int,
                        passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
                        rel_heading: list[np.ndarray] | None = None,
                        world_heading: list[np.ndarray] | None = None,
                        truth: list[np.ndarray] | None = None) -> list[np.ndarray]:
-    """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone.
+    """Positions relative to the first pose, (n_i, 3) a sequence: :func:`recursion`'s ``pos``."""
+    return [r.pos for r in recursion(model, norm, features, window=window, stride=stride,
+                                     passes=passes, device=device, max_batch=max_batch,
+                                     rel_heading=rel_heading, world_heading=world_heading,
+                                     truth=truth)]
+
+
+def recursion(model, norm, features: list[np.ndarray], *, window: int, stride: int,
+              passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
+              rel_heading: list[np.ndarray] | None = None,
+              world_heading: list[np.ndarray] | None = None,
+              truth: list[np.ndarray] | None = None) -> list[Recursed]:
+    """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone, with
+    their covariance (where the model has a covariance head) and the window steps.
 
     ``features``: (n_i, F) per sequence, not yet standardised. Sequences advance together:
     window w of every sequence that has one goes in one batch (of at most ``max_batch``).
@@ -176,6 +227,13 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
     ``world_heading`` (n_i,) the phone's world heading from a heading source, rad. Window w
     at s gets its inputs turned by ``rel_heading - rel_heading[s]``, its priors by
     ``-world_heading[s]`` and its outputs back by ``world_heading[s]``.
+
+    The covariance, where the model returns ``"pos_var"`` (B, T, 3) (the diagonal variance
+    of each window-relative position, m², in the frame of ``"pos"``): each new sample
+    ``s + j`` of window w gets its anchor's covariance plus the window's variance at step j
+    turned into the world: ``cov[s + j] = cov[s] + R diag(pos_var[j]) R^T``, R the turn by
+    ``world_heading[s]`` about z (level frame) or the identity (body frame). The anchor's
+    uncertainty is carried, the window's added; the first pose's is 0 (it is given).
 
     ``truth`` (n_i, 3) a sequence, relative to the first pose: NOT honest. Every window's
     priors are then the true positions relative to the window's first, shifted a step, as
@@ -192,7 +250,8 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
         n = f.shape[0]
         padded = f if n >= window else np.concatenate([f, np.repeat(f[-1:], window - n, 0)])
         est = np.zeros((max(n, window), 3), dtype=np.float64)
-        s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)}
+        s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride),
+             "cov": None, "steps": []}
         if truth is not None:
             s["truth"] = _pad(truth[i], window)
         if level:
@@ -217,12 +276,43 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
             for b0 in range(0, len(active), max_batch):
                 group = active[b0 : b0 + max_batch]
                 _advance(model, group, w, window, steps, passes, device, frame)
-    return [s["est"][: s["n"]].copy() for s in seqs]
+    return [Recursed(s["est"][: s["n"]].copy(),
+                     None if s["cov"] is None else s["cov"][: s["n"]].copy(),
+                     _window_steps(s["steps"], level)) for s in seqs]
+
+
+def _window_steps(rows: list[tuple], level: bool) -> WindowSteps:
+    """The rows (a, b, disp (3,), var (3,) or None, psi or None) a window as WindowSteps."""
+    var = [r[3] for r in rows]
+    cov = None
+    if rows and var[0] is not None:
+        cov = np.zeros((len(rows), 3, 3))
+        cov[:, [0, 1, 2], [0, 1, 2]] = np.stack(var)
+    return WindowSteps(a=np.array([r[0] for r in rows], dtype=np.int64),
+                       b=np.array([r[1] for r in rows], dtype=np.int64),
+                       disp=np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 3),
+                       cov=cov, psi=np.array([r[4] for r in rows]) if level else None)
 
 
 def _pad(a: np.ndarray, window: int) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     return a if a.shape[0] >= window else np.concatenate([a, np.repeat(a[-1:], window - a.shape[0], axis=0)])
+
+
+def _turned_variance(var: np.ndarray, psi: np.ndarray | None) -> np.ndarray:
+    """(b, T, 3, 3) m²: the diagonal variances ``var`` (b, T, 3) turned into the world about z
+    by ``psi`` (b,) rad, ``R diag(var) R^T`` (as they are where ``psi`` is None)."""
+    cov = np.zeros(var.shape + (3,))
+    if psi is None:
+        cov[..., [0, 1, 2], [0, 1, 2]] = var
+        return cov
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]  # (b, 1)
+    vx, vy = var[..., 0], var[..., 1]
+    cov[..., 0, 0] = c * c * vx + s * s * vy
+    cov[..., 1, 1] = s * s * vx + c * c * vy
+    cov[..., 0, 1] = cov[..., 1, 0] = c * s * (vx - vy)
+    cov[..., 2, 2] = var[..., 2]
+    return cov
 
 
 def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, passes: int,
@@ -253,13 +343,23 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
     xt = torch.from_numpy(x).to(device)
     pt = torch.from_numpy(prior.astype(np.float32)).to(device)
     for _ in range(passes):
-        out = model(xt, pt)["pos"]  # (b, T, 3)
-        shifted = torch.cat([torch.zeros_like(out[:, :1]), out[:, :-1]], dim=1)
+        out = model(xt, pt)  # {"pos": (b, T, 3)[, "pos_var": (b, T, 3)]}
+        shifted = torch.cat([torch.zeros_like(out["pos"][:, :1]), out["pos"][:, :-1]], dim=1)
         pt = torch.where(unknown, shifted, pt)
-    rel = out.double().cpu().numpy()
-    if psi is not None:
-        rel = frames.rotate_z(rel, psi[:, None])  # the window's frame -> world
+    local = out["pos"].double().cpu().numpy()  # (b, T, 3) in each window's frame
+    rel = local if psi is None else frames.rotate_z(local, psi[:, None])  # -> world
+    var = out.get("pos_var")
+    if var is not None:
+        var = var.double().cpu().numpy()  # (b, T, 3) m², in each window's frame
+        world_var = _turned_variance(var, psi)  # (b, T, 3, 3)
     for i, (s, a) in enumerate(zip(group, starts)):
         k = known[i]
         s["est"][a + k : a + window] = anchor[i] + rel[i, k:]
         s["known"] = a + window
+        last = min(window, s["n"] - a) - 1  # the step of the window's last new sample
+        if var is not None:
+            if s["cov"] is None:
+                s["cov"] = np.zeros(s["est"].shape + (3,))
+            s["cov"][a + k : a + window] = s["cov"][a] + world_var[i, k:]
+        s["steps"].append((a, a + last, local[i, last], None if var is None else var[i, last],
+                           None if psi is None else float(psi[i])))

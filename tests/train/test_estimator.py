@@ -271,3 +271,32 @@ def test_reports_say_a_truth_priors_version_is_not_honest(lake):
                             out=lake / "reports" / "truth")
     assert "**Not honest: `tiny-truth-priors`**" in res.report.read_text()
     assert any(line.startswith("NOT HONEST: tiny-truth-priors") for line in evaluate.format_summary(res))
+
+
+@pytest.mark.parametrize("version", ["tiny", "tiny-level"])
+def test_window_steps_chain_to_the_estimate(lake, version):
+    """Each window step's displacement, turned by its world heading (level frame) or as it is
+    (body frame), is est[b] - est[a] of the very estimate it comes with; the steps cover the
+    sequence window by window, and the estimate is estimate()'s."""
+    from riotlog.train import frames
+
+    est = run_estimator.RunEstimator(lake, version)
+    seqs = [odometry_infer.read_sequence(lake / "logs" / f"handheld-data1-{k}.mcap")[0]
+            for k in (2, 3)]
+    both = est.estimate_steps(seqs)
+    plain = est.estimate(seqs)
+    for seq, (e, st), p in zip(seqs, both, plain):
+        np.testing.assert_array_equal(e.pos, p.pos)
+        starts = run_estimator._starts(seq.n, est.window, est.stride)
+        assert st.a.tolist() == starts and st.disp.shape == (len(starts), 3)
+        assert st.b.tolist() == [a + est.window - 1 for a in starts] and st.b[-1] == seq.n - 1
+        assert st.cov is None and e.cov is None  # no covariance head
+        world = st.disp if st.psi is None else frames.rotate_z(st.disp, st.psi)
+        np.testing.assert_allclose(world, e.pos[st.b] - e.pos[st.a], atol=1e-9)
+        assert np.abs(st.disp).max() > 0.01  # the displacements are not all zero
+        if version == "tiny-level":
+            assert st.psi.shape == (len(starts),) and np.ptp(st.psi) > 0  # headings turn
+            # the turn matters: unturned, the displacements would not chain
+            assert not np.allclose(st.disp[:, :2], world[:, :2], atol=1e-3)
+        else:
+            assert st.psi is None
