@@ -357,6 +357,21 @@ def field_offset(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.nda
     return None if ref is None else float(geometry.wrap_angle(np.array(field.direction - ref)))
 
 
+def magnetometer_heading(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.ndarray,
+                         quat0: np.ndarray, *, field: MagneticField | None = None,
+                         gains: FilterGains = SELF_GAINS) -> tuple[_FilterInputs, np.ndarray | None]:
+    """What the filter derives from a sequence's IMU (gyro increments, tilt, the first pose's
+    heading) and the phone's heading as the magnetometer gives it, ``wrap(psi_ref - phi)``
+    (n,) rad, 0 where it reads no field (``valid`` False): the target :func:`complementary`
+    pulls towards, and :mod:`riotlog.odometry.ekf`'s measurement. ``psi_ref`` is ``field``'s
+    direction, or self-aligned (:func:`_self_reference`); None without any magnetometer."""
+    f = _filter_inputs(np.asarray(t_ns, dtype=np.int64), gyro, up, mag, quat0, gains)
+    psi_ref = field.direction if field is not None else _self_reference(t_ns, f, gains)
+    if psi_ref is None:
+        return f, None
+    return f, np.where(f.valid, geometry.wrap_angle(psi_ref - f.phi), 0.0)
+
+
 def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.ndarray,
                   quat0: np.ndarray, *, field: MagneticField | None = None,
                   gains: FilterGains = SELF_GAINS) -> np.ndarray:
@@ -371,14 +386,10 @@ def complementary(t_ns: np.ndarray, gyro: np.ndarray, up: np.ndarray, mag: np.nd
     heading from the first pose. Magnetometer rows of zeros are not used."""
     t_ns = np.asarray(t_ns, dtype=np.int64)
     n = t_ns.shape[0]
-    f = _filter_inputs(t_ns, gyro, up, mag, quat0, gains)
-    if field is None:
-        psi_ref = _self_reference(t_ns, f, gains)
-        if psi_ref is None:  # no magnetometer at all: the gyro alone
-            return gyro_heading(t_ns, gyro, up, quat0, bias=f.b0)
-    else:
-        psi_ref = field.direction
-    target = np.where(f.valid, geometry.wrap_angle(psi_ref - f.phi), 0.0)  # e = wrap(target - psi)
+    f, target = magnetometer_heading(t_ns, gyro, up, mag, quat0, field=field, gains=gains)
+    if target is None:  # no magnetometer at all: the gyro alone
+        return gyro_heading(t_ns, gyro, up, quat0, bias=f.b0)
+    # e = wrap(target - psi)
     kp = 1.0 / gains.tau_s
     ki = 1.0 / (gains.tau_s * gains.bias_tau_s) if gains.bias_tau_s > 0 else 0.0
     psi = np.empty(n)
