@@ -223,6 +223,9 @@ TRUTH_PRIORS_SUFFIX = "-truth-priors"
 #: a run inferred with the self-aligned heading filter though it learned a field (``riotlog
 #: infer RUN --alignment self``): the version its estimates are written under
 SELF_ALIGNED_SUFFIX = "-self-aligned"
+#: ``RUN-ekf``: run RUN's window displacements fused with the heading filter in an extended
+#: Kalman filter (riotlog.odometry.ekf), the version its estimates are written under
+EKF_SUFFIX = "-ekf"
 PRIORS_ESTIMATED = "estimated"  #: the honest recursion: a window's priors are the model's own
 PRIORS_TRUTH = "truth"  #: a window's priors from the ground truth (uses it after t0)
 FRAME_INPUT_BODY = "body"  #: the phone's IMU frame, world positions: the paper's, literal

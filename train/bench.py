@@ -236,7 +236,9 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     the weights are. Returns model, config, input_frame, sequences, windows, passes,
     windows_per_s (batched), floor_windows_per_s (one at a time), speedup, model_speedup,
     share, target_share, target_speedup (target_share * model_speedup),
-    estimator_over_model (batched: the estimator's time over its model's passes), the spreads.
+    estimator_over_model (batched: the estimator's time over its model's passes), the spreads;
+    ekf_windows_per_s, ekf_over_single (``RUN-ekf``'s rate over the single model's batched
+    one: the recursion plus :mod:`riotlog.odometry.ekf` a sequence) and ekf_spread.
     """
     import numpy as np
 
@@ -244,6 +246,7 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     from riotlog.schemas.runinfo import RunInfo
     from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
+    from riotlog.train.ekf_estimator import EkfEstimator
     from riotlog.train.estimator import RunEstimator, _starts
     from riotlog.train.models import build_model
 
@@ -259,17 +262,20 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     info = RunInfo(version="bench", model=model_kind, split="bench", window=window,
                    stride=stride, features=cfg.train.features, input_frame=frame)
     est = RunEstimator.of_model(model, norm, info, passes=passes)
+    ekf_est = EkfEstimator(est)  # RUN-ekf: the same recursion, then the filter
     n_windows = [len(_starts(s.n, window, stride)) for s in seqs]
     est.estimate(seqs[:1])  # warm-up
     f = cfg.model.n_features
     times = interleaved({
         "alone": lambda: [est.estimate([s]) for s in seqs] and None,
         "batched": lambda: est.estimate(seqs) and None,
+        "ekf": lambda: ekf_est.estimate(seqs) and None,
         "model_alone": lambda: _forward_passes(model, n_windows, window, f, passes, False),
         "model_batched": lambda: _forward_passes(model, n_windows, window, f, passes, True)},
         repeats)
     s = summarise(times, "alone", "batched")
     m = summarise(times, "model_alone", "model_batched")
+    e = summarise(times, "batched", "ekf")
     speedup = s["alone_s"] / s["batched_s"]
     model_speedup = m["model_alone_s"] / m["model_batched_s"]
     total = sum(n_windows)
@@ -290,6 +296,10 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
         "batched_spread": s["batched_spread"], "floor_spread": s["alone_spread"],
         "model_spread": m["model_batched_spread"],
         "pair_speedup_median": s["pair_ratio_median"], "pair_speedup_spread": s["pair_ratio_spread"],
+        # RUN-ekf (batched recursion, then the filter a sequence) against the single model's
+        # batched recursion, the same windows, in the same run
+        "ekf_windows_per_s": round(total / e["ekf_s"], 1),
+        "ekf_over_single": round(e["batched_s"] / e["ekf_s"], 3), "ekf_spread": e["ekf_spread"],
     }
 
 
@@ -312,4 +322,6 @@ def format_infer(r: dict[str, Any]) -> list[str]:
          "passes (the heading filter, frames and priors)"),
         (f"  share of the model's speed-up {r['share']:.2f}  ({ok} the target >= "
          f"{r['target_share']:g}, a speed-up >= {r['target_speedup']:.2f})"),
+        (f"  RUN-ekf (the recursion, then the filter)  {r['ekf_windows_per_s']:.1f} windows/s  "
+         f"(spread {r['ekf_spread']:.2f}): {r['ekf_over_single']:.2f}x the single model's rate"),
     ]

@@ -15,7 +15,9 @@ from riotlog.schemas import names
 
 def estimator_for(name: str, lake: Path, *, passes: int | None = None,
                   device: str = "cpu", alignment: str = ALIGN_FIELD) -> Estimator:
-    """The baseline ``name`` (stationary, strapdown, pdr), else the run ``LAKE/runs/<name>/``.
+    """The baseline ``name`` (stationary, strapdown, pdr), else the run ``LAKE/runs/<name>/``;
+    ``RUN-ekf`` (``names.EKF_SUFFIX``, where no run has that name) the extended Kalman filter
+    over run RUN's window steps (:mod:`riotlog.train.ekf_estimator`).
 
     ``alignment`` (runs): ``field`` uses the magnetic field the run learned, where a sequence
     agrees with it; ``self`` self-aligns every sequence, written as ``NAME-self-aligned``."""
@@ -26,10 +28,19 @@ def estimator_for(name: str, lake: Path, *, passes: int | None = None,
         return baselines.BaselineEstimator(name)
     from riotlog.train.estimator import DEFAULT_PASSES, RunEstimator
 
-    est = RunEstimator(Path(lake), name, passes=passes or DEFAULT_PASSES, device=device,
+    run = name
+    ekf = (name.endswith(names.EKF_SUFFIX) and len(name) > len(names.EKF_SUFFIX)
+           and not (Path(lake) / names.LAKE_RUNS / name).is_dir())
+    if ekf:  # RUN-ekf: the filter over run RUN's window steps
+        run = name[: -len(names.EKF_SUFFIX)]
+    est = RunEstimator(Path(lake), run, passes=passes or DEFAULT_PASSES, device=device,
                        alignment=alignment)
     if alignment == ALIGN_SELF:
-        est.version = name + names.SELF_ALIGNED_SUFFIX
+        est.version = run + names.SELF_ALIGNED_SUFFIX
+    if ekf:
+        from riotlog.train.ekf_estimator import EkfEstimator
+
+        return EkfEstimator(est)
     return est
 
 
