@@ -475,7 +475,8 @@ def _add_infer(sub) -> None:
                                    "LAKE/tables/estimates/RUN/. RUN is a run's version or a "
                                    "baseline: stationary, strapdown, pdr.")
     s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
-                                              "strapdown, pdr")
+                                              "strapdown, pdr; NAME-ekf: the Kalman filter "
+                                              "over run NAME's window steps")
     _lake(s)
     _selection(s, "estimate the sequences of this split's --part")
     _list(s, "--log", metavar="LOG.mcap",
