@@ -206,6 +206,11 @@ RUN_CHECKPOINT = "checkpoint.pt"  #: the latest state (weights, optimizer, step,
 RUN_BEST = "best.pt"  #: the weights of the epoch with the lowest validation loss
 RUN_INFO = "run.json"  #: what the run is: config, split and table hashes, code version, results
 RUN_HISTORY = "history.parquet"  #: one row an epoch: cycle, train and validation loss, seconds
+#: the loss an epoch trained on (history.parquet's ``objective``): ARIOT's attitude stage, the
+#: position MSE (m^2), the Gaussian NLL of a covariance head (nats a step)
+OBJECTIVE_QUATERNION = "quaternion"
+OBJECTIVE_MSE = "mse"
+OBJECTIVE_NLL = "nll"
 
 # --- model kinds: the one list (riotlog.train.config, the CLI's --model choices, reproduce) ---
 MODEL_KINDS = ("riot", "ariot", "gru")  #: RIOT, ARIOT (with its attitude network), the GRU baseline

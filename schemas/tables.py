@@ -140,15 +140,20 @@ SPLIT_SCHEMA = pa.schema([
 
 #: ``LAKE/runs/<version>/history.parquet``: one row an epoch. ``cycle`` 0 is ARIOT's attitude stage (losses in
 #: radians, the quaternion loss), 1 trains with true position priors, 2 with the model's
-#: own estimated priors (losses in m^2, the paper's position MSE). ``val_loss`` is, in
-#: cycles 1 and 2 alike, the loss with estimated priors (the one the best checkpoint is
-#: chosen by); ``val_loss_true_prior`` the loss with true priors.
+#: own estimated priors (losses in m^2, the paper's position MSE). ``objective`` is the loss
+#: ``train_loss`` is of (names.OBJECTIVE_*: quaternion, mse in m^2, or nll, the Gaussian NLL of
+#: a covariance head in nats a step). ``val_loss`` is, in cycles 1 and 2 alike, the position
+#: MSE with estimated priors (the one the best checkpoint is chosen by, whatever the
+#: objective); ``val_loss_true_prior`` the MSE with true priors; ``val_nll`` the NLL with
+#: estimated priors (nats a step), null for a model without a covariance head.
 HISTORY_SCHEMA = pa.schema([
     pa.field("epoch", pa.int32(), nullable=False),
     pa.field("cycle", pa.int32(), nullable=False),
+    pa.field("objective", pa.string(), nullable=False),
     pa.field("train_loss", pa.float64(), nullable=False),
     pa.field("val_loss", pa.float64(), nullable=False),
     pa.field("val_loss_true_prior", pa.float64()),
+    pa.field("val_nll", pa.float64()),
     pa.field("steps", pa.int64(), nullable=False),
     pa.field("seconds", pa.float64(), nullable=False),
 ])

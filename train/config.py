@@ -90,6 +90,11 @@ class ModelConfig:
     ``d_ff`` (the feed-forward inner size) is not given in the paper: 4 x d_model = 896,
     the ratio of "Attention is all you need".
 
+    ``covariance``: a covariance head beside the position head (RIOT, ARIOT's position
+    network, the GRU), giving ``"pos_var"``, the diagonal variance of each step's position
+    (:class:`riotlog.train.models.VarianceHead`); trained on the Gaussian NLL after
+    ``train.nll_after_epochs`` epochs of the MSE. Not the paper's; off by default.
+
     ``causal_encoder``: the paper masks the decoder's self-attention only. Its encoder
     input, though, is the IMU concatenated with the position priors, and prior[t + 1] is
     the target position at t: an encoder that sees the whole window can copy the answer
@@ -115,6 +120,7 @@ class ModelConfig:
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     gru_hidden: int = 200
     gru_layers: int = 2
+    covariance: bool = False
 
     def __post_init__(self) -> None:
         _require(self.kind in MODEL_KINDS, "kind", f"expected one of {list(MODEL_KINDS)}, got {self.kind!r}")
@@ -175,6 +181,11 @@ class TrainConfig:
     #: find the motion from the IMU alone, as recursive inference asks at its start and
     #: wherever its own earlier estimates are off; 0: off (the paper)
     prior_dropout: float = 0.0
+    #: a model with a covariance head (``model.covariance``) only: the first position epochs
+    #: (cycle 1) that train the mean alone on the position MSE before every later one trains
+    #: mean and variance on the Gaussian NLL (TLIO's warm-up: the mean is good before the
+    #: variance is fitted to its errors); 0: the NLL from the first epoch
+    nll_after_epochs: int = 0
 
     def __post_init__(self) -> None:
         _require(self.features in (names.FEATURES_IMU9, names.FEATURES_IMU6, names.FEATURES_IMU9_ATT,
@@ -205,7 +216,8 @@ class TrainConfig:
         _require(self.lr > 0.0, "lr", f"expected > 0, got {self.lr}")
         for key in ("weight_decay", "grad_clip"):
             _require(getattr(self, key) >= 0.0, key, f"expected >= 0, got {getattr(self, key)}")
-        for key in ("epochs_cycle1", "epochs_cycle2", "epochs_attitude", "num_workers"):
+        for key in ("epochs_cycle1", "epochs_cycle2", "epochs_attitude", "num_workers",
+                    "nll_after_epochs"):
             _require(getattr(self, key) >= 0, key, f"expected an integer >= 0, got {getattr(self, key)}")
         _require(self.device != "", "device", "expected 'auto' or a torch device name, got ''")
 
@@ -223,6 +235,16 @@ class RunConfig:
 
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        t = self.train
+        _require(self.model.covariance or t.nll_after_epochs == 0, "train.nll_after_epochs",
+                 f"an MSE warm-up before the NLL ({t.nll_after_epochs} epochs) needs a covariance "
+                 "head: set model.covariance true, or nll_after_epochs 0")
+        position = t.epochs_cycle1 + t.epochs_cycle2
+        _require(not self.model.covariance or t.nll_after_epochs < position, "train.nll_after_epochs",
+                 f"expected fewer than the {position} position epochs (epochs_cycle1 + "
+                 f"epochs_cycle2), or the covariance head is never trained; got {t.nll_after_epochs}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -371,6 +393,16 @@ __all__ = [
 
 
 # --- what a config implies -----------------------------------------------------------------
+def nll_epoch(cfg: RunConfig, epoch: int) -> bool:
+    """Whether epoch ``epoch`` (0-based, of :func:`schedule`) trains on the Gaussian NLL: a
+    position epoch (cycle 1 or 2) of a model with a covariance head, after the first
+    ``train.nll_after_epochs`` position epochs."""
+    if not cfg.model.covariance:
+        return False
+    plan = schedule(cfg)
+    return plan[epoch] > 0 and sum(c > 0 for c in plan[: epoch + 1]) > cfg.train.nll_after_epochs
+
+
 def schedule(cfg: RunConfig) -> list[int]:
     """The cycle of every epoch: ``[0] * epochs_attitude`` (ARIOT only) + ``[1] * ...`` + ``[2] * ...``."""
     t = cfg.train

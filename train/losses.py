@@ -1,10 +1,13 @@
-"""The RIOT paper's losses: position MSE and the Quaternion Loss.
+"""The RIOT paper's losses, position MSE and the Quaternion Loss, and the Gaussian negative
+log-likelihood a covariance head is trained on (TLIO's, not the paper's).
 
 Quaternions are (w, x, y, z) here, as everywhere in riotlog; the inner product is the same
 in any component order, so the losses do not depend on it.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -21,6 +24,27 @@ def position_loss(pred: Tensor, target: Tensor) -> Tensor:
     if pred.shape != target.shape:
         raise ValueError(f"position_loss: pred {tuple(pred.shape)} and target {tuple(target.shape)} differ")
     return (pred - target).square().sum(dim=-1).mean()
+
+
+def gaussian_nll(pred: Tensor, var: Tensor, target: Tensor) -> Tensor:
+    """The Gaussian negative log-likelihood of ``target`` under N(``pred``, diag(``var``)):
+    ``1/(N T) sum_n sum_t sum_xyz 0.5 (log(2 pi var) + (p^ - p)^2 / var)``.
+
+    ``pred`` and ``target`` (N, T, 3) m, ``var`` (N, T, 3) m², > 0 (the covariance head's
+    ``"pos_var"``, floored). Summed over x, y, z like :func:`position_loss` (so it is the NLL
+    of each step's 3-vector), then the mean over every leading axis. Units: nats a step, of
+    a density in m^-3; the constant (1.5 log 2 pi = 2.757 for three axes) is included, so
+    the value is the true NLL (it changes no gradient). It is 3 x
+    ``F.gaussian_nll_loss(pred, target, var, full=True)``; with ``var`` fixed at 1 m² it is
+    ``position_loss / 2`` plus that constant. Gradients reach the mean and the variance
+    both (TLIO trains them so). Lower is better; it goes below 0 once the variances are
+    small (a 1 cm standard deviation an axis fitted exactly gives -9.6).
+    """
+    if not (pred.shape == target.shape == var.shape):
+        raise ValueError(f"gaussian_nll: pred {tuple(pred.shape)}, var {tuple(var.shape)} and "
+                         f"target {tuple(target.shape)} differ")
+    nll = 0.5 * (torch.log(2.0 * math.pi * var) + (pred - target).square() / var)  # (N, T, 3)
+    return nll.sum(dim=-1).mean()
 
 
 def quaternion_loss(q1: Tensor, q2: Tensor, eps: float = 1e-7) -> Tensor:
@@ -64,4 +88,4 @@ def _unit_dot(q1: Tensor, q2: Tensor) -> Tensor:
     return (F.normalize(q1, dim=-1) * F.normalize(q2, dim=-1)).sum(dim=-1)
 
 
-__all__ = ["position_loss", "quaternion_loss", "quaternion_loss_sign_invariant"]
+__all__ = ["gaussian_nll", "position_loss", "quaternion_loss", "quaternion_loss_sign_invariant"]

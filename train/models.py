@@ -6,11 +6,18 @@ All three share one interface::
     out = model(imu, prior)                      # imu (B, T, n_features), prior (B, T, n_prior)
     out["pos"]                                   # (B, T, 3) window-relative positions, m
     out["quat"]                                  # ARIOT only: (B, T, 4) unit (w, x, y, z)
+    out["pos_var"]                               # with cfg.covariance only: (B, T, 3), m²
 
 ``prior[:, t]`` is the position at step t - 1 ("the 9D IMU input at sampling instant t,
 concatenated with the 3D position vector at time t - 1"), re-referenced by the caller to the
 window's first prior; ``out["pos"][:, t]`` estimates the position at step t in the same
 frame. Nothing here standardises inputs or re-references positions.
+
+The covariance head (``cfg.covariance``, off by default): a linear layer beside the position
+head, on the same last hidden state, gives ``out["pos_var"][:, t]``, the diagonal variance
+of ``out["pos"][:, t]`` (x, y, z, in the frame of ``"pos"``), m²: ``VAR_FLOOR +
+softplus(W h + b)`` (:class:`VarianceHead`). A model without the head returns no
+``"pos_var"`` and has the parameters (and state-dict keys) it always had.
 
 Causality. With ``cfg.causal_encoder`` (the default) every model here is causal in both of
 its inputs: ``out[...][:, t]`` depends on ``imu[:, :t + 1]`` and ``prior[:, :t + 1]`` only,
@@ -35,7 +42,27 @@ from torch import Tensor, nn
 
 from riotlog.train.config import ModelConfig
 
+#: m², the smallest variance the covariance head gives (a standard deviation of 1 cm an
+#: axis): it bounds the Gaussian NLL below, so a variance cannot shrink without end on steps
+#: the mean fits exactly (step 0 of a window, whose target is 0 by construction)
+VAR_FLOOR = 1e-4
+
 # -- building blocks ----------------------------------------------------------------------
+
+
+class VarianceHead(nn.Module):
+    """The covariance head: hidden (..., C) -> variance (..., 3), m², ``VAR_FLOOR + softplus(W h + b)``.
+
+    Softplus is exp for a small output and linear for a large one, so the variance is
+    smooth and positive everywhere, and its log is bounded below by ``log(VAR_FLOOR)``.
+    """
+
+    def __init__(self, n_in: int) -> None:
+        super().__init__()
+        self.proj = nn.Linear(n_in, 3)
+
+    def forward(self, h: Tensor) -> Tensor:
+        return VAR_FLOOR + F.softplus(self.proj(h))  # (..., 3)
 
 
 def sinusoidal_encoding(length: int, d_model: int) -> Tensor:
@@ -224,19 +251,27 @@ class EncoderDecoder(nn.Module):
 
     def decode(self, dec_x: Tensor, memory: Tensor) -> Tensor:
         """Decoder stack and head on an embedded decoder input: (B, T, C) -> (B, T, n_out)."""
+        return self.head(self._decoder_stack(dec_x, memory))  # (B, T, n_out)
+
+    def _decoder_stack(self, dec_x: Tensor, memory: Tensor) -> Tensor:
         y = dec_x
         for layer in self.decoder:
             y = layer(y, memory, self.causal_encoder)  # (B, T, C)
-        return self.head(y)  # (B, T, n_out)
+        return y
 
-    def forward(self, enc_in: Tensor, dec_in: Tensor | None) -> Tensor:
+    def hidden(self, enc_in: Tensor, dec_in: Tensor | None) -> Tensor:
+        """The decoder's last hidden state, (B, T, C): what the head (and a covariance head
+        beside it) reads."""
         x, memory = self.encode(enc_in)
         if self.dec_embed is None:
             dec_x = x
         else:
             assert dec_in is not None, "this network embeds a decoder input"
             dec_x = self.dec_embed(dec_in)  # (B, T, C)
-        return self.decode(dec_x, memory)
+        return self._decoder_stack(dec_x, memory)  # (B, T, C)
+
+    def forward(self, enc_in: Tensor, dec_in: Tensor | None) -> Tensor:
+        return self.head(self.hidden(enc_in, dec_in))  # (B, T, n_out)
 
 
 class LeakyGRULayer(nn.Module):
@@ -312,6 +347,14 @@ class OdometryModel(nn.Module):
     def num_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
 
+    def _outputs(self, pos_head: nn.Module, h: Tensor) -> dict[str, Tensor]:
+        """``{"pos": pos_head(h)}``, and ``"pos_var"`` from the covariance head where the
+        model has one (``self.var_head``), both on the last hidden state ``h`` (B, T, C)."""
+        out = {"pos": pos_head(h)}  # (B, T, 3)
+        if self.var_head is not None:
+            out["pos_var"] = self.var_head(h)  # (B, T, 3) m²
+        return out
+
     def _check_inputs(self, imu: Tensor, prior: Tensor) -> None:
         cfg = self.config
         if imu.dim() != 3 or imu.shape[-1] != cfg.n_features:
@@ -350,18 +393,20 @@ class RIOT(OdometryModel):
     "predictions at k depend only on the known outputs at or before k - 1", and the known
     outputs before k are exactly the priors (prior[k] = position at k - 1), so the decoder
     is the classic shifted-output decoder of a sequence-to-sequence Transformer.
-    Head: linear d_model -> 3, no output function. See the module docstring on causality.
+    Head: linear d_model -> 3, no output function; with ``cfg.covariance`` a
+    :class:`VarianceHead` beside it (``var_head``). See the module docstring on causality.
     """
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.config = cfg
         self.net = _transformer(cfg, n_enc_in=cfg.n_features + cfg.n_prior, n_dec_in=cfg.n_prior, n_out=3, net=cfg)
+        self.var_head = VarianceHead(cfg.d_model) if cfg.covariance else None
 
     def forward(self, imu: Tensor, prior: Tensor) -> dict[str, Tensor]:
         self._check_inputs(imu, prior)
         enc_in = torch.cat([imu, prior], dim=-1)  # (B, T, F + P)
-        return {"pos": self.net(enc_in, prior)}  # (B, T, 3)
+        return self._outputs(self.net.head, self.net.hidden(enc_in, prior))  # (B, T, 3) each
 
 
 class AttitudeNet(nn.Module):
@@ -402,12 +447,15 @@ class ARIOT(OdometryModel):
         self.position = _transformer(
             cfg, n_enc_in=cfg.n_features + 4 + cfg.n_prior, n_dec_in=cfg.n_prior, n_out=3, net=cfg
         )
+        #: with ``cfg.covariance``: beside the position network's head
+        self.var_head = VarianceHead(cfg.d_model) if cfg.covariance else None
 
     def forward(self, imu: Tensor, prior: Tensor) -> dict[str, Tensor]:
         self._check_inputs(imu, prior)
         quat = self.attitude(imu)  # (B, T, 4)
         enc_in = torch.cat([imu, quat, prior], dim=-1)  # (B, T, F + 4 + P)
-        return {"pos": self.position(enc_in, prior), "quat": quat}  # (B, T, 3), (B, T, 4)
+        out = self._outputs(self.position.head, self.position.hidden(enc_in, prior))  # (B, T, 3)
+        return {**out, "quat": quat}  # (B, T, 4)
 
 
 class GRU(OdometryModel):
@@ -429,6 +477,7 @@ class GRU(OdometryModel):
         )
         self.drop = nn.Dropout(cfg.dropout)
         self.head = nn.Linear(cfg.gru_hidden, 3)
+        self.var_head = VarianceHead(cfg.gru_hidden) if cfg.covariance else None
 
     def forward(self, imu: Tensor, prior: Tensor) -> dict[str, Tensor]:
         self._check_inputs(imu, prior)
@@ -437,7 +486,7 @@ class GRU(OdometryModel):
             if i > 0:
                 x = self.drop(x)
             x = layer(x)  # (B, T, H)
-        return {"pos": self.head(x)}  # (B, T, 3)
+        return self._outputs(self.head, x)  # (B, T, 3) each
 
 
 _KINDS: dict[str, type[OdometryModel]] = {"riot": RIOT, "ariot": ARIOT, "gru": GRU}
@@ -466,6 +515,8 @@ __all__ = [
     "LeakyGRULayer",
     "MultiHeadAttention",
     "OdometryModel",
+    "VAR_FLOOR",
+    "VarianceHead",
     "build_model",
     "model_from_args",
     "sinusoidal_encoding",

@@ -9,7 +9,7 @@ from torch import Tensor, nn
 
 from riotlog.train.config import RunConfig
 from riotlog.train.data import ModelInputs, NormStats, WindowLoader, model_inputs, shift_prior
-from riotlog.train.losses import position_loss, quaternion_loss_sign_invariant
+from riotlog.train.losses import gaussian_nll, position_loss, quaternion_loss_sign_invariant
 from riotlog.train.models import OdometryModel
 
 STAGE_ATTITUDE = "attitude"  #: cycle 0: ARIOT's attitude network on the quaternion loss
@@ -39,20 +39,27 @@ def estimated_prior(model: OdometryModel, inp: ModelInputs, frozen_attitude: boo
 
 
 def step_loss(net: nn.Module, model: OdometryModel, inp: ModelInputs, cycle: int,
-              frozen_attitude: bool = False) -> Tensor:
+              frozen_attitude: bool = False, nll: bool = False) -> Tensor:
     """The training loss of one batch. ``net`` is what the gradient flows through (``model``,
-    ``model.attitude`` in cycle 0, or a DDP wrapper of either); ``model`` the bare model."""
+    ``model.attitude`` in cycle 0, or a DDP wrapper of either); ``model`` the bare model.
+    ``nll`` (cycles 1 and 2, a model with a covariance head): the Gaussian NLL of the
+    positions under the predicted variance, which trains mean and variance, instead of the
+    position MSE."""
     if cycle == 0:
         assert inp.quat is not None, "cycle 0 needs the ground-truth attitude"
         return quaternion_loss_sign_invariant(net(inp.imu), inp.quat)  # rad
     prior = inp.prior if cycle == 1 else estimated_prior(model, inp, frozen_attitude)
-    return position_loss(net(inp.imu, prior)["pos"], inp.target)  # m^2
+    out = net(inp.imu, prior)
+    if nll:
+        return gaussian_nll(out["pos"], out["pos_var"], inp.target)  # nats a step
+    return position_loss(out["pos"], inp.target)  # m^2
 
 
 def train_step(net: nn.Module, model: OdometryModel, opt: torch.optim.Optimizer, inp: ModelInputs,
-               cycle: int, *, grad_clip: float = 0.0, frozen_attitude: bool = False) -> Tensor:
+               cycle: int, *, grad_clip: float = 0.0, frozen_attitude: bool = False,
+               nll: bool = False) -> Tensor:
     """One optimizer step; returns the batch's loss, detached (no host sync)."""
-    loss = step_loss(net, model, inp, cycle, frozen_attitude)
+    loss = step_loss(net, model, inp, cycle, frozen_attitude, nll)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     if grad_clip > 0.0:
@@ -79,17 +86,21 @@ def make_optimizer(module: nn.Module, cfg: RunConfig) -> torch.optim.Adam:
 
 
 @torch.no_grad()
-def evaluate(model: OdometryModel, loader: WindowLoader, norm: NormStats, cycle: int) -> tuple[Tensor, Tensor, Tensor]:
-    """Sums over this rank's batches: (loss x windows, true-prior loss x windows, windows).
+def evaluate(model: OdometryModel, loader: WindowLoader, norm: NormStats,
+             cycle: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Sums over this rank's batches: (loss x windows, true-prior loss x windows, NLL x
+    windows, windows).
 
-    Cycle 0: the quaternion loss (and NaN for the second). Cycles 1 and 2: the position loss
-    with estimated priors, then with true priors.
+    Cycle 0: the quaternion loss (and NaN for the second and third). Cycles 1 and 2: the
+    position loss with estimated priors, then with true priors, and the Gaussian NLL with
+    estimated priors of a model with a covariance head (NaN for one without).
     """
     was_training = model.training
     model.eval()
     device = loader.device
     total = torch.zeros((), dtype=torch.float64, device=device)
     total_true = torch.zeros((), dtype=torch.float64, device=device)
+    total_nll = torch.zeros((), dtype=torch.float64, device=device)
     count = 0
     for batch in loader.batches(0):
         inp = model_inputs(batch, norm)
@@ -98,11 +109,15 @@ def evaluate(model: OdometryModel, loader: WindowLoader, norm: NormStats, cycle:
             assert inp.quat is not None
             total += quaternion_loss_sign_invariant(model.attitude(inp.imu), inp.quat).double() * b  # type: ignore[operator]
             total_true += float("nan")
+            total_nll += float("nan")
         else:
             est = model(inp.imu, inp.prior)["pos"]  # (B, T, 3)
             total_true += position_loss(est, inp.target).double() * b
-            total += position_loss(model(inp.imu, shift_prior(est))["pos"], inp.target).double() * b
+            out = model(inp.imu, shift_prior(est))
+            total += position_loss(out["pos"], inp.target).double() * b
+            total_nll += (gaussian_nll(out["pos"], out["pos_var"], inp.target).double() * b
+                          if "pos_var" in out else float("nan"))
         count += b
     if was_training:
         model.train()
-    return total, total_true, torch.tensor(float(count), dtype=torch.float64, device=device)
+    return total, total_true, total_nll, torch.tensor(float(count), dtype=torch.float64, device=device)

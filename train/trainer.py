@@ -22,7 +22,12 @@ The schedule (:func:`schedule`), one epoch a row of ``history.parquet``:
   :mod:`riotlog.train.models`) the estimate at t depends on inputs up to t only, as it does
   in recursive inference, where the priors of a window are the model's earlier outputs.
 
-Losses: the paper's position MSE (m^2) in cycles 1 and 2; Adam (``lr``, ``weight_decay``),
+Losses: the paper's position MSE (m^2) in cycles 1 and 2. A model with a covariance head
+(``model.covariance``) trains on the MSE for the first ``train.nll_after_epochs`` position
+epochs (TLIO's warm-up: the mean first), then on the Gaussian negative log-likelihood of the
+positions under its predicted variance (:func:`~riotlog.train.losses.gaussian_nll`, nats a
+step), which trains the mean and the variance both, as TLIO does; the history's
+``objective`` says which loss each epoch trained on. Adam (``lr``, ``weight_decay``),
 gradient-norm clipping when ``grad_clip`` > 0. One optimizer a stage: a fresh Adam for the
 attitude stage and one for the position stage (cycles 1 and 2 share it). Batches of
 ``batch_size`` windows, shuffled per epoch, the last one shorter (every train window once
@@ -32,8 +37,11 @@ memory (:class:`~riotlog.train.data.WindowLoader`), with nothing left to paralle
 Validation, after every epoch, over the whole val part: cycle 0 reports the quaternion
 loss; cycles 1 and 2 report ``val_loss``, the position loss with estimated priors made as in
 cycle 2 (the closest cheap proxy of recursive inference, and the same measure in both
-cycles, so epochs compare), and ``val_loss_true_prior``, with true priors. ``best.pt``
-keeps the weights of the cycle-1-or-2 epoch with the lowest ``val_loss``.
+cycles, so epochs compare), and ``val_loss_true_prior``, with true priors; a model with a
+covariance head adds ``val_nll``, the NLL with the same estimated priors. ``best.pt`` keeps
+the weights of the cycle-1-or-2 epoch with the lowest ``val_loss`` (so it chooses on
+accuracy); with a covariance head, among the NLL epochs only (the warm-up's weights have a
+variance head that has not been trained).
 
 Determinism: torch is seeded with ``seed`` before the model is built, the batch order of
 epoch e is drawn from (seed, e), and the checkpoint stores the torch RNG state, so on the
@@ -75,7 +83,8 @@ from riotlog.lake import lock
 from riotlog.schemas import names
 from riotlog.schemas.runinfo import RunInfo
 from riotlog.train import runs
-from riotlog.train.config import MODEL_KINDS, RunConfig, input_features, resolve_config, schedule
+from riotlog.train.config import (MODEL_KINDS, RunConfig, input_features, nll_epoch, resolve_config,
+                                  schedule)
 from riotlog.train import field as run_field
 from riotlog.train import frames
 from riotlog.train.data import (Batch, ModelInputs, NormStats, WindowLoader, model_inputs, n_features, part_labels,
@@ -113,6 +122,21 @@ class RunSummary:
     device: str = "cpu"
     n_train: int = 0
     n_val: int = 0
+
+
+def _objective(cycle: int, nll: bool) -> str:
+    """The loss an epoch trains on (the history's ``objective``)."""
+    if cycle == 0:
+        return names.OBJECTIVE_QUATERNION
+    return names.OBJECTIVE_NLL if nll else names.OBJECTIVE_MSE
+
+
+def _with_objective(row: dict[str, Any]) -> dict[str, Any]:
+    """A history row of a checkpoint written before rows said their objective: the MSE (or
+    the quaternion loss in cycle 0), which is all such a run trained on."""
+    row.setdefault("objective", _objective(int(row["cycle"]), False))
+    row.setdefault("val_nll", None)
+    return row
 
 
 def _now() -> str:
@@ -262,7 +286,7 @@ class _Trainer:
         self.seconds = 0.0
         if ckpt is not None:
             self.model.load_state_dict(ckpt["model"])
-            self.history = [dict(r) for r in ckpt["history"]]
+            self.history = [_with_objective(dict(r)) for r in ckpt["history"]]
             self.epoch = int(ckpt["epoch"])
             self.step = int(ckpt["step"])
             self.best_val = ckpt["best_val_loss"]
@@ -302,6 +326,7 @@ class _Trainer:
         done_steps = 0
         while self.epoch < len(self.plan):
             cycle = self.plan[self.epoch]
+            nll = nll_epoch(self.cfg, self.epoch)
             want = STAGE_ATTITUDE if cycle == 0 else STAGE_POSITION
             if want != stage:
                 module = trainable(self.model, want, self.frozen)
@@ -321,7 +346,7 @@ class _Trainer:
                 batch = self._augment(batch, aug)
                 inp = self._drop_priors(model_inputs(batch, self.norm), aug)
                 loss = train_step(net, self.model, opt, inp, cycle, grad_clip=self.cfg.train.grad_clip,
-                                  frozen_attitude=self.frozen and cycle > 0)
+                                  frozen_attitude=self.frozen and cycle > 0, nll=nll)
                 total += loss.double() * len(inp)
                 count += len(inp)
                 self.step += 1
@@ -329,15 +354,19 @@ class _Trainer:
                 if report is not None:
                     report(done_steps, total_steps)
             train_sum, train_n = self.dist.sum(total, torch.tensor(float(count)))
-            v, v_true, v_n = self.dist.sum(*evaluate(self.model, self.val_loader, self.norm, cycle))
+            v, v_true, v_nll, v_n = self.dist.sum(*evaluate(self.model, self.val_loader, self.norm,
+                                                            cycle))
             self.epoch += 1
             seconds = time.perf_counter() - started
             self.seconds += seconds
-            row = {"epoch": self.epoch, "cycle": cycle, "train_loss": train_sum / train_n,
+            row = {"epoch": self.epoch, "cycle": cycle,
+                   "objective": _objective(cycle, nll), "train_loss": train_sum / train_n,
                    "val_loss": v / v_n, "val_loss_true_prior": None if cycle == 0 else v_true / v_n,
+                   "val_nll": v_nll / v_n if math.isfinite(v_nll) else None,
                    "steps": self.step, "seconds": seconds}
             self.history.append(row)
             improved = cycle > 0 and math.isfinite(row["val_loss"]) and (
+                nll or not self.cfg.model.covariance) and (
                 self.best_val is None or row["val_loss"] < self.best_val)
             if improved:
                 self.best_val, self.best_epoch = row["val_loss"], self.epoch
@@ -352,8 +381,12 @@ class _Trainer:
         if row["cycle"] == 0:
             body = f"attitude train {row['train_loss']:.4f} rad  val {row['val_loss']:.4f} rad"
         else:
-            body = (f"train {row['train_loss']:.5f} m2  val {row['val_loss']:.5f} m2 "
+            train = (f"train nll {row['train_loss']:.4f}" if row["objective"] == names.OBJECTIVE_NLL
+                     else f"train {row['train_loss']:.5f} m2")
+            body = (f"{train}  val {row['val_loss']:.5f} m2 "
                     f"(true priors {row['val_loss_true_prior']:.5f})")
+            if row["val_nll"] is not None:
+                body += f"  val nll {row['val_nll']:.4f}"
         return f"{head}  {body}  {row['seconds']:.1f} s{'  best' if improved else ''}"
 
     def _augment(self, batch: Batch, generator: torch.Generator) -> Batch:

@@ -1,4 +1,5 @@
-"""riotlog.train.losses: the paper's position MSE and Quaternion Loss, against known values."""
+"""riotlog.train.losses: the paper's position MSE and Quaternion Loss, and the Gaussian NLL,
+against known values."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from riotlog.train.losses import position_loss, quaternion_loss, quaternion_loss_sign_invariant
+from riotlog.train.losses import gaussian_nll, position_loss, quaternion_loss, quaternion_loss_sign_invariant
 
 
 def about_z(angle: float) -> torch.Tensor:
@@ -21,6 +22,39 @@ EPS_ANGLE = math.sqrt(2e-7)  # arccos(1 - 1e-7): what the clamp leaves at zero a
 
 
 # -- position ---------------------------------------------------------------------------------
+
+
+def test_gaussian_nll_by_hand() -> None:
+    """Two steps: errors (0, 0, 0) under variances (1, 1, 1) m², errors (1, 2, 3) m under
+    (1, 4, 9) m²: 0.5 sum (log 2 pi var + e² / var) a step, the mean of the two."""
+    pred = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]], dtype=torch.float64)
+    target = torch.zeros_like(pred)
+    var = torch.tensor([[[1.0, 1.0, 1.0], [1.0, 4.0, 9.0]]], dtype=torch.float64)
+    step0 = 1.5 * math.log(2 * math.pi)
+    step1 = 1.5 * math.log(2 * math.pi) + 0.5 * (math.log(1 * 4 * 9) + 1 / 1 + 4 / 4 + 9 / 9)
+    assert gaussian_nll(pred, var, target).item() == pytest.approx((step0 + step1) / 2, rel=1e-12)
+    # three times torch's element mean with the constant (full=True)
+    assert gaussian_nll(pred, var, target).item() == pytest.approx(
+        3 * F.gaussian_nll_loss(pred, target, var, full=True).item(), rel=1e-12)
+    # with unit variance: half the position MSE plus the constant
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(4, 7, 3, generator=g), torch.randn(4, 7, 3, generator=g)
+    assert gaussian_nll(a, torch.ones_like(a), b).item() == pytest.approx(
+        position_loss(a, b).item() / 2 + 1.5 * math.log(2 * math.pi), rel=1e-6)
+
+
+def test_gaussian_nll_trains_mean_and_variance_and_is_least_at_the_squared_error() -> None:
+    pred = torch.tensor([[[0.5, -1.0, 2.0]]], requires_grad=True)
+    var = torch.tensor([[[0.1, 2.0, 3.0]]], requires_grad=True)
+    target = torch.zeros(1, 1, 3)
+    gaussian_nll(pred, var, target).backward()
+    assert (pred.grad != 0).all() and (var.grad != 0).all()
+    # d/dvar 0.5 (log var + e²/var) = 0.5 (1/var - e²/var²): 0 where var = e²
+    e2 = torch.tensor([[[0.25, 1.0, 4.0]]], requires_grad=True)
+    gaussian_nll(pred.detach(), e2, target).backward()
+    assert torch.allclose(e2.grad, torch.zeros(1, 1, 3), atol=1e-7)
+    with pytest.raises(ValueError, match="differ"):
+        gaussian_nll(torch.zeros(2, 3, 3), torch.ones(2, 3, 1), torch.zeros(2, 3, 3))
 
 
 def test_position_loss_sums_xyz_and_averages_batch_and_time() -> None:

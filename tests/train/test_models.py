@@ -31,6 +31,7 @@ from riotlog.train.models import (
     RIOT,
     DecoderLayer,
     EncoderLayer,
+    VAR_FLOOR,
     LeakyGRULayer,
     build_model,
     model_from_args,
@@ -157,14 +158,62 @@ def test_decoder_layer_matches_torch_post_norm_layer() -> None:
         )
 
 
-# -- causality ------------------------------------------------------------------------------
+# -- the covariance head --------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_output_at_k_ignores_every_input_after_k(kind: str) -> None:
-    """With causal_encoder (the default) the whole model is causal in imu and prior."""
+def test_covariance_head_gives_a_positive_variance_a_step_and_axis(kind: str) -> None:
     torch.manual_seed(0)
-    model = build_model(tiny(kind, dropout=0.2)).eval()
+    plain = build_model(tiny(kind)).eval()
+    torch.manual_seed(0)
+    model = build_model(tiny(kind, covariance=True)).eval()
+    imu, prior = inputs(3, 20)
+    with torch.no_grad():
+        out, out_plain = model(imu, prior), plain(imu, prior)
+    assert "pos_var" not in out_plain and set(out) - set(out_plain) == {"pos_var"}
+    var = out["pos_var"]
+    assert var.shape == (3, 20, 3) and (var > VAR_FLOOR).all() and torch.isfinite(var).all()
+    assert var.std() > 0  # it varies with the inputs, step and axis
+    # a head beside the position head: the rest of the model is the model without one (the
+    # same weights from the same seed) and gives the same positions
+    missing, unexpected = model.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("var_head.") for k in missing)
+    with torch.no_grad():
+        assert torch.equal(model(imu, prior)["pos"], out_plain["pos"])
+        # bounded below: a head driven far down gives the floor, not 0 or a NaN
+        model.var_head.proj.bias.fill_(-1e4)  # type: ignore[union-attr]
+        low = model(imu, prior)["pos_var"]
+        assert torch.equal(low, torch.full_like(low, VAR_FLOOR))
+        assert torch.isfinite(torch.log(low)).all()
+        model.var_head.proj.bias.fill_(50.0)  # type: ignore[union-attr]
+        assert torch.isfinite(model(imu, prior)["pos_var"]).all()
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_args_of_a_model_without_the_head_rebuild_it_without_one(kind: str) -> None:
+    """A checkpoint written before the head existed has no ``covariance`` in its args: it
+    rebuilds the model it was, and its weights load strictly."""
+    torch.manual_seed(0)
+    old = build_model(tiny(kind)).eval()
+    args = json.loads(json.dumps(old.model_args()))
+    del args["covariance"]
+    rebuilt = model_from_args(args)
+    assert rebuilt.config.covariance is False and rebuilt.var_head is None
+    rebuilt.load_state_dict(old.state_dict())  # strict: the same keys
+    assert set(old.state_dict()) == set(build_model(tiny(kind)).state_dict())
+    assert not any(k.startswith("var_head") for k in old.state_dict())
+
+
+# -- causality ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("kind", "covariance"), list(itertools.product(KINDS, [False, True])),
+                         ids=lambda v: v if isinstance(v, str) else ("head" if v else "no-head"))
+def test_output_at_k_ignores_every_input_after_k(kind: str, covariance: bool) -> None:
+    """With causal_encoder (the default) the whole model is causal in imu and prior, its
+    covariance head too."""
+    torch.manual_seed(0)
+    model = build_model(tiny(kind, dropout=0.2, covariance=covariance)).eval()
     imu, prior = inputs(2, 20)
     k = 8
     imu2, prior2 = imu.clone(), prior.clone()
@@ -348,13 +397,29 @@ def test_parameter_counts_of_paper_models() -> None:
 
 def test_builtin_configs_are_all_there_and_round_trip() -> None:
     names = builtin_config_names()
-    assert names == sorted(f"{k}-{s}" for k, s in itertools.product(KINDS, SIZES))
+    assert names == sorted([*(f"{k}-{s}" for k, s in itertools.product(KINDS, SIZES)),
+                            "riot-small-cov", "gru-small-cov"])
     for name in names:
         cfg = builtin_config(name)
         assert RunConfig.from_dict(cfg.to_dict()) == cfg
         assert RunConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))).to_dict() == cfg.to_dict()
         assert ModelConfig.from_dict(cfg.model.to_dict()) == cfg.model
         assert TrainConfig.from_dict(cfg.train.to_dict()) == cfg.train
+
+
+@pytest.mark.parametrize("kind", ["riot", "gru"])
+def test_the_cov_configs_are_small_with_a_head_and_a_warm_up(kind: str) -> None:
+    """``<kind>-small-cov``: ``<kind>-small`` and a covariance head on the NLL after 10 of
+    its 20 cycle-1 epochs, nothing else changed; every other shipped config has no head."""
+    small, cov = builtin_config(f"{kind}-small"), builtin_config(f"{kind}-small-cov")
+    assert cov.model == dataclasses.replace(small.model, covariance=True)
+    assert cov.train == dataclasses.replace(small.train, nll_after_epochs=10)
+    assert small.train.epochs_cycle1 == 20
+    out = build_model(cov.model)(*inputs(2, 100, features=cov.model.n_features))
+    assert out["pos_var"].shape == (2, 100, 3)
+    for name in builtin_config_names():
+        if not name.endswith("-cov"):
+            assert not builtin_config(name).model.covariance, name
 
 
 def test_paper_configs_use_the_papers_numbers() -> None:

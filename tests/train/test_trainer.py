@@ -361,3 +361,104 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(
     visible_files_load(rdir)
     assert 1 <= runs.read_pt(rdir / names.RUN_CHECKPOINT)["epoch"] < 3
     resumes_to_the_straight_run("killed")
+
+
+# -- the covariance head: the MSE warm-up, then the NLL -------------------------------------------
+
+
+def cov_config(kind: str = "riot", nll_after: int = 1, **train: float) -> RunConfig:
+    """tiny() with a covariance head, no dropout (so that a model with the head draws the
+    random numbers of one without it once built), ``nll_after`` epochs of the MSE first."""
+    cfg = tiny(kind, **train)
+    model = dataclasses.replace(cfg.model, covariance=True, dropout=0.0)
+    return RunConfig(model, dataclasses.replace(cfg.train, nll_after_epochs=nll_after))
+
+
+def test_the_nll_takes_over_after_the_warm_up_and_best_is_chosen_among_its_epochs(
+        lake: Path) -> None:
+    cfg = cov_config(epochs_cycle1=2, epochs_cycle2=1, nll_after=1)
+    plain = RunConfig(dataclasses.replace(cfg.model, covariance=False),
+                      dataclasses.replace(cfg.train, nll_after_epochs=0, epochs_cycle1=1,
+                                          epochs_cycle2=0))
+    lines: list[str] = []
+    s = train_run(lake, "seq", "riot", config=cfg, name="cov-straight", log=lines.append)
+    hist = pq.read_table(runs.run_dir(lake, "cov-straight") / names.RUN_HISTORY)
+    assert hist.schema.equals(runs.HISTORY_SCHEMA)
+    assert hist.column("objective").to_pylist() == [names.OBJECTIVE_MSE, names.OBJECTIVE_NLL,
+                                                    names.OBJECTIVE_NLL]
+    assert hist.column("cycle").to_pylist() == [1, 1, 2]
+    val_nll = hist.column("val_nll").to_pylist()
+    assert all(v is not None and v == v for v in val_nll)  # reported in every position epoch
+    assert "train nll" not in lines[0] and "train nll" in lines[1] and "val nll" in lines[0]
+    # best.pt: the lowest position MSE among the NLL epochs (the warm-up's head is untrained)
+    val = hist.column("val_loss").to_pylist()
+    assert s.best_epoch in (2, 3) and s.best_val_loss == min(val[1:])
+    assert runs.read_pt(runs.run_dir(lake, "cov-straight") / names.RUN_BEST)["epoch"] == s.best_epoch
+
+    # the warm-up is the MSE exactly: stopped after epoch 1, the run's weights are those of
+    # the same run without a head, and its head is as it was built
+    class Stop(Exception):
+        pass
+
+    steps_per_epoch = s.history[0]["steps"]
+
+    def stop_in_epoch_2(done: int, total: int) -> None:
+        if done > steps_per_epoch:
+            raise Stop
+
+    with pytest.raises(Stop):
+        train_run(lake, "seq", "riot", config=cfg, name="cov", progress=stop_in_epoch_2, log=None)
+    warm = weights(lake, "cov")
+    assert runs.read_pt(runs.run_dir(lake, "cov") / names.RUN_CHECKPOINT)["epoch"] == 1
+    p = train_run(lake, "seq", "riot", config=plain, name="cov-plain", log=None)
+    assert p.history[0]["objective"] == names.OBJECTIVE_MSE and p.history[0]["val_nll"] is None
+    mse_only = weights(lake, "cov-plain")
+    torch.manual_seed(cfg.train.seed)
+    init = build_model(cfg.model).state_dict()
+    head = [k for k in warm if k.startswith("var_head.")]
+    assert head and set(warm) - set(head) == set(mse_only)
+    for k in mse_only:
+        assert torch.equal(warm[k], mse_only[k]), k
+    for k in head:
+        assert torch.equal(warm[k], init[k]), k
+    # resumed, the NLL epochs train the head, and the run ends where the straight one did
+    r = train_run(lake, "seq", "riot", config=cfg, name="cov", resume=True, log=None)
+    assert r.resumed_from == 1
+    assert_same_weights(weights(lake, "cov"), weights(lake, "cov-straight"))
+    assert all(not torch.equal(weights(lake, "cov")[k], init[k]) for k in head)
+
+
+@pytest.mark.parametrize(("covariance", "nll_after", "message"), [
+    (False, 1, "needs a covariance head"),
+    (True, 2, "fewer than the 2 position epochs"),
+])
+def test_a_warm_up_the_config_cannot_end_is_refused(covariance: bool, nll_after: int,
+                                                    message: str) -> None:
+    body = tiny().to_dict()
+    body["model"]["covariance"] = covariance
+    body["train"]["nll_after_epochs"] = nll_after
+    with pytest.raises(RiotlogError, match=f"key 'train.nll_after_epochs': .*{message}"):
+        RunConfig.from_dict(body, source="x.json")
+    body["train"]["nll_after_epochs"] = 0
+    assert RunConfig.from_dict(body).train.nll_after_epochs == 0
+
+
+def test_a_warm_up_epoch_is_never_best_however_low_its_loss(lake: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """Epoch 1 (the MSE warm-up) made to report the lowest val_loss of all: best.pt is still
+    an NLL epoch's, with a trained head."""
+    from riotlog.train import trainer
+
+    real = trainer.evaluate
+    calls: list[int] = []
+
+    def first_looks_best(model, loader, norm, cycle):
+        total, true, nll, n = real(model, loader, norm, cycle)
+        calls.append(1)
+        return (total * 1e-3 if len(calls) == 1 else total), true, nll, n
+
+    monkeypatch.setattr(trainer, "evaluate", first_looks_best)
+    s = train_run(lake, "seq", "riot", config=cov_config(epochs_cycle1=1, epochs_cycle2=1),
+                  name="cov-best", log=None)
+    assert s.history[0]["val_loss"] < s.history[1]["val_loss"]
+    assert s.best_epoch == 2 and s.best_val_loss == s.history[1]["val_loss"]
