@@ -14,6 +14,11 @@ the estimate at s plus the model's output. The first window starts at the first 
 rest (OxIOD sequences start at rest), with zero priors. Sequences are advanced together,
 window w of every sequence in one batch.
 
+Uncertainty. Where the model returns ``"pos_var"`` (a run with a covariance head, an
+ensemble), each new sample's covariance is its window anchor's plus the window's variance
+turned into the world (:func:`recursion`): ``Estimate.cov``. :meth:`RunEstimator.estimate_steps`
+gives, beside each estimate, the window steps (:class:`WindowSteps`) a filter fuses.
+
 The models estimate positions only. The attitude written with them is, in the body frame,
 the phone's CoreMotion attitude aligned to the world at the first pose
 (:func:`riotlog.odometry.heading.coremotion`) and, in the level frame, the

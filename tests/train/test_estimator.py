@@ -56,6 +56,11 @@ def lake(tmp_path_factory):
                                                   "features": "imu6+walk"}} | {
         "model": {**TINY["model"], "n_features": 9}}))
     trainer.train_run(lake, "by-sequence", "gru", config=hint, name="tiny-hint", log=None)
+    cov = tmp / "tiny-cov.json"  # the level frame with a covariance head, NLL after 1 epoch
+    cov.write_text(json.dumps({**TINY, "train": {**TINY["train"], "input_frame": "level",
+                                                 "features": "imu6", "nll_after_epochs": 1}} | {
+        "model": {**TINY["model"], "n_features": 6, "covariance": True}}))
+    trainer.train_run(lake, "by-sequence", "gru", config=cov, name="tiny-cov", log=None)
     return lake
 
 
@@ -101,7 +106,8 @@ def own_lake(lake, tmp_path):
     return Path(shutil.copytree(lake, tmp_path / "lake"))
 
 
-HONEST = ["tiny", "tiny-level", "tiny-walk", "tiny-hint", "stationary", "pdr", "strapdown"]
+HONEST = ["tiny", "tiny-level", "tiny-walk", "tiny-hint", "tiny-cov", "stationary", "pdr",
+          "strapdown"]
 
 
 @pytest.mark.parametrize(("version", "seed"), [(v, k) for k, v in enumerate(HONEST, start=1)],
@@ -273,7 +279,7 @@ def test_reports_say_a_truth_priors_version_is_not_honest(lake):
     assert any(line.startswith("NOT HONEST: tiny-truth-priors") for line in evaluate.format_summary(res))
 
 
-@pytest.mark.parametrize("version", ["tiny", "tiny-level"])
+@pytest.mark.parametrize("version", ["tiny", "tiny-level", "tiny-cov"])
 def test_window_steps_chain_to_the_estimate(lake, version):
     """Each window step's displacement, turned by its world heading (level frame) or as it is
     (body frame), is est[b] - est[a] of the very estimate it comes with; the steps cover the
@@ -290,13 +296,197 @@ def test_window_steps_chain_to_the_estimate(lake, version):
         starts = run_estimator._starts(seq.n, est.window, est.stride)
         assert st.a.tolist() == starts and st.disp.shape == (len(starts), 3)
         assert st.b.tolist() == [a + est.window - 1 for a in starts] and st.b[-1] == seq.n - 1
-        assert st.cov is None and e.cov is None  # no covariance head
+        if version == "tiny-cov":  # its own head: a covariance a step and a sample
+            assert st.cov.shape == (len(starts), 3, 3) and e.cov.shape == (seq.n, 3, 3)
+            assert (np.diagonal(st.cov, axis1=1, axis2=2) > 0).all()
+            assert not e.cov[0].any() and (np.linalg.eigvalsh(e.cov[1:]) > 0).all()
+            # it grows along the sequence: each window's added to its anchor's
+            assert np.trace(e.cov[-1]) > np.trace(e.cov[est.window - 1]) > 0
+        else:
+            assert st.cov is None and e.cov is None  # no covariance head
         world = st.disp if st.psi is None else frames.rotate_z(st.disp, st.psi)
         np.testing.assert_allclose(world, e.pos[st.b] - e.pos[st.a], atol=1e-9)
         assert np.abs(st.disp).max() > 0.01  # the displacements are not all zero
-        if version == "tiny-level":
+        if version != "tiny":
             assert st.psi.shape == (len(starts),) and np.ptp(st.psi) > 0  # headings turn
             # the turn matters: unturned, the displacements would not chain
             assert not np.allclose(st.disp[:, :2], world[:, :2], atol=1e-3)
         else:
             assert st.psi is None
+
+
+# -- the recursion's covariance -------------------------------------------------------------------
+class _Identity:
+    """Stands in for a run's NormStats: inputs as they are."""
+
+    @staticmethod
+    def apply(x):
+        return x
+
+
+class _ConstantVariance:
+    """Stands in for a model with a covariance head: 0.1 m a step forward (x of the window's
+    frame), and ``var`` (3,) m² at every step (``by_step``: ``j * var`` at step j)."""
+
+    def __init__(self, var, by_step: bool = False) -> None:
+        import torch
+
+        self.var = torch.tensor(var, dtype=torch.float32)
+        self.by_step = by_step
+
+    def __call__(self, imu, prior):
+        import torch
+
+        B, T, _ = imu.shape
+        j = torch.arange(T, dtype=torch.float32)[None, :, None]  # (1, T, 1)
+        pos = (j * torch.tensor([0.1, 0.0, 0.0])).expand(B, T, 3)
+        var = (j * self.var if self.by_step else self.var.expand(1, T, 3)).expand(B, T, 3)
+        return {"pos": pos, "pos_var": var}
+
+
+def _rot(psi: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+C = (0.01, 0.04, 0.0009)  #: m², the stand-in's variance, x, y, z
+
+
+@pytest.mark.parametrize("n", [30, 32])
+def test_the_covariance_after_k_windows_is_k_window_variances(n):
+    """Windows of 10 every 5, a constant diagonal variance D a window, the body frame: the
+    samples window k (1, 2, ...) adds have k D. With 32 samples the last window starts at 22
+    (ending at the last sample), inside window 4's samples (20-24, 4 D): its samples 30 and
+    31 get 4 D + D = 5 D, not window 5's 5 D + D: the anchor's covariance is carried."""
+    from riotlog.train import estimator as est
+
+    (r,) = est.recursion(_ConstantVariance(C), _Identity(), [np.zeros((n, 6), np.float32)],
+                         window=10, stride=5)
+    k = np.zeros(n)
+    k[1:10], k[10:15], k[15:20], k[20:25], k[25:30] = 1, 2, 3, 4, 5
+    k[30:] = 5  # n = 32: the window at 22 (4 D) adds 1 D
+    assert r.cov.shape == (n, 3, 3)
+    np.testing.assert_allclose(r.cov, k[:, None, None] * np.diag(C)[None], rtol=1e-6)
+    assert r.steps.cov.shape == (len(r.steps.a), 3, 3)
+    np.testing.assert_allclose(r.steps.cov, np.broadcast_to(np.diag(C), r.steps.cov.shape),
+                               rtol=1e-6)
+    assert r.steps.a.tolist() == ([0, 5, 10, 15, 20] + ([22] if n == 32 else []))
+
+
+def test_the_covariance_takes_the_variance_of_each_new_samples_step():
+    """A variance j D at step j: sample i of any window is its anchor's plus (i - anchor) D,
+    so every sample has i D (the window steps' cov that of their last step, 9 D); and a
+    sequence shorter than a window ends its one step at its last sample."""
+    from riotlog.train import estimator as est
+
+    q = np.array(C)
+    long, short = est.recursion(_ConstantVariance(C, by_step=True), _Identity(),
+                                [np.zeros((32, 6), np.float32), np.zeros((7, 6), np.float32)],
+                                window=10, stride=5)
+    np.testing.assert_allclose(long.cov, np.arange(32)[:, None, None] * np.diag(q)[None], rtol=1e-6)
+    np.testing.assert_allclose(long.steps.cov, np.broadcast_to(9 * np.diag(q), (6, 3, 3)), rtol=1e-6)
+    assert short.steps.a.tolist() == [0] and short.steps.b.tolist() == [6]
+    np.testing.assert_allclose(short.cov, np.arange(7)[:, None, None] * np.diag(q)[None], rtol=1e-6)
+    np.testing.assert_allclose(short.steps.cov[0], 6 * np.diag(q), rtol=1e-6)
+    np.testing.assert_allclose(short.steps.disp[0], [0.6, 0.0, 0.0], atol=1e-6)
+
+
+def test_the_level_frame_turns_each_windows_variance_by_its_heading():
+    """Headings 0.1 rad a sample: window k's samples get the sum over the windows of their
+    chain (k windows here, 30 samples) of R(psi[a]) D R(psi[a])^T, a each window's anchor;
+    the window steps keep D in the window's frame."""
+    from riotlog.train import estimator as est
+
+    n = 30
+    psi = 0.1 * np.arange(n)
+    (r,) = est.recursion(_ConstantVariance(C), _Identity(), [np.zeros((n, 6), np.float32)],
+                         window=10, stride=5, rel_heading=[np.zeros(n)], world_heading=[psi])
+    D = np.diag(C)
+    turned = [_rot(psi[a]) @ D @ _rot(psi[a]).T for a in (0, 5, 10, 15, 20)]
+    expected = np.zeros((n, 3, 3))
+    for k, (lo, hi) in enumerate([(1, 10), (10, 15), (15, 20), (20, 25), (25, 30)]):
+        expected[lo:hi] = sum(turned[: k + 1])
+    np.testing.assert_allclose(r.cov, expected, rtol=1e-6, atol=1e-12)
+    assert abs(r.cov[-1, 0, 1]) > 1e-4  # the turns do mix x and y
+    np.testing.assert_allclose(r.steps.cov, np.broadcast_to(D, (5, 3, 3)), rtol=1e-6)
+    np.testing.assert_allclose(r.steps.psi, psi[[0, 5, 10, 15, 20]])
+    # and the positions chain as they do without a head: 0.9 m a window step, turned
+    np.testing.assert_allclose(r.steps.disp, np.broadcast_to([0.9, 0.0, 0.0], (5, 3)), atol=1e-6)
+
+
+@pytest.mark.parametrize("version", ["tiny", "tiny-level"])
+def test_a_model_returning_pos_var_fills_the_estimates_covariance(lake, version):
+    """Any model that returns "pos_var" (a run's own head, an ensemble) alike: the estimate's
+    covariance at each window's last sample is its anchor's plus the window's variance at
+    that step turned into the world; the positions are those of the model without it."""
+    import torch
+
+    est = run_estimator.RunEstimator(lake, version)
+    seq = odometry_infer.read_sequence(lake / "logs" / "handheld-data1-2.mcap")[0]
+    (plain, plain_steps), = est.estimate_steps([seq])
+    model = est.model
+
+    def with_variance(imu, prior):
+        out = model(imu, prior)
+        step = torch.arange(imu.shape[1], dtype=torch.float32)[None, :, None]
+        return {**out, "pos_var": (1e-3 + step * 1e-4) * torch.tensor([1.0, 2.0, 0.5])}
+
+    est.model = with_variance
+    (e, st), = est.estimate_steps([seq])
+    np.testing.assert_array_equal(e.pos, plain.pos)
+    np.testing.assert_array_equal(st.disp, plain_steps.disp)
+    assert e.cov.shape == (seq.n, 3, 3) and not e.cov[0].any()
+    np.testing.assert_allclose(e.cov, np.swapaxes(e.cov, 1, 2), atol=1e-15)
+    assert (np.linalg.eigvalsh(e.cov[1:]) > 0).all()
+    last = st.b - st.a  # the step of each window's last sample
+    var = (1e-3 + last[:, None] * 1e-4) * np.array([1.0, 2.0, 0.5])  # (k, 3)
+    np.testing.assert_allclose(st.cov, var[:, :, None] * np.eye(3)[None], rtol=1e-6)
+    R = (np.stack([_rot(p) for p in st.psi]) if st.psi is not None
+         else np.broadcast_to(np.eye(3), (len(st.a), 3, 3)))
+    added = R @ st.cov @ np.swapaxes(R, 1, 2)
+    np.testing.assert_allclose(e.cov[st.b] - e.cov[st.a], added, rtol=1e-6, atol=1e-12)
+    if version == "tiny-level":
+        assert np.abs(e.cov[:, 0, 1]).max() > 1e-5  # turned: x and y correlated somewhere
+
+
+def test_a_run_written_before_the_covariance_head_loads_infers_and_resumes(lake, tmp_path):
+    """A run folder whose checkpoints, run.json and history know nothing of the head (no
+    model.covariance, train.nll_after_epochs, objective or val_nll, as runs trained before
+    it are): it loads, infers exactly the positions it did, with no covariance, and resumes
+    with its epochs' objective filled in as the MSE they were."""
+    import pyarrow.parquet as pq
+    import torch
+
+    from riotlog.train import runs
+
+    own = Path(shutil.copytree(lake, tmp_path / "lake"))
+    old = runs.run_dir(own, "tiny")
+    for name in (names.RUN_BEST, names.RUN_CHECKPOINT):
+        ckpt = torch.load(old / name, weights_only=True)
+        del ckpt["model_args"]["covariance"], ckpt["config"]["model"]["covariance"]
+        del ckpt["config"]["train"]["nll_after_epochs"]
+        for row in ckpt.get("history", []):
+            del row["objective"], row["val_nll"]
+        torch.save(ckpt, old / name)
+    info = json.loads((old / names.RUN_INFO).read_text())
+    del info["config"]["model"]["covariance"], info["config"]["train"]["nll_after_epochs"]
+    (old / names.RUN_INFO).write_text(json.dumps(info))
+    hist = pq.read_table(old / names.RUN_HISTORY)
+    pq.write_table(hist.drop_columns(["objective", "val_nll"]), old / names.RUN_HISTORY)
+
+    seqs = [odometry_infer.read_sequence(own / "logs" / f"handheld-data1-{k}.mcap")[0]
+            for k in (2, 3)]
+    before = run_estimator.RunEstimator(lake, "tiny").estimate(seqs)
+    after = run_estimator.RunEstimator(own, "tiny").estimate(seqs)
+    for b, a in zip(before, after):
+        np.testing.assert_array_equal(a.pos, b.pos)
+        np.testing.assert_array_equal(a.quat, b.quat)
+        assert a.cov is None
+    cfg = tmp_path / "more.json"
+    cfg.write_text(json.dumps({**TINY, "train": {**TINY["train"], "epochs_cycle2": 2}}))
+    s = trainer.train_run(own, "by-sequence", "gru", config=cfg, name="tiny", resume=True,
+                          log=None)
+    assert s.resumed_from == 2 and s.epochs == 3
+    hist = pq.read_table(old / names.RUN_HISTORY)
+    assert hist.column("objective").to_pylist() == [names.OBJECTIVE_MSE] * 3
+    assert hist.column("val_nll").to_pylist() == [None] * 3
