@@ -117,6 +117,46 @@ def write_parquet(path: Path | str, table: Any, **options: Any) -> int:
         return tmp.stat().st_size
 
 
+def write_folder(path: Path | str, files: dict[str, bytes]) -> None:
+    """The folder ``path`` holding ``files`` (name -> bytes), there whole or not at all: the
+    files go into a hidden temporary folder beside it, which is renamed into place (one
+    commit: the kill hook counts it as one write). ``path`` must not exist, or be empty."""
+    import shutil
+
+    path = Path(path)
+    tmp = temp_path(path)
+    tmp.mkdir(parents=True)
+    try:
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+        _commit(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def remove_stale_beside(path: Path | str) -> int:
+    """Delete the temporary files and folders of ``path`` itself (beside it, see
+    :func:`temp_path`) that killed processes left; returns how many."""
+    import glob
+    import shutil
+
+    path = Path(path)
+    n = 0
+    if not path.parent.is_dir():
+        return 0
+    for p in path.parent.glob(f".{glob.escape(path.name)}{TMP_MARK}*"):
+        pid = _temp_pid(p.name)
+        if pid is None or (pid != os.getpid() and _alive(pid)):
+            continue
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+        n += 1
+    return n
+
+
 def remove_stale(folder: Path) -> int:
     """Delete temporary files left under ``folder`` by killed processes; returns how many."""
     n = 0

@@ -64,6 +64,9 @@ class RunInfo:
     magnetic_field: dict[str, Any] | None = _f("JSON")
     config: dict[str, Any] | None = _f("JSON")  #: RunConfig.to_dict()
     norm: dict[str, Any] | None = _f("JSON")  #: NormStats.to_dict()
+    #: an ensemble's members (``{"members": [{"version", "seed", "sha256"}, ...]}``, see
+    #: :class:`EnsembleMember`); None: a single run
+    ensemble: dict[str, Any] | None = _f("JSON")
     n_train: int | None = _f("BIGINT")  #: train windows
     n_val: int | None = _f("BIGINT")  #: validation windows
     code_version: str | None = _f("VARCHAR")  #: riotlog's version
@@ -83,6 +86,13 @@ class RunInfo:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
+    @property
+    def members(self) -> tuple[EnsembleMember, ...]:
+        """An ensemble's members, in order; () for a single run."""
+        if self.ensemble is None:
+            return ()
+        return tuple(EnsembleMember(**m) for m in self.ensemble["members"])
+
     @classmethod
     def from_dict(cls, data: Any) -> RunInfo:
         """Checked as the module docstring says; :class:`RunInfoError` in one line."""
@@ -100,7 +110,39 @@ class RunInfo:
             if isinstance(value, bool) or not isinstance(value, kinds):
                 raise RunInfoError(f"key '{f.name}': expected {expected}, got {value!r}")
             values[f.name] = float(value) if f.metadata["sql"] == "DOUBLE" else value
+        if "ensemble" in values:
+            _check_ensemble(values["ensemble"])
         return cls(**values)
+
+
+@dataclass(frozen=True)
+class EnsembleMember:
+    """One member run of an ensemble, as the ensemble's run.json lists it."""
+
+    version: str  #: the member's run, ``<ensemble>-s<i>``
+    seed: int  #: its train.seed
+    sha256: str  #: of the member's weights file (best.pt) when the ensemble was made
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def ensemble_field(members: list[EnsembleMember]) -> dict[str, Any]:
+    """RunInfo.ensemble of ``members``."""
+    return {"members": [m.to_dict() for m in members]}
+
+
+def _check_ensemble(value: dict[str, Any]) -> None:
+    members = value.get("members")
+    expected = "expected {\"members\": [{\"version\": str, \"seed\": int, \"sha256\": str}, ...]}"
+    if not isinstance(members, list) or not members:
+        raise RunInfoError(f"key 'ensemble': {expected}, got {value!r}")
+    for i, m in enumerate(members):
+        ok = (isinstance(m, dict) and set(m) == {"version", "seed", "sha256"}
+              and isinstance(m["version"], str) and isinstance(m["sha256"], str)
+              and isinstance(m["seed"], int) and not isinstance(m["seed"], bool))
+        if not ok:
+            raise RunInfoError(f"key 'ensemble': member {i + 1} is {m!r}; {expected}")
 
 
 REQUIRED = tuple(f.name for f in dataclasses.fields(RunInfo) if f.default is _REQUIRED)

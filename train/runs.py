@@ -18,6 +18,11 @@
                    and read by :func:`read_info`.
 ``history.parquet`` one row an epoch (:data:`HISTORY_SCHEMA`).
 
+An ensemble's folder (``riotlog train --seeds N``, :mod:`riotlog.train.ensemble`) holds its
+``run.json`` alone, whose ``ensemble`` field lists the member runs (their own folders) and
+the sha256 of each one's weights (:func:`weights_sha256`); :func:`write_ensemble` writes it,
+the folder and the file in one rename.
+
 Both ``.pt`` files are written with ``torch.save`` and hold tensors, numbers, strings,
 None, lists and dicts only: they are read with ``torch.load(..., weights_only=True)``, so
 loading a checkpoint runs no pickled code. Every file is written atomically.
@@ -77,6 +82,40 @@ def write_info(path: Path, info: RunInfo) -> None:
     atomic.write_bytes(path, runinfo.encode(info))
 
 
+def write_ensemble(lake: Path, info: RunInfo) -> None:
+    """The ensemble ``info.version``'s folder with its run.json: a new folder appears whole
+    (:func:`riotlog.atomic.write_folder`), an existing ensemble's run.json is replaced."""
+    d = run_dir(lake, info.version)
+    if (d / names.RUN_INFO).is_file():
+        write_info(d / names.RUN_INFO, info)
+    else:
+        atomic.remove_stale_beside(d)
+        atomic.write_folder(d, {names.RUN_INFO: runinfo.encode(info)})
+
+
+def weights_file(lake: Path, version: str) -> Path:
+    """The file :func:`load_run` reads by default: best.pt, else checkpoint.pt."""
+    d = run_dir(lake, version)
+    best = d / names.RUN_BEST
+    return best if best.is_file() else d / names.RUN_CHECKPOINT
+
+
+def weights_sha256(lake: Path, version: str) -> str:
+    """sha256 (hex) of run ``version``'s :func:`weights_file`: an ensemble records its
+    members' to notice one trained again."""
+    import hashlib
+
+    path = weights_file(lake, version)
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except FileNotFoundError:
+        raise RiotlogError(f"{path}: no such checkpoint") from None
+    return h.hexdigest()
+
+
 def write_history(path: Path, rows: list[dict[str, Any]]) -> None:
     table = pa.Table.from_pylist([{f.name: r.get(f.name) for f in HISTORY_SCHEMA} for r in rows],
                                  schema=HISTORY_SCHEMA)
@@ -125,13 +164,15 @@ def read_history(lake: Path, version: str) -> pa.Table:
 
 def list_runs(lake: Path) -> list[dict[str, Any]]:
     """One dict a run (version, model, split, epochs, epochs_planned, best_val_loss,
-    best_epoch, created), oldest first. Folders without a readable run.json, or with one
-    that is not one, are left out."""
+    best_epoch, created, members: an ensemble's member versions, else None), oldest first.
+    Folders without a readable run.json, or with one that is not one, are left out."""
     out = []
     folder = runs_dir(lake)
     if not folder.is_dir():
         return out
     for d in sorted(folder.iterdir()):
+        if atomic.TMP_MARK in d.name:  # an ensemble folder not renamed into place
+            continue
         path = d / names.RUN_INFO
         if not path.is_file():
             continue
@@ -143,6 +184,7 @@ def list_runs(lake: Path) -> list[dict[str, Any]]:
                                              "epochs_planned", "best_val_loss", "best_epoch",
                                              "created")}
         row["version"] = d.name  # the folder names the run, even a copied one
+        row["members"] = [m.version for m in info.members] or None
         out.append(row)
     return sorted(out, key=lambda r: (str(r["created"]), str(r["version"])))
 
@@ -153,6 +195,12 @@ def load_run(lake: Path, version: str, *, which: str = "best", device: str = "cp
     ``which``: "best" (best.pt, the lowest validation loss) or "last" (checkpoint.pt).
     Feed the model ``norm.apply(inputs)`` and window-relative priors; see
     :mod:`riotlog.train.data`.
+
+    An ensemble (run.json's ``ensemble``): an :class:`~riotlog.train.ensemble.Ensemble` of
+    its members (each loaded with ``which``), the ensemble's run.json and its first
+    member's NormStats (the Ensemble re-standardises for members whose own differ). A
+    member missing, or whose best.pt is not the one the ensemble recorded (trained again
+    since), is a one-line error.
     """
     from riotlog.train.data import NormStats
     from riotlog.train.models import model_from_args
@@ -160,6 +208,8 @@ def load_run(lake: Path, version: str, *, which: str = "best", device: str = "cp
     if which not in ("best", "last"):
         raise ValueError(f"which must be 'best' or 'last', got {which!r}")
     info = read_info(lake, version)
+    if info.members:
+        return _load_ensemble(lake, version, info, which, device)
     d = run_dir(lake, version)
     path = d / (names.RUN_BEST if which == "best" else names.RUN_CHECKPOINT)
     if which == "best" and not path.exists():
@@ -170,6 +220,29 @@ def load_run(lake: Path, version: str, *, which: str = "best", device: str = "cp
     model.to(device)
     model.eval()
     return model, info, NormStats.from_dict(ckpt["norm"])
+
+
+def _load_ensemble(lake: Path, version: str, info: RunInfo, which: str, device: str):
+    from riotlog.train.ensemble import from_members
+
+    loaded = []
+    for m in info.members:
+        if not (run_dir(lake, m.version) / names.RUN_INFO).is_file():
+            raise RiotlogError(f"ensemble {version}: member run {m.version} is missing from "
+                               f"{runs_dir(lake)}")
+        sha = weights_sha256(lake, m.version)
+        if sha != m.sha256:
+            raise RiotlogError(f"ensemble {version}: member {m.version} was trained again since "
+                               f"the ensemble was made ({weights_file(lake, m.version).name} "
+                               f"sha256 {sha[:12]}, recorded {m.sha256[:12]}); run its riotlog "
+                               f"train --seeds {len(info.members)} --name {version} again")
+        model, minfo, norm = load_run(lake, m.version, which=which, device=device)
+        if minfo.members:
+            raise RiotlogError(f"ensemble {version}: member {m.version} is an ensemble itself")
+        loaded.append((model, minfo, norm))
+    ens = from_members(version, loaded, info).to(device)
+    ens.eval()
+    return ens, info, loaded[0][2]
 
 
 __all__ = [
@@ -183,6 +256,9 @@ __all__ = [
     "read_pt",
     "run_dir",
     "runs_dir",
+    "weights_file",
+    "weights_sha256",
+    "write_ensemble",
     "write_history",
     "write_info",
     "write_pt",

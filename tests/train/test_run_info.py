@@ -23,7 +23,7 @@ FULL = RunInfo(
     table_hashes={"samples": "cd" * 32}, window=100, stride=50, features=names.FEATURES_IMU6,
     input_frame=names.FRAME_INPUT_LEVEL, magnetic_field={"field_ut": "1.0,-15.0", "sequences": 3},
     config={"model": {"kind": "ariot", "d_model": 8}}, norm={"mean": [0.5], "std": [2.0]},
-    n_train=1200, n_val=300, code_version="0.1.0", git_commit=None, world_size=2, device="cpu",
+    ensemble={"members": [{"version": "r1-s1", "seed": 7, "sha256": "ef" * 32}]}, n_train=1200, n_val=300, code_version="0.1.0", git_commit=None, world_size=2, device="cpu",
     epochs=3, epochs_planned=5, cycle=1, steps=4_000_000_000, best_val_loss=0.125, best_epoch=2,
     seconds=12.5, created="2026-01-01T00:00:00+00:00", updated="2026-01-01T00:01:00+00:00")
 
@@ -53,6 +53,10 @@ def test_a_run_of_an_earlier_riotlog_reads_with_its_defaults_and_unknown_keys_ar
     ('{"version": "v", "model": "riot", "split": "s", "window": 100, "config": [1]}', ": ",
      "key 'config': expected an object"),
     ('[1, 2]', ": ", "expected a JSON object"),
+    ('{"version": "v", "model": "riot", "split": "s", "window": 100, "ensemble": {"members": []}}',
+     ": ", "key 'ensemble': expected {\"members\": [{\"version\": str"),
+    ('{"version": "v", "model": "riot", "split": "s", "window": 100, "ensemble": {"members": '
+     '[{"version": "v-s1", "seed": "1", "sha256": "ab"}]}}', ": ", "key 'ensemble': member 1 is"),
 ])
 def test_a_bad_run_json_is_refused_in_one_line_naming_the_file(tmp_path, content, where, expected):
     path = tmp_path / names.LAKE_RUNS / "v" / names.RUN_INFO
@@ -74,7 +78,7 @@ def test_the_writer_the_readers_and_the_runs_view_share_the_fields(tmp_path):
     assert runs.read_info(lake, FULL.version) == FULL
     assert runs.list_runs(lake) == [{k: getattr(FULL, k) for k in (
         "version", "model", "split", "epochs", "epochs_planned", "best_val_loss", "best_epoch",
-        "created")}]
+        "created")} | {"members": ["r1-s1"]}]
     view = catalog.run_query(lake, "select * from runs")
     assert view.column_names == [f.name for f in dataclasses.fields(RunInfo)]
     (row,) = view.to_pylist()
