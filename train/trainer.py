@@ -48,6 +48,17 @@ all-reduced, rank 0 alone writes the run folder while the others wait on a barri
 the process group is destroyed at the end. Every rank holds the whole train part in memory
 (see :mod:`riotlog.train.data`). Dropout is seeded ``seed + rank`` on rank ``rank`` > 0.
 
+Ensembles (``seeds`` N > 1, :mod:`riotlog.train.ensemble`): N member runs
+``<name>-s1`` .. ``<name>-sN``, each a normal run of the same config but for its seed
+``train.seed + i - 1``, one after the other; then the ensemble's folder ``<name>/`` (its
+run.json listing the members and the sha256 of their weights), written last and in one
+rename, so it exists only once every member is done. Training an ensemble always takes up
+where it stopped, with ``resume`` or without: a member whose epochs are all done is kept
+(not trained again), one cut short continues from its checkpoint, a missing one is
+trained. Without ``resume`` an existing member's config must be this one (device and
+num_workers aside); with it, the changes ``resume`` allows (more epochs) are made to every
+member. N = 1 is the plain run ``<name>``.
+
 Under torchrun, through the one CLI::
 
     torchrun --standalone --nproc_per_node 2 -m riotlog train \\
@@ -57,6 +68,7 @@ Under torchrun, through the one CLI::
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -113,6 +125,8 @@ class RunSummary:
     device: str = "cpu"
     n_train: int = 0
     n_val: int = 0
+    #: an ensemble's members' summaries (best_val_loss: their mean; best_epoch None)
+    members: tuple[RunSummary, ...] = ()
 
 
 def _now() -> str:
@@ -125,7 +139,7 @@ def _now() -> str:
 def train_run(lake: Path | str, split: str, model_kind: str, *,
               config: RunConfig | Path | str | None = None, name: str | None = None,
               resume: bool = False, wait: bool = True, progress: Progress | None = None,
-              log: Callable[[str], None] | None = print) -> RunSummary:
+              log: Callable[[str], None] | None = print, seeds: int = 1) -> RunSummary:
     """Train ``model_kind`` on ``split`` of ``lake`` into ``LAKE/runs/<name>/``; see the module docstring.
 
     ``config``: a RunConfig, a JSON file, a built-in's name, or None (``<model_kind>-small``;
@@ -141,13 +155,24 @@ def train_run(lake: Path | str, split: str, model_kind: str, *,
     config that cannot continue it. Holds the run's lock (:mod:`riotlog.lake.lock`) from its
     checks to its last checkpoint: a second ``train`` of the same version waits, or with
     ``wait=False`` fails at once. A run killed before its first checkpoint starts again.
+
+    ``seeds`` N > 1: the ensemble of N members, see the module docstring; its summary lists
+    the members'.
     """
     lake = Path(lake)
     if model_kind not in MODEL_KINDS:
         raise RiotlogError(f"unknown model {model_kind!r} (known: {', '.join(MODEL_KINDS)})")
     version = runs.check_version(name or f"{model_kind}-{split}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise RiotlogError(f"seeds: expected a whole number of members >= 1, got {seeds!r}")
     if not lake.is_dir():
         raise RiotlogError(f"{lake}: no such lake (make one with riotlog ingest ROOT --lake {lake})")
+    if seeds > 1:
+        held = (lock.locked(lock.run_lock_path(lake, version), f"riotlog train {version}", wait=wait)
+                if env_rank() == 0 else contextlib.nullcontext())
+        with held:
+            return _train_ensemble(lake, split, model_kind, version, config, resume, wait,
+                                   progress, log, seeds)
     # under torchrun rank 0 alone writes the run folder, and alone holds its lock
     held = (lock.locked(lock.run_lock_path(lake, version), f"riotlog train {version}", wait=wait)
             if env_rank() == 0 else contextlib.nullcontext())
@@ -159,6 +184,7 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
                config: RunConfig | Path | str | None, resume: bool, progress: Progress | None,
                log: Callable[[str], None] | None) -> RunSummary:
     rdir = runs.run_dir(lake, version)
+    _refuse_ensemble(lake, version)
     ckpt: dict[str, Any] | None = None
     cpath = rdir / names.RUN_CHECKPOINT
     restart = rdir.exists() and not cpath.is_file()
@@ -212,6 +238,155 @@ def _train_run(lake: Path, split: str, model_kind: str, version: str,
         raise
     dist.close()
     return summary
+
+
+# -- ensembles -------------------------------------------------------------------------------------
+
+
+def member_version(version: str, i: int) -> str:
+    """The ``i``-th member (from 1) of ensemble ``version``."""
+    return f"{version}-s{i}"
+
+
+def member_config(cfg: RunConfig, i: int) -> RunConfig:
+    """The ``i``-th member's config: ``cfg`` with seed ``cfg.train.seed + i - 1``."""
+    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=cfg.train.seed + i - 1))
+
+
+def _refuse_ensemble(lake: Path, version: str) -> None:
+    path = runs.run_dir(lake, version) / names.RUN_INFO
+    if path.is_file():
+        info = runs.read_info_file(path)
+        if info.members:
+            raise RiotlogError(f"run {version} is an ensemble of {len(info.members)} ({path}): "
+                               f"train it with --seeds {len(info.members)}, or use another --name")
+
+
+def _existing_ensemble(lake: Path, version: str, seeds: int) -> RunInfo | None:
+    rdir = runs.run_dir(lake, version)
+    if not rdir.exists():
+        return None
+    path = rdir / names.RUN_INFO
+    if not path.is_file():
+        raise RiotlogError(f"{rdir} exists and is not an ensemble (no {names.RUN_INFO}); "
+                           "use another --name")
+    info = runs.read_info_file(path)
+    if not info.members:
+        raise RiotlogError(f"run {version} exists and is a single run, not an ensemble ({rdir}); "
+                           "use another --name")
+    if len(info.members) != seeds:
+        raise RiotlogError(f"ensemble {version} has {len(info.members)} members, not {seeds} "
+                           f"({path}); use --seeds {len(info.members)} or another --name")
+    return info
+
+
+def _ensemble_config(lake: Path, model_kind: str, version: str,
+                     config: RunConfig | Path | str | None, resume: bool, seeds: int) -> RunConfig:
+    """The members' config but for the seed: the given one, else (``resume``) the first
+    member's own, its seed taken back to the ensemble's."""
+    if config is not None or not resume:
+        return resolve_config(model_kind, config)
+    for i in range(1, seeds + 1):
+        cpath = runs.run_dir(lake, member_version(version, i)) / names.RUN_CHECKPOINT
+        if cpath.is_file():
+            saved = RunConfig.from_dict(runs.read_pt(cpath)["config"], source=cpath)
+            return member_config(saved, 2 - i)  # seed - (i - 1)
+    raise RiotlogError(f"no ensemble {version} to resume (no member {member_version(version, 1)} .. "
+                       f"{member_version(version, seeds)} has a {names.RUN_CHECKPOINT}); "
+                       "train it without --resume first")
+
+
+def _train_ensemble(lake: Path, split: str, model_kind: str, version: str,
+                    config: RunConfig | Path | str | None, resume: bool, wait: bool,
+                    progress: Progress | None, log: Callable[[str], None] | None,
+                    seeds: int) -> RunSummary:
+    existing = _existing_ensemble(lake, version, seeds)
+    cfg = _ensemble_config(lake, model_kind, version, config, resume, seeds)
+    say = log if env_rank() == 0 else None
+    members = []
+    for i in range(1, seeds + 1):
+        mv, mcfg = member_version(version, i), member_config(cfg, i)
+        if say:
+            say(f"run {mv}: member {i} of {seeds} of ensemble {version}, seed {mcfg.train.seed}")
+        members.append(_train_member(lake, split, model_kind, mv, mcfg, resume, wait, progress, log))
+    if env_rank() == 0:
+        info = _ensemble_info(lake, version, cfg, [m.version for m in members], existing)
+        if existing is not None and existing.ensemble == info.ensemble:
+            if say:
+                say(f"ensemble {version}: its {seeds} members are done and unchanged")
+        else:
+            runs.write_ensemble(lake, info)
+            if say:
+                say(f"ensemble {version} of {seeds} members: {runs.run_dir(lake, version)}")
+    vals = [m.best_val_loss for m in members if m.best_val_loss is not None]
+    first = members[0]
+    return RunSummary(version, runs.run_dir(lake, version), first.model, split,
+                      min(m.epochs for m in members), first.epochs_planned,
+                      sum(vals) / len(vals) if vals else None, None, [], 0, first.world_size,
+                      first.device, first.n_train, first.n_val, tuple(members))
+
+
+def _train_member(lake: Path, split: str, model_kind: str, version: str, cfg: RunConfig,
+                  resume: bool, wait: bool, progress: Progress | None,
+                  log: Callable[[str], None] | None) -> RunSummary:
+    """Member run ``version`` trained to ``cfg``'s epochs: kept if done, else continued or
+    started (see the module docstring)."""
+    cpath = runs.run_dir(lake, version) / names.RUN_CHECKPOINT
+    if not cpath.is_file():
+        return train_run(lake, split, model_kind, config=cfg, name=version, wait=wait,
+                         progress=progress, log=log)
+    ckpt = runs.read_pt(cpath)
+    if ckpt.get("model_kind") != model_kind or ckpt.get("split") != split:
+        raise RiotlogError(f"{cpath}: member run {version} is a {ckpt.get('model_kind')!r} model "
+                           f"of split {ckpt.get('split')!r}, not {model_kind!r} of {split!r}; "
+                           "use another --name")
+    saved = RunConfig.from_dict(ckpt["config"], source=cpath)
+    done = [int(r["cycle"]) for r in ckpt["history"]]
+    if resume:
+        runs.check_resumable(saved, cfg, done, cpath)
+    else:
+        old, now = saved.to_dict(), cfg.to_dict()
+        for key in ("device", "num_workers"):
+            old["train"].pop(key, None)
+            now["train"].pop(key, None)
+        diff = runs._first_difference(old, now)
+        if diff is not None:
+            key, a, b = diff
+            raise RiotlogError(f"{cpath}: member run {version} exists with another config: {key} "
+                               f"is {b!r}, the run's is {a!r} (--resume continues it with more "
+                               "epochs; or use another --name)")
+    if len(done) >= len(schedule(cfg)):
+        info = runs.read_info(lake, version)
+        if log and env_rank() == 0:
+            log(f"run {version}: all {len(done)} epochs done already, kept")
+        return RunSummary(version, runs.run_dir(lake, version), model_kind, split, len(done),
+                          len(schedule(cfg)), ckpt["best_val_loss"], ckpt["best_epoch"],
+                          [dict(r) for r in ckpt["history"]], len(done), info.world_size or 1,
+                          info.device or "cpu", info.n_train or 0, info.n_val or 0)
+    return train_run(lake, split, model_kind, config=cfg, name=version, resume=True, wait=wait,
+                     progress=progress, log=log)
+
+
+def _ensemble_info(lake: Path, version: str, cfg: RunConfig, member_versions: list[str],
+                   existing: RunInfo | None) -> RunInfo:
+    """The ensemble's run.json: the first member's record (window, stride, features, frame,
+    field, norm, counts), the members' config with the ensemble's seed, the members with
+    their seeds and weights' sha256, the mean of their best validation losses, their
+    seconds summed."""
+    from riotlog.schemas.runinfo import EnsembleMember, ensemble_field
+
+    infos = [runs.read_info(lake, v) for v in member_versions]
+    members = [EnsembleMember(v, cfg.train.seed + i, runs.weights_sha256(lake, v))
+               for i, v in enumerate(member_versions)]
+    vals = [i.best_val_loss for i in infos if i.best_val_loss is not None]
+    now = _now()
+    return dataclasses.replace(
+        infos[0], version=version, config=cfg.to_dict(), ensemble=ensemble_field(members),
+        git_commit=runs.git_commit(), code_version=riotlog.__version__,
+        epochs=min(i.epochs or 0 for i in infos), steps=sum(i.steps or 0 for i in infos),
+        best_val_loss=sum(vals) / len(vals) if vals else None, best_epoch=None,
+        seconds=round(sum(i.seconds or 0.0 for i in infos), 3),
+        created=existing.created if existing is not None else now, updated=now)
 
 
 class _Trainer:

@@ -197,11 +197,14 @@ def _cmd_train(a: argparse.Namespace) -> int:
     with console.progress(f"train {a.name or a.model + '-' + a.split}", "steps") as bar:
         s = trainer.train_run(Path(a.lake), a.split, a.model, config=a.config, name=a.name,
                               resume=a.resume, wait=not a.no_wait, progress=bar.update,
-                              log=console.out)
+                              log=console.out, seeds=a.seeds)
     if s.world_size == 1 or env_rank() == 0:
-        best = "none" if s.best_val_loss is None else f"{s.best_val_loss:.5f} (epoch {s.best_epoch})"
-        console.out(f"run {s.version}: {s.epochs}/{s.epochs_planned} epochs, best val loss "
-                    f"{best}, in {s.run_dir}")
+        for m in (*s.members, s):
+            best = ("none" if m.best_val_loss is None else f"{m.best_val_loss:.5f}"
+                    + (f" (epoch {m.best_epoch})" if m.best_epoch is not None else
+                       f" (the mean of its {len(m.members)} members')"))
+            console.out(f"{'ensemble' if m.members else 'run'} {m.version}: {m.epochs}/"
+                        f"{m.epochs_planned} epochs, best val loss {best}, in {m.run_dir}")
     return 0
 
 
@@ -214,13 +217,30 @@ def _cmd_runs(a: argparse.Namespace) -> int:
         console.out(f"no runs in {a.lake} (train one with riotlog train)")
         return 0
     cols = ("version", "model", "split", "epochs", "best val loss", "created")
+    member_of = {m: r["version"] for r in rows for m in r["members"] or ()}
+    if member_of or any(r["members"] for r in rows):
+        cols += ("ensemble",)
 
     def cells(r: dict) -> tuple:
         best = r.get("best_val_loss")
-        return (r["version"], r["model"], r["split"], f"{r['epochs']}/{r['epochs_planned']}",
-                "" if best is None else f"{best:.5f} (epoch {r['best_epoch']})", r["created"])
+        row = (r["version"], r["model"], r["split"], f"{r['epochs']}/{r['epochs_planned']}",
+               "" if best is None else (f"{best:.5f} (epoch {r['best_epoch']})" if r["members"]
+                                        is None else f"{best:.5f} (members' mean)"),
+               r["created"])
+        if len(cols) == len(row):
+            return row
+        if r["members"]:
+            return (*row, f"of {len(r['members'])}: {', '.join(r['members'])}")
+        return (*row, f"member of {member_of[r['version']]}" if r["version"] in member_of else "")
 
-    console.print_rows(cols, [cells(r) for r in rows], title=f"runs of {a.lake}")
+    by_version = {r["version"]: r for r in rows}
+    ordered = []  # an ensemble, then its members
+    for r in rows:
+        if r["version"] in member_of and member_of[r["version"]] in by_version:
+            continue
+        ordered.append(r)
+        ordered += [by_version[m] for m in r["members"] or () if m in by_version]
+    console.print_rows(cols, [cells(r) for r in ordered], title=f"runs of {a.lake}")
     return 0
 
 
@@ -456,6 +476,12 @@ def _add_train(sub) -> None:
                                     "riot-paper, ...; default MODEL-small)")
     s.add_argument("--name", help="the run's version (default MODEL-SPLIT)")
     s.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    s.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="an ensemble of N runs VERSION-s1 .. VERSION-sN (seeds train.seed, "
+                        "+1, ...), then VERSION/ listing them; inference averages their "
+                        "displacements window by window. Always takes up where it stopped: "
+                        "members done are kept, one cut short continues, missing ones are "
+                        "trained (--resume: also with more epochs). Default 1: one run")
     _no_wait(s)
     s.set_defaults(func=_cmd_train)
 
