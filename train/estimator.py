@@ -99,15 +99,17 @@ class RunEstimator:
 
     def _estimate(self, seqs: list[SequenceInput], truth: list[np.ndarray] | None) -> list[Estimate]:
         if self.frame == names.FRAME_INPUT_BODY:
+            spread = self._spread_list()
             rel = recursive_estimate(self.model, self.norm,
                                      [s.features(self.features) for s in seqs],
                                      window=self.window, stride=self.stride, passes=self.passes,
-                                     device=self.device, truth=truth)
+                                     device=self.device, truth=truth, members=spread)
             # in the ground truth's terms: the marker's attitude (the phone's, turned by the
             # phone-to-marker rotation), as the baselines write it
             return [Estimate(s.pos0[None, :] + r,
-                             heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)))
-                    for s, r in zip(seqs, rel)]
+                             heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)),
+                             _spread_info(spread, i))
+                    for i, (s, r) in enumerate(zip(seqs, rel))]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
         tilted, rel_heading, world_heading, attitudes, infos = [], [], [], [], []
@@ -132,22 +134,43 @@ class RunEstimator:
             rel_heading.append(h)
             world_heading.append(psi)
             attitudes.append(heading.marker_attitude(src.quat))
+        spread = self._spread_list()
         rel = recursive_estimate(self.model, self.norm, tilted, window=self.window,
                                  stride=self.stride, passes=self.passes, device=self.device,
-                                 rel_heading=rel_heading, world_heading=world_heading, truth=truth)
+                                 rel_heading=rel_heading, world_heading=world_heading, truth=truth,
+                                 members=spread)
+        for i, info in enumerate(infos):
+            info.update(_spread_info(spread, i))
         self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": (
             heading.ALIGN_SELF if self.field is None else
             f"{heading.ALIGN_FIELD} where it agrees with the sequence, else {heading.ALIGN_SELF}")}
         return [Estimate(s.pos0[None, :] + r, q, i)
                 for s, r, q, i in zip(seqs, rel, attitudes, infos)]
 
+    def _spread_list(self) -> list[np.ndarray] | None:
+        """A list for the members' offsets (an ensemble), else None."""
+        return [] if self.run_info.members else None
+
     def info(self) -> dict[str, str]:
+        members = self.run_info.members
+        ens = {"ensemble": f"{len(members)} members: {', '.join(m.version for m in members)}"
+               } if members else {}
         return {"method": self.version, "kind": "run", "model": self.run_info.model,
                 "split": self.run_info.split, "passes": str(self.passes),
-                "input_frame": self.frame, **self._heading_info}
+                "input_frame": self.frame, **ens, **self._heading_info}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return sum(len(_starts(s.n, self.window, self.stride)) for s in seqs)
+
+
+def _spread_info(spread: list[np.ndarray] | None, i: int) -> dict[str, str]:
+    """An ensemble's ``member_spread_m``: the root mean square over the members of the
+    distance between the final position each member's own displacements give (with the
+    ensemble's priors, see :func:`recursive_estimate`'s ``members``) and the ensemble's."""
+    if spread is None:
+        return {}
+    off = spread[i][:, -1]  # (M, 3) m
+    return {"member_spread_m": f"{math.sqrt(float(np.mean(np.sum(off ** 2, axis=1)))):.3f}"}
 
 
 # --- the recursion ----------------------------------------------------------------------------
@@ -165,7 +188,8 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
                        passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
                        rel_heading: list[np.ndarray] | None = None,
                        world_heading: list[np.ndarray] | None = None,
-                       truth: list[np.ndarray] | None = None) -> list[np.ndarray]:
+                       truth: list[np.ndarray] | None = None,
+                       members: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone.
 
     ``features``: (n_i, F) per sequence, not yet standardised. Sequences advance together:
@@ -181,6 +205,13 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
     priors are then the true positions relative to the window's first, shifted a step, as
     in training cycle 1 (the windows still chain: each new sample is the model's estimate
     at s plus its output).
+
+    ``members``: a list, for a model that returns ``"member_pos"`` (M, B, T, 3) (an
+    :class:`~riotlog.train.ensemble.Ensemble`): it gets, a sequence, (M, n_i, 3) m, each
+    member's offset from the estimate, carried as the estimate is: a new sample's offset is
+    its window anchor's plus the member's output minus the mean, turned into the world. The
+    estimate is the members' mean, so the offsets average to 0; a member's offset is where
+    its own displacements, fed the ensemble's priors, would have put each sample.
     """
     import torch
 
@@ -193,6 +224,8 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
         padded = f if n >= window else np.concatenate([f, np.repeat(f[-1:], window - n, 0)])
         est = np.zeros((max(n, window), 3), dtype=np.float64)
         s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride)}
+        if members is not None:
+            s["members"] = None  # (M, n, 3) once the model says M
         if truth is not None:
             s["truth"] = _pad(truth[i], window)
         if level:
@@ -217,6 +250,9 @@ def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, 
             for b0 in range(0, len(active), max_batch):
                 group = active[b0 : b0 + max_batch]
                 _advance(model, group, w, window, steps, passes, device, frame)
+    if members is not None:
+        members.extend(np.zeros((0, s["n"], 3)) if s["members"] is None else
+                       s["members"][:, : s["n"]].copy() for s in seqs)
     return [s["est"][: s["n"]].copy() for s in seqs]
 
 
@@ -253,13 +289,24 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
     xt = torch.from_numpy(x).to(device)
     pt = torch.from_numpy(prior.astype(np.float32)).to(device)
     for _ in range(passes):
-        out = model(xt, pt)["pos"]  # (b, T, 3)
+        res = model(xt, pt)
+        out = res["pos"]  # (b, T, 3)
         shifted = torch.cat([torch.zeros_like(out[:, :1]), out[:, :-1]], dim=1)
         pt = torch.where(unknown, shifted, pt)
     rel = out.double().cpu().numpy()
     if psi is not None:
         rel = frames.rotate_z(rel, psi[:, None])  # the window's frame -> world
+    dev = None
+    if "members" in group[0] and "member_pos" in res:
+        dev = res["member_pos"].double().cpu().numpy() - out.double().cpu().numpy()  # (M, b, T, 3)
+        if psi is not None:
+            dev = frames.rotate_z(dev, psi[None, :, None])
     for i, (s, a) in enumerate(zip(group, starts)):
         k = known[i]
         s["est"][a + k : a + window] = anchor[i] + rel[i, k:]
         s["known"] = a + window
+        if dev is not None:
+            if s["members"] is None:
+                s["members"] = np.zeros((dev.shape[0], s["est"].shape[0], 3))
+            m = s["members"]
+            m[:, a + k : a + window] = m[:, a : a + 1] + dev[:, i, k:]
