@@ -264,11 +264,12 @@ def test_a_killed_train_seeds_continues_and_keeps_the_finished_member(own_lake, 
     runs.load_run(own_lake, "k")
 
     shutil.rmtree(runs.run_dir(own_lake, "k"))
+    listed = [row["version"] for row in runs.list_runs(own_lake)]
     r = _train_cli(own_lake, config, kill_at=1)  # the members are done: the first write is the ensemble's
     assert r.returncode == -9, r.stderr
     assert not runs.run_dir(own_lake, "k").exists()
     assert list(runs.runs_dir(own_lake).glob(f".k{atomic.TMP_MARK}*"))
-    assert "k" not in [row["version"] for row in runs.list_runs(own_lake)]
+    assert [row["version"] for row in runs.list_runs(own_lake)] == listed  # not the hidden one
     r = _train_cli(own_lake, config)
     assert r.returncode == 0, r.stderr
     assert not list(runs.runs_dir(own_lake).glob(f".k{atomic.TMP_MARK}*"))
