@@ -217,8 +217,13 @@ def _forward_passes(model, n_windows: list[int], window: int, n_features: int, p
                     model(x[:1], p[:1])
 
 
+#: the members of the ensemble ``bench infer`` times beside the single model
+BENCH_ENSEMBLE_MEMBERS = 3
+
+
 def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
-                seed: int = 0, repeats: int = DEFAULT_REPEATS) -> dict[str, Any]:
+                seed: int = 0, repeats: int = DEFAULT_REPEATS,
+                members: int = BENCH_ENSEMBLE_MEMBERS) -> dict[str, Any]:
     """Recursive inference of ``seqs`` (:class:`~riotlog.odometry.estimator.SequenceInput`)
     through :class:`~riotlog.train.estimator.RunEstimator`, what ``riotlog infer RUN`` runs,
     in the input frame of the small configuration of ``model_kind`` (the level frame: each
@@ -237,6 +242,12 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     windows_per_s (batched), floor_windows_per_s (one at a time), speedup, model_speedup,
     share, target_share, target_speedup (target_share * model_speedup),
     estimator_over_model (batched: the estimator's time over its model's passes), the spreads.
+
+    In the same interleaved run, an :class:`~riotlog.train.ensemble.Ensemble` of ``members``
+    such models (seeds ``seed`` ..), batched: ``ensemble_members``,
+    ``ensemble_windows_per_s``, ``ensemble_over_single`` (its time over the single model's,
+    batched; ``members`` at most if the members' passes are all it adds) and
+    ``ensemble_spread``.
     """
     import numpy as np
 
@@ -244,6 +255,7 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     from riotlog.schemas.runinfo import RunInfo
     from riotlog.train.config import builtin_config
     from riotlog.train.data import NormStats
+    from riotlog.train.ensemble import Ensemble
     from riotlog.train.estimator import RunEstimator, _starts
     from riotlog.train.models import build_model
 
@@ -259,16 +271,25 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
     info = RunInfo(version="bench", model=model_kind, split="bench", window=window,
                    stride=stride, features=cfg.train.features, input_frame=frame)
     est = RunEstimator.of_model(model, norm, info, passes=passes)
+    others = []
+    for k in range(1, members):
+        torch.manual_seed(seed + k)
+        others.append(build_model(cfg.model).eval())
+    ens = RunEstimator.of_model(Ensemble([model, *others], [norm] * members).eval(), norm, info,
+                                version="bench-ensemble", passes=passes)
     n_windows = [len(_starts(s.n, window, stride)) for s in seqs]
     est.estimate(seqs[:1])  # warm-up
+    ens.estimate(seqs[:1])
     f = cfg.model.n_features
     times = interleaved({
         "alone": lambda: [est.estimate([s]) for s in seqs] and None,
         "batched": lambda: est.estimate(seqs) and None,
+        "ensemble_batched": lambda: ens.estimate(seqs) and None,
         "model_alone": lambda: _forward_passes(model, n_windows, window, f, passes, False),
         "model_batched": lambda: _forward_passes(model, n_windows, window, f, passes, True)},
         repeats)
     s = summarise(times, "alone", "batched")
+    e = summarise(times, "ensemble_batched", "batched")
     m = summarise(times, "model_alone", "model_batched")
     speedup = s["alone_s"] / s["batched_s"]
     model_speedup = m["model_alone_s"] / m["model_batched_s"]
@@ -290,6 +311,10 @@ def bench_infer(seqs: list, model_kind: str = "riot", *, passes: int = 3,
         "batched_spread": s["batched_spread"], "floor_spread": s["alone_spread"],
         "model_spread": m["model_batched_spread"],
         "pair_speedup_median": s["pair_ratio_median"], "pair_speedup_spread": s["pair_ratio_spread"],
+        "ensemble_members": members,
+        "ensemble_windows_per_s": round(total / e["ensemble_batched_s"], 1),
+        "ensemble_over_single": round(e["ensemble_batched_s"] / s["batched_s"], 2),
+        "ensemble_spread": e["ensemble_batched_spread"],
     }
 
 
@@ -312,4 +337,7 @@ def format_infer(r: dict[str, Any]) -> list[str]:
          "passes (the heading filter, frames and priors)"),
         (f"  share of the model's speed-up {r['share']:.2f}  ({ok} the target >= "
          f"{r['target_share']:g}, a speed-up >= {r['target_speedup']:.2f})"),
+        (f"  ensemble of {r['ensemble_members']}, batched {r['ensemble_windows_per_s']:10.1f} "
+         f"windows/s  ({r['ensemble_over_single']:.2f}x the single model's time; spread "
+         f"{r['ensemble_spread']:.2f})"),
     ]

@@ -49,8 +49,10 @@ def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
               "model_floor_windows_per_s", "speedup", "model_speedup", "share", "estimator_over_model",
               "pair_speedup_median")
     assert min(r["batched_spread"], r["floor_spread"], r["model_spread"]) >= 0
+    _positive(r, "ensemble_windows_per_s", "ensemble_over_single")
+    assert r["ensemble_members"] == 3 and r["ensemble_spread"] >= 0
     lines = format_infer(r)
-    assert len(lines) == 7
+    assert len(lines) == 8
     assert f"{r['windows']} windows" in lines[0] and "level frame" in lines[0]
     assert f"speed-up {r['speedup']:.2f}" in lines[3]
     assert f"speed-up {r['model_speedup']:.2f}" in lines[4]
@@ -58,6 +60,7 @@ def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
     assert f"share of the model's speed-up {r['share']:.2f}" in lines[6]
     assert f"the target >= {TARGET_INFER_SHARE:g}" in lines[6]
     assert ("meets" in lines[6]) == (r["share"] >= TARGET_INFER_SHARE)
+    assert f"ensemble of 3, batched {r['ensemble_windows_per_s']:10.1f} windows/s" in lines[7]
 
 
 def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
