@@ -117,6 +117,9 @@ def attention(lake: Path, version: str, log: Path, at_s: list[float] | None = No
     (seconds from the first sample; None: every window, or with ``middle_only`` the middle
     one), and the run's record (its run.json)."""
     est = RunEstimator(Path(lake), version, device=device)
+    if est.run_info.members:
+        raise RiotlogError(f"run {version} is an ensemble: show the attention of one of its "
+                           f"members ({', '.join(m.version for m in est.run_info.members)})")
     kind = est.run_info.model
     if kind == "gru":
         raise RiotlogError(f"run {version} is a GRU: a recurrent network has no attention "
