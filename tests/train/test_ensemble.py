@@ -341,3 +341,15 @@ def test_with_resume_the_members_take_more_epochs(own_lake):
     assert [m.epochs for m in s.members] == [3, 3] and [m.resumed_from for m in s.members] == [2, 2]
     assert runs.read_info(own_lake, "ens").epochs == 3
     runs.load_run(own_lake, "ens")
+
+
+def test_runs_of_the_same_config_and_seeds_copied_in_are_members_not_trained_again(own_lake):
+    """The ensemble of 3 over two runs of its first seeds (the members of another ensemble,
+    copied): only the third member is trained."""
+    for i in (1, 2):
+        shutil.copytree(runs.run_dir(own_lake, f"ens-s{i}"), runs.run_dir(own_lake, f"big-s{i}"))
+    stamps = {i: _stamp(own_lake, f"big-s{i}") for i in (1, 2)}
+    s = train_run(own_lake, "seq", "gru", config=CFG, name="big", seeds=3, log=None)
+    assert [m.resumed_from for m in s.members] == [2, 2, 0]
+    assert all(_stamp(own_lake, f"big-s{i}") == stamps[i] for i in (1, 2))
+    assert len(runs.load_run(own_lake, "big")[0]) == 3
