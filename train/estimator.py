@@ -133,12 +133,12 @@ class RunEstimator:
         if self.frame == names.FRAME_INPUT_BODY:
             rec = recursion(self.model, self.norm, [s.features(self.features) for s in seqs],
                             window=self.window, stride=self.stride, passes=self.passes,
-                            device=self.device, truth=truth)
+                            device=self.device, truth=truth, members=self._ensemble())
             # in the ground truth's terms: the marker's attitude (the phone's, turned by the
             # phone-to-marker rotation), as the baselines write it
             return [(Estimate(s.pos0[None, :] + r.pos,
                               heading.marker_attitude(heading.coremotion(s.attitude, s.quat0)),
-                              cov=r.cov), r.steps)
+                              _spread_info(r.members), cov=r.cov), r.steps)
                     for s, r in zip(seqs, rec)]
         # level frame: inputs turned with the phone's own attitude, outputs into the world
         # with the heading source (the self-aligned filter: IMU and first pose only)
@@ -166,20 +166,39 @@ class RunEstimator:
             attitudes.append(heading.marker_attitude(src.quat))
         rec = recursion(self.model, self.norm, tilted, window=self.window, stride=self.stride,
                         passes=self.passes, device=self.device, rel_heading=rel_heading,
-                        world_heading=world_heading, truth=truth)
+                        world_heading=world_heading, truth=truth, members=self._ensemble())
+        for r, info in zip(rec, infos):
+            info.update(_spread_info(r.members))
         self._heading_info = {"heading": heading.SOURCE_AUTO, "alignment": (
             heading.ALIGN_SELF if self.field is None else
             f"{heading.ALIGN_FIELD} where it agrees with the sequence, else {heading.ALIGN_SELF}")}
         return [(Estimate(s.pos0[None, :] + r.pos, q, i, cov=r.cov), r.steps)
                 for s, r, q, i in zip(seqs, rec, attitudes, infos)]
 
+    def _ensemble(self) -> bool:
+        """Whether the recursion should carry the members' offsets (an ensemble)."""
+        return bool(self.run_info.members)
+
     def info(self) -> dict[str, str]:
+        members = self.run_info.members
+        ens = {"ensemble": f"{len(members)} members: {', '.join(m.version for m in members)}"
+               } if members else {}
         return {"method": self.version, "kind": "run", "model": self.run_info.model,
                 "split": self.run_info.split, "passes": str(self.passes),
-                "input_frame": self.frame, **self._heading_info}
+                "input_frame": self.frame, **ens, **self._heading_info}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return sum(len(_starts(s.n, self.window, self.stride)) for s in seqs)
+
+
+def _spread_info(offsets: np.ndarray | None) -> dict[str, str]:
+    """An ensemble's ``member_spread_m``: the root mean square over the members of the
+    distance between the final position each member's own displacements give (with the
+    ensemble's priors, see :func:`recursion`'s ``members``) and the ensemble's."""
+    if offsets is None or offsets.shape[0] == 0:
+        return {}
+    off = offsets[:, -1]  # (M, 3) m
+    return {"member_spread_m": f"{math.sqrt(float(np.mean(np.sum(off ** 2, axis=1)))):.3f}"}
 
 
 # --- the recursion ----------------------------------------------------------------------------
@@ -202,6 +221,8 @@ class Recursed:
     #: the model returns ``"pos_var"``; else None
     cov: np.ndarray | None
     steps: WindowSteps
+    #: (M, n, 3) m, an ensemble's members' offsets from ``pos`` (``members=True``), else None
+    members: np.ndarray | None = None
 
 
 def recursive_estimate(model, norm, features: list[np.ndarray], *, window: int, stride: int,
@@ -220,7 +241,7 @@ def recursion(model, norm, features: list[np.ndarray], *, window: int, stride: i
               passes: int = DEFAULT_PASSES, device: str = "cpu", max_batch: int = 256,
               rel_heading: list[np.ndarray] | None = None,
               world_heading: list[np.ndarray] | None = None,
-              truth: list[np.ndarray] | None = None) -> list[Recursed]:
+              truth: list[np.ndarray] | None = None, members: bool = False) -> list[Recursed]:
     """Positions relative to the first pose, (n_i, 3) a sequence, from the inputs alone, with
     their covariance (where the model has a covariance head) and the window steps.
 
@@ -244,6 +265,13 @@ def recursion(model, norm, features: list[np.ndarray], *, window: int, stride: i
     priors are then the true positions relative to the window's first, shifted a step, as
     in training cycle 1 (the windows still chain: each new sample is the model's estimate
     at s plus its output).
+
+    ``members`` True, for a model that returns ``"member_pos"`` (M, B, T, 3) (an
+    :class:`~riotlog.train.ensemble.Ensemble`): each result's ``members`` is (M, n_i, 3) m, each
+    member's offset from the estimate, carried as the estimate is: a new sample's offset is
+    its window anchor's plus the member's output minus the mean, turned into the world. The
+    estimate is the members' mean, so the offsets average to 0; a member's offset is where
+    its own displacements, fed the ensemble's priors, would have put each sample.
     """
     import torch
 
@@ -257,6 +285,8 @@ def recursion(model, norm, features: list[np.ndarray], *, window: int, stride: i
         est = np.zeros((max(n, window), 3), dtype=np.float64)
         s = {"n": n, "est": est, "known": 1, "starts": _starts(n, window, stride),
              "cov": None, "steps": []}
+        if members:
+            s["members"] = None  # (M, n, 3) once the model says M
         if truth is not None:
             s["truth"] = _pad(truth[i], window)
         if level:
@@ -283,7 +313,10 @@ def recursion(model, norm, features: list[np.ndarray], *, window: int, stride: i
                 _advance(model, group, w, window, steps, passes, device, frame)
     return [Recursed(s["est"][: s["n"]].copy(),
                      None if s["cov"] is None else s["cov"][: s["n"]].copy(),
-                     _window_steps(s["steps"], level)) for s in seqs]
+                     _window_steps(s["steps"], level),
+                     None if not members else (np.zeros((0, s["n"], 3)) if s["members"] is None
+                                               else s["members"][:, : s["n"]].copy()))
+            for s in seqs]
 
 
 def _window_steps(rows: list[tuple], level: bool) -> WindowSteps:
@@ -348,7 +381,7 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
     xt = torch.from_numpy(x).to(device)
     pt = torch.from_numpy(prior.astype(np.float32)).to(device)
     for _ in range(passes):
-        out = model(xt, pt)  # {"pos": (b, T, 3)[, "pos_var": (b, T, 3)]}
+        out = model(xt, pt)  # {"pos": (b, T, 3)[, "pos_var": (b, T, 3)][, "member_pos"]}
         shifted = torch.cat([torch.zeros_like(out["pos"][:, :1]), out["pos"][:, :-1]], dim=1)
         pt = torch.where(unknown, shifted, pt)
     local = out["pos"].double().cpu().numpy()  # (b, T, 3) in each window's frame
@@ -357,6 +390,11 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
     if var is not None:
         var = var.double().cpu().numpy()  # (b, T, 3) m², in each window's frame
         world_var = _turned_variance(var, psi)  # (b, T, 3, 3)
+    dev = None
+    if "members" in group[0] and "member_pos" in out:
+        dev = out["member_pos"].double().cpu().numpy() - local  # (M, b, T, 3)
+        if psi is not None:
+            dev = frames.rotate_z(dev, psi[None, :, None])
     for i, (s, a) in enumerate(zip(group, starts)):
         k = known[i]
         s["est"][a + k : a + window] = anchor[i] + rel[i, k:]
@@ -368,3 +406,8 @@ def _advance(model, group: list[dict], w: int, window: int, steps: np.ndarray, p
             s["cov"][a + k : a + window] = s["cov"][a] + world_var[i, k:]
         s["steps"].append((a, a + last, local[i, last], None if var is None else var[i, last],
                            None if psi is None else float(psi[i])))
+        if dev is not None:
+            if s["members"] is None:
+                s["members"] = np.zeros((dev.shape[0], s["est"].shape[0], 3))
+            m = s["members"]
+            m[:, a + k : a + window] = m[:, a : a + 1] + dev[:, i, k:]

@@ -51,8 +51,10 @@ def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
     assert min(r["batched_spread"], r["floor_spread"], r["model_spread"]) >= 0
     _positive(r, "ekf_windows_per_s", "ekf_over_single")
     assert r["ekf_spread"] >= 0
+    _positive(r, "ensemble_windows_per_s", "ensemble_over_single")
+    assert r["ensemble_members"] == 3 and r["ensemble_spread"] >= 0
     lines = format_infer(r)
-    assert len(lines) == 8
+    assert len(lines) == 9
     assert f"{r['windows']} windows" in lines[0] and "level frame" in lines[0]
     assert f"speed-up {r['speedup']:.2f}" in lines[3]
     assert f"speed-up {r['model_speedup']:.2f}" in lines[4]
@@ -62,6 +64,7 @@ def test_bench_infer_times_the_estimator_and_the_models_floor() -> None:
     assert ("meets" in lines[6]) == (r["share"] >= TARGET_INFER_SHARE)
     assert f"RUN-ekf (the recursion, then the filter)  {r['ekf_windows_per_s']:.1f}" in lines[7]
     assert f"{r['ekf_over_single']:.2f}x the single model's rate" in lines[7]
+    assert f"ensemble of 3, batched {r['ensemble_windows_per_s']:10.1f} windows/s" in lines[8]
 
 
 def test_interleaved_alternates_the_order_and_summarises_medians() -> None:
