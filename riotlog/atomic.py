@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import shutil
 import signal
 import threading
 from collections.abc import Iterator
@@ -121,8 +122,6 @@ def write_folder(path: Path | str, files: dict[str, bytes]) -> None:
     """The folder ``path`` holding ``files`` (name -> bytes), there whole or not at all: the
     files go into a hidden temporary folder beside it, which is renamed into place (one
     commit: the kill hook counts it as one write). ``path`` must not exist, or be empty."""
-    import shutil
-
     path = Path(path)
     tmp = temp_path(path)
     tmp.mkdir(parents=True)
@@ -139,8 +138,6 @@ def remove_stale_beside(path: Path | str) -> int:
     """Delete the temporary files and folders of ``path`` itself (beside it, see
     :func:`temp_path`) that killed processes left; returns how many."""
     import glob
-    import shutil
-
     path = Path(path)
     n = 0
     if not path.parent.is_dir():
@@ -149,10 +146,7 @@ def remove_stale_beside(path: Path | str) -> int:
         pid = _temp_pid(p.name)
         if pid is None or (pid != os.getpid() and _alive(pid)):
             continue
-        if p.is_dir():
-            shutil.rmtree(p, ignore_errors=True)
-        else:
-            p.unlink(missing_ok=True)
+        _remove(p)
         n += 1
     return n
 
@@ -166,14 +160,17 @@ def remove_stale(folder: Path) -> int:
         pid = _temp_pid(p.name)
         if pid is not None and pid != os.getpid() and _alive(pid):
             continue
-        if p.is_dir():
-            import shutil
-
-            shutil.rmtree(p, ignore_errors=True)
-        else:
-            p.unlink(missing_ok=True)
+        _remove(p)
         n += 1
     return n
+
+
+def _remove(p: Path) -> None:
+    """A killed writer's temporary file or folder, gone."""
+    if p.is_dir():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        p.unlink(missing_ok=True)
 
 
 def _alive(pid: int) -> bool:

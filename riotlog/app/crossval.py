@@ -235,15 +235,8 @@ def _baselines_stage(p: Plan, stamp: str, dry_run: bool, wait: bool, say: Log,
     seqs = tables.read_sequences(p.lake).to_pylist()
     paths = [p.lake / r["log_path"] for r in seqs]
     for b in BASELINES:
-        stale = _stale(paths, b, stamp)
-        if not stale:
-            say(f"baseline {b}: current in all {len(paths)} logs")
-            continue
-        say(f"baseline {b}: {'to estimate' if dry_run else 'estimating'} {len(stale)} of "
-            f"{len(paths)} sequences")
-        if not dry_run:
-            with progress_for(f"infer {b}"):
-                _infer(b, p.lake, stale, stamp, wait)
+        _infer_stale(p, b, paths, stamp, dry_run, wait, say, progress_for,
+                     f"baseline {b}", f"all {len(paths)} logs", f"{len(paths)} sequences")
 
 
 # --- one fold -----------------------------------------------------------------------------------
@@ -390,14 +383,22 @@ def _infer_stage(p: Plan, fold: int, test: list[str], trained: bool, code: str, 
     paths = [by_id[s] for s in test]
     stamp = _run_stamp(p, fold, code)
     for version in versions.values():
-        stale = _stale(paths, version, stamp)
-        if not stale:
-            say(f"{where}: infer {version}: current in its {len(paths)} test logs")
-            continue
-        say(f"{where}: infer {version}: {'to do' if dry_run else 'estimating'} {len(stale)} of "
-            f"its {len(paths)} test sequences")
-        if not dry_run:
-            with progress_for(f"infer {version}"):
-                _infer(version, p.lake, stale, stamp, wait)
+        _infer_stale(p, version, paths, stamp, dry_run, wait, say, progress_for,
+                     f"{where}: infer {version}", f"its {len(paths)} test logs",
+                     f"its {len(paths)} test sequences")
     return versions
+
+
+def _infer_stale(p: Plan, version: str, paths: list[Path], stamp: str, dry_run: bool,
+                 wait: bool, say: Log, progress_for: ProgressFor, label: str, logs_said: str,
+                 seqs_said: str) -> None:
+    """Infer ``version`` into those of ``paths`` whose estimate is not stamped ``stamp``."""
+    stale = _stale(paths, version, stamp)
+    if not stale:
+        say(f"{label}: current in {logs_said}")
+        return
+    say(f"{label}: {'to do' if dry_run else 'estimating'} {len(stale)} of {seqs_said}")
+    if not dry_run:
+        with progress_for(f"infer {version}"):
+            _infer(version, p.lake, stale, stamp, wait)
 

@@ -19,12 +19,9 @@ WINDOW, STRIDE = 100, 50
 
 def starts(n: int, window: int = WINDOW, stride: int = STRIDE) -> list[int]:
     """The recursion's window starts: 0, S, 2S, ... and one ending at the last sample."""
-    if n <= window:
-        return [0]
-    s = list(range(0, n - window + 1, stride))
-    if s[-1] + window < n:
-        s.append(n - window)
-    return s
+    from riotlog.train.estimator import _starts
+
+    return _starts(n, window, stride)
 
 
 def network(pos: np.ndarray, psi_true: np.ndarray, psi_net: np.ndarray, *,
