@@ -4,9 +4,9 @@ change the speed."""
 
 from __future__ import annotations
 
-import _thread
 import base64
 import json
+import signal
 import socket
 import struct
 import threading
@@ -416,6 +416,7 @@ def test_ctrl_c_stops_the_server_cleanly(log_a):
         pytest.skip("Ctrl-C interrupts the main thread, and this test does not run in it")
     ready: list[replay.Ready] = []
     listening = threading.Event()
+    main = threading.main_thread().ident
 
     def on_ready(r: replay.Ready) -> None:
         ready.append(r)
@@ -425,7 +426,9 @@ def test_ctrl_c_stops_the_server_cleanly(log_a):
         # not before the server listens (the interrupt would land outside serve): if it never
         # does, serve has failed and the test with it
         if listening.wait(TIMEOUT_S):
-            _thread.interrupt_main()  # what Ctrl-C does to the main thread
+            # what Ctrl-C does: a real SIGINT, which also wakes the main thread where it waits
+            # (interrupt_main only flags it, unseen until a wait ends: the log may be over)
+            signal.pthread_kill(main, signal.SIGINT)
 
     threading.Thread(target=interrupt, daemon=True).start()
     replay.serve([log_a], speed=FAST, port=0, on_ready=on_ready)  # returns, no exception
