@@ -430,8 +430,13 @@ def test_ctrl_c_stops_the_server_cleanly(log_a):
             # (interrupt_main only flags it, unseen until a wait ends: the log may be over)
             signal.pthread_kill(main, signal.SIGINT)
 
-    threading.Thread(target=interrupt, daemon=True).start()
-    replay.serve([log_a], speed=FAST, port=0, on_ready=on_ready)  # returns, no exception
+    # Python's own handler, as a command line has it (a pytest-xdist worker ignores SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Thread(target=interrupt, daemon=True).start()
+        replay.serve([log_a], speed=FAST, port=0, on_ready=on_ready)  # returns, no exception
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert _released(int(ready[0].url.rsplit(":", 1)[1]))
 
 
