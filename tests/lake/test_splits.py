@@ -234,7 +234,7 @@ def test_leakage_matches_brute_force(seed: int) -> None:
 # --- built-ins ----------------------------------------------------------------------------------
 
 def test_builtins_ship_as_sql_files_with_a_header() -> None:
-    assert splits.builtin_names() == ["by-sequence", "leave-one-out", "one-per-placement",
+    assert splits.builtin_names() == ["by-sequence", "kfold", "leave-one-out", "one-per-placement",
                                       "oxiod", "paper"]
     summaries = splits.builtin_summaries()
     assert all(summaries.values())
@@ -467,7 +467,7 @@ def test_unsafe_names(lake: Path, name: str) -> None:
 
 
 def test_sources(lake: Path, tmp_path: Path) -> None:
-    _refused(lake, r"unknown built-in split 'nope' \(known: by-sequence, leave-one-out, "
+    _refused(lake, r"unknown built-in split 'nope' \(known: by-sequence, kfold, leave-one-out, "
                    r"one-per-placement, oxiod, paper\)",
              name="x", builtin="nope")
     _refused(lake, r"no SQL given and 'custom' is no built-in split \(built-ins: by-sequence",

@@ -29,7 +29,7 @@ from riotlog.train.ensemble import Ensemble
 from riotlog.train.estimator import RunEstimator
 from riotlog.train.trainer import train_run
 from tests.helpers.training import STRIDE, WINDOW, make_lake, tiny
-from tests.train.test_estimator import _corrupt_ground_truth_after_t0, _estimated_poses
+from tests.helpers.honesty import corrupt_ground_truth_after_t0, estimated_poses
 
 CFG = tiny("gru")
 
@@ -178,10 +178,10 @@ def _synthetic_sequence(n: int):
 def test_the_estimate_is_unchanged_when_the_ground_truth_after_t0_is(own_lake):
     log = _log(own_lake, 2)
     estimators.infer("ens", own_lake, log_paths=[log], log=None)
-    before = _estimated_poses("ens", log)
-    _corrupt_ground_truth_after_t0(log, 11)
+    before = estimated_poses("ens", log)
+    corrupt_ground_truth_after_t0(log, 11)
     estimators.infer("ens", own_lake, log_paths=[log], log=None)
-    after = _estimated_poses("ens", log)
+    after = estimated_poses("ens", log)
     assert all(np.array_equal(a, b) for a, b in zip(before, after))
 
 

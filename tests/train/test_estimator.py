@@ -22,6 +22,7 @@ from riotlog.lake import estimates
 from riotlog.odometry import infer as odometry_infer
 from riotlog.train import estimator as run_estimator
 from riotlog.train import trainer
+from tests.helpers.honesty import corrupt_ground_truth_after_t0, estimated_poses
 from tests.helpers.raw import write_pair
 
 TINY = {"model": {"kind": "gru", "gru_hidden": 16, "gru_layers": 1},
@@ -68,11 +69,6 @@ def _estimates(lake, version, log):
     return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1]
 
 
-def _estimated_poses(version, log):
-    """(pos, quat) of the estimate ``version`` in the log."""
-    return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1:]
-
-
 def _ground_truth(log):
     """(t_ns, pos, quat) of the log's ground-truth poses."""
     return logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))
@@ -84,20 +80,6 @@ def _errors(log, version):
     assert err is not None, f"{log}: no error channel for {version}"
     decode = ch.decoder(err.schema.name, err.schema.data)
     return np.array([decode(m).error_m for m in err.data])
-
-
-def _corrupt_ground_truth_after_t0(log, seed):
-    """Replace every ground-truth pose but the first with nonsense drawn from ``seed``:
-    positions tens of metres off, attitudes at random."""
-    contents = logs.read_all(log)
-    gt = contents.topic(names.TOPIC_GT_POSE)
-    t, pos, quat = logs.decode_poses(gt)
-    rng = np.random.default_rng(seed)
-    pos[1:] = rng.normal(0, 50, pos[1:].shape)
-    q = rng.normal(size=quat[1:].shape)
-    quat[1:] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    gt.data = enc.encode_pose_in_frame(t, pos, quat).messages()
-    logs.rewrite(contents)
 
 
 @pytest.fixture
@@ -117,16 +99,16 @@ def test_estimates_do_not_change_when_the_ground_truth_after_t0_does(own_lake, v
     corruption did change the log before it checks that the estimate did not."""
     log = own_lake / "logs" / "handheld-data1-1.mcap"
     estimators.infer(version, own_lake, log_paths=[log], log=None)
-    (pos_before, quat_before), err_before = _estimated_poses(version, log), _errors(log, version)
+    (pos_before, quat_before), err_before = estimated_poses(version, log), _errors(log, version)
     t, pos, quat = _ground_truth(log)
-    _corrupt_ground_truth_after_t0(log, seed)
+    corrupt_ground_truth_after_t0(log, seed)
     # the log's ground truth did change: every pose after t0, and none but those
     t2, pos2, quat2 = _ground_truth(log)
     assert np.array_equal(t2, t)
     assert np.array_equal(pos2[0], pos[0]) and np.array_equal(quat2[0], quat[0])
     assert (pos2[1:] != pos[1:]).any(axis=1).all() and (quat2[1:] != quat[1:]).any(axis=1).all()
     estimators.infer(version, own_lake, log_paths=[log], log=None)
-    pos_after, quat_after = _estimated_poses(version, log)
+    pos_after, quat_after = estimated_poses(version, log)
     assert np.array_equal(pos_before, pos_after) and np.array_equal(quat_before, quat_after)
     # the error channel does see the corrupted truth: it is computed after estimation
     err_after = _errors(log, version)
@@ -260,7 +242,7 @@ def test_truth_priors_are_marked_and_do_use_the_ground_truth(lake, tmp_path):
             if m.name == names.METADATA_ESTIMATE and m.metadata.get("version") == version]
     assert meta[0]["priors"] == "truth" and meta[0]["ground_truth_after_t0"].startswith("yes")
     before = _estimates(lake, version, log)
-    _corrupt_ground_truth_after_t0(log, seed=0)
+    corrupt_ground_truth_after_t0(log, seed=0)
     estimators.infer("tiny", lake, log_paths=[log], priors="truth", log=None)
     assert not np.allclose(before, _estimates(lake, version, log))
     with pytest.raises(RiotlogError, match="for trained runs"):
