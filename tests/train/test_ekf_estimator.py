@@ -13,12 +13,12 @@ import pytest
 from riotlog.app import estimators
 from riotlog.errors import RiotlogError
 from riotlog.ingest import pipeline
-from riotlog.lake import channels as enc
 from riotlog.lake import logs, splits
 from riotlog.odometry import infer as odometry_infer
 from riotlog.schemas import names
 from riotlog.train import trainer
 from riotlog.train.ekf_estimator import EkfEstimator
+from tests.helpers.honesty import corrupt_ground_truth_after_t0, estimated_poses
 from tests.helpers.raw import write_pair
 
 TINY = {"model": {"kind": "gru", "gru_hidden": 16, "gru_layers": 1},
@@ -41,22 +41,6 @@ def lake(tmp_path_factory):
         path.write_text(json.dumps(cfg))
         trainer.train_run(lake, "by-sequence", "gru", config=path, name=name, log=None)
     return lake
-
-
-def _poses(log: Path, version: str) -> tuple[np.ndarray, np.ndarray]:
-    return logs.decode_poses(logs.read_all(log).topic(names.topic_est_pose(version)))[1:]
-
-
-def _corrupt_ground_truth_after_t0(log: Path, seed: int) -> None:
-    contents = logs.read_all(log)
-    gt = contents.topic(names.TOPIC_GT_POSE)
-    t, pos, quat = logs.decode_poses(gt)
-    rng = np.random.default_rng(seed)
-    pos[1:] = rng.normal(0, 50, pos[1:].shape)
-    q = rng.normal(size=quat[1:].shape)
-    quat[1:] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    gt.data = enc.encode_pose_in_frame(t, pos, quat).messages()
-    logs.rewrite(contents)
 
 
 @pytest.mark.parametrize("run", ["tiny-level", "tiny"])
@@ -104,11 +88,11 @@ def test_run_ekf_does_not_change_when_the_ground_truth_after_t0_does(lake, tmp_p
     log = own / "logs" / "handheld-data1-1.mcap"
     version = "tiny-level-ekf"
     estimators.infer(version, own, log_paths=[log], log=None)
-    pos, quat = _poses(log, version)
+    pos, quat = estimated_poses(version, log)
     t, gt_pos, _ = logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))
-    _corrupt_ground_truth_after_t0(log, seed=11)
+    corrupt_ground_truth_after_t0(log, seed=11)
     gt2 = logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))[1]
     assert np.array_equal(gt2[0], gt_pos[0]) and (gt2[1:] != gt_pos[1:]).any(axis=1).all()
     estimators.infer(version, own, log_paths=[log], log=None)
-    pos2, quat2 = _poses(log, version)
+    pos2, quat2 = estimated_poses(version, log)
     assert np.array_equal(pos, pos2) and np.array_equal(quat, quat2)
