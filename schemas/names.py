@@ -38,6 +38,13 @@ TOPIC_IMU = "/imu"  #: riotlog.Imu at 100 Hz
 TOPIC_GT_POSE = "/gt/pose"  #: foxglove.PoseInFrame at 100 Hz, world frame
 TOPIC_GT_TRAIL = "/gt/trail"  #: foxglove.PosesInFrame, the recent path (see TRAIL_*)
 TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone_gt at TF_RATE_HZ
+#: foxglove.PoseInFrame at 100 Hz: the ground truth's position, turned to its direction of
+#: travel (riotlog.geometry.travel_yaw), so that its +x arrow points the way it goes
+TOPIC_GT_TRAVEL = "/gt/travel"
+TOPIC_GT_PATH = "/gt/path"  #: foxglove.PosesInFrame, the whole path so far (see PATH_*)
+#: foxglove.SceneUpdate, only where the ground truth does not cover the log: where it
+#: stops, resumes or starts late (entity GT_STATUS_ENTITY_ID)
+TOPIC_GT_STATUS = "/gt/status"
 EST_PREFIX = "/est/"
 
 
@@ -73,6 +80,23 @@ def topic_est_covariance(version: str) -> str:
     return f"{EST_PREFIX}{version}/covariance"
 
 
+def topic_est_travel(version: str) -> str:
+    """foxglove.PoseInFrame, one a pose: the pose's position, turned to its direction of
+    travel (:func:`riotlog.geometry.travel_yaw`): the arrow of +x points the way it goes."""
+    return f"{EST_PREFIX}{version}/travel"
+
+
+def topic_est_path(version: str) -> str:
+    """foxglove.PosesInFrame at PATH_RATE_HZ: the whole path so far (see PATH_*)."""
+    return f"{EST_PREFIX}{version}/path"
+
+
+def topic_est_ellipse(version: str) -> str:
+    """foxglove.SceneUpdate at ELLIPSE_RATE_HZ, where the version has a covariance: the x-y
+    2-sigma ellipse at the pose (see ELLIPSE_*)."""
+    return f"{EST_PREFIX}{version}/ellipse"
+
+
 #: Transforms at 20 Hz: viewers interpolate between them, and the poses are at 100 Hz.
 TF_RATE_HZ = 20
 
@@ -97,6 +121,10 @@ ENCODING_PROTOBUF = "protobuf"
 # --- MCAP metadata and attachments ------------------------------------------------------
 METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
 METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
+#: key of a METADATA_ESTIMATE record: what made the version; ESTIMATE_KIND_BASELINE for the
+#: baselines (riotlog.odometry.baselines), none for a trained run
+ESTIMATE_KIND_KEY = "kind"
+ESTIMATE_KIND_BASELINE = "baseline"
 METADATA_ATTENTION = "riotlog.attention"  #: one a version with /est/V/attention: what it shows
 MEDIA_TYPE_CSV = "text/csv"
 
@@ -308,3 +336,6 @@ TIME_SOURCE_KEY = "time_source"
 TIME_PRECISION_KEY = "time_precision_s"  #: +- seconds of the absolute time (relative: exact)
 LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/view/layouts/<name>.json, the layouts the package ships
 LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version
+#: ``riotlog layout --arrow``: what each 3D arrow shows (riotlog.view.layout.ARROWS says more):
+#: the direction of travel, the phone's attitude, or both
+LAYOUT_ARROWS = ("travel", "attitude", "both")

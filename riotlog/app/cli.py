@@ -347,7 +347,7 @@ def _cmd_layout(a: argparse.Namespace) -> int:
     out = layout.write_layout(Path(a.out), a.version,
                               lake=Path(a.lake) if a.lake else None,
                               log=Path(a.log) if a.log else None, live=a.live,
-                              attention=a.attention or [])
+                              attention=a.attention or [], arrow=a.arrow)
     console.out(f"wrote {out}: import it in Foxglove or Lichtblick (Layouts > Import from file)")
     return 0
 
@@ -659,21 +659,32 @@ def _add_replay(sub) -> None:
 def _add_layout(sub) -> None:
     s = sub.add_parser("layout", help="write a Foxglove/Lichtblick layout for the logs",
                        description="A layout: a 3D panel with the ground-truth and estimate "
-                                   "trails and poses, IMU plots, a plot of each version's "
-                                   "position error over time, and raw messages. The camera "
-                                   "frames the ground truth of --log, or of --lake's Vicon "
-                                   "sequences, or else OxIOD's Vicon room.")
+                                   "trails, arrows (--arrow), 2-sigma ellipses and labels "
+                                   "kept apart, and where the ground truth stops; on a walk "
+                                   "over 15 m across also each whole path so far; IMU plots, "
+                                   "the position error over time of the trained versions and "
+                                   "of the baselines in plots of their own, and raw messages. "
+                                   "The camera frames the ground truth of --log and the "
+                                   "estimates that stay near it, or --lake's Vicon sequences, "
+                                   "or else follows the ground truth (16 m around it).")
     _list(s, "--version", metavar="V",
           help="an estimate version to show (repeatable; default: --log's versions)")
     where = s.add_mutually_exclusive_group()
     where.add_argument("--lake", metavar="LAKE",
                        help="frame the ground truth of this lake's sequences (tables/samples)")
     where.add_argument("--log", metavar="LOG.mcap",
-                       help="frame this log's ground truth; its versions and length size the "
-                            "layout")
+                       help="frame this log's ground truth and the estimates that stay "
+                            "near it; its versions, their riotlog.estimate records (which are "
+                            "baselines) and its length size the layout")
     _list(s, "--attention", metavar="V",
           help="an Image panel on /est/V/attention (riotlog attention V --into-log; "
                "repeatable)")
+    s.add_argument("--arrow", choices=names.LAYOUT_ARROWS, default=names.LAYOUT_ARROWS[0],
+                   help="what each arrow shows: travel, the direction of travel over the last "
+                        "second (/gt/travel, /est/V/travel; the phone's attitude as small "
+                        "frame axes); attitude, the phone's +x axis (/gt/pose, /est/V/pose: "
+                        "an OxIOD phone's side); both, travel and a thinner, fainter attitude "
+                        "(default: travel)")
     s.add_argument("--live", action="store_true",
                    help="IMU plots that follow the last 10 s (for riotlog replay; from a file "
                         "Lichtblick's plots do not follow, so they show the whole log)")
