@@ -138,11 +138,12 @@ ELLIPSE_ALPHA = 0.7  #: the uncertainty ellipse: the version's colour at this op
 #: LABEL_CHAR_WIDTH label sizes wide a character (Lichtblick's label font)
 LABEL_SLOT_STEP = 1.3
 LABEL_CHAR_WIDTH = 0.6
-#: error plots: the k-th series listed is LINE_SIZE_MIN + k * LINE_SIZE_STEP px wide.
-#: Chart.js (Lichtblick's Plot) draws a chart's datasets last to first, so the first listed
-#: is on top and the widest, the last, is drawn first: lines that coincide show as a
-#: narrow line inside a wider one of another colour
-LINE_SIZE_MIN, LINE_SIZE_STEP = 1.0, 1.25
+#: error plots: the k-th series listed is LINE_SIZE_MIN + k * LINE_SIZE_STEP px wide (the
+#: step smaller where more series would pass LINE_SIZE_MAX). Chart.js (Lichtblick's Plot)
+#: draws a chart's datasets last to first, so the first listed is on top and the widest, the
+#: last, is drawn first: lines that coincide show as a narrow line inside a wider one of
+#: another colour
+LINE_SIZE_MIN, LINE_SIZE_STEP, LINE_SIZE_MAX = 1.0, 1.25, 5.0
 
 #: Lichtblick keeps this many transform messages when it preloads them (its default, 10,000,
 #: lasts 100 s of five /tf topics at 20 Hz); the layout sets at least this
@@ -477,7 +478,8 @@ def _panels_imu(live: bool) -> list[dict]:
 def line_sizes(n: int) -> list[float]:
     """Widths (px) of ``n`` series of a plot, in the order listed: the widest last (drawn
     first, under the others)."""
-    return [round(LINE_SIZE_MIN + k * LINE_SIZE_STEP, 2) for k in range(n)]
+    step = min(LINE_SIZE_STEP, (LINE_SIZE_MAX - LINE_SIZE_MIN) / max(n - 1, 1))
+    return [round(LINE_SIZE_MIN + k * step, 2) for k in range(n)]
 
 
 def _panels_error(versions: list[str], kinds: dict[str, str] | None) -> dict[str, dict]:

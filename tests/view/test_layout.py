@@ -294,6 +294,14 @@ def test_the_error_plots_keep_models_and_baselines_apart_each_on_its_own_scale()
     validate(layout.build_layout(["pdr"]))
 
 
+def test_many_series_stay_within_the_widest_line():
+    assert layout.line_sizes(1) == [layout.LINE_SIZE_MIN]
+    assert layout.line_sizes(3) == [1.0, 2.25, 3.5]
+    widths = layout.line_sizes(12)
+    assert widths[0] == layout.LINE_SIZE_MIN and widths[-1] == pytest.approx(layout.LINE_SIZE_MAX)
+    assert all(b > a for a, b in zip(widths, widths[1:]))
+
+
 def test_a_log_s_records_say_which_versions_are_baselines():
     assert layout.split_baselines(["a", "pdr", "b"]) == (["a", "b"], ["pdr"])
     # a record's kind wins over the name
