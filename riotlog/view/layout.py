@@ -121,8 +121,10 @@ ATTITUDE_THIN = 0.5
 AXIS_SMALL = 0.3
 #: a framed extent larger than this (m) is a long walk: the whole path so far
 #: (``/gt/path``, ``/est/V/path``) is drawn under the 10 s trail. A 10 s trail at walking
-#: pace (about 1.4 m/s) spans up to 14 m: OxIOD's Vicon room (3.8 x 6.1 m) is held whole by
-#: it, a walk over 15 m across is not (the large-scale walks span 25-140 m)
+#: pace (about 1.4 m/s) spans up to 14 m, so a walk over 15 m across is never whole in it.
+#: The ground truth's extent (its larger side) is 4.9-6.3 m on the 22 Vicon sequences of the
+#: lake and 45-48 m on its 10 large-scale walks (DuckDB over tables/samples): the threshold
+#: lies well between; a room log whose estimates drift far enough gets the paths too
 LONG_WALK_M = 15.0
 PATH_FADE = 0.5  #: the path so far: this opacity, a third of the trail's width
 #: with no extent known (the shipped default) the camera follows the ground truth
