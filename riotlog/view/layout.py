@@ -36,7 +36,9 @@ Every setting is one of Lichtblick 1.28.1's panels (``packages/suite-base/src/pa
 which the Foxglove app shares:
 
 - ``ThreeDeeRender/renderables/Poses.ts`` (``foxglove.PoseInFrame``: ``visible``, ``type``
-  ``arrow``, ``color``, ``arrowScale`` [length, shaft, head] m, ``showCovariance``);
+  ``arrow``, ``color``, ``arrowScale`` [length, shaft, head] m, ``showCovariance``; a
+  ``#rrggbbaa`` colour is read by tinycolor, ``color.ts``, and drawn transparent where its
+  alpha is under 1, ``markers/RenderableArrow.ts``);
 - ``ThreeDeeRender/renderables/PoseArrays.ts`` (``foxglove.PosesInFrame``: ``type`` ``line``,
   ``lineWidth`` m, ``gradient`` [oldest, newest]);
 - ``ThreeDeeRender/renderables/SceneEntities.ts`` (``foxglove.SceneUpdate``: ``visible``,
