@@ -137,8 +137,9 @@ DEFAULT_VIEW_M = 16.0
 UNKNOWN_GRID_M = 200  #: with no extent known: the grid's side around world's origin, m
 GRID_MAX_DIVISIONS = 300  #: a grid's lines at most (1 m cells, larger on larger grids)
 ELLIPSE_ALPHA = 0.7  #: the uncertainty ellipse: the version's colour at this opacity
-#: labels: slot k sits LABEL_SLOT_STEP label sizes below slot k - 1 (world -y), so that the
-#: labels of frames at one point do not print over each other; a label is about
+#: labels: slot k sits LABEL_SLOT_STEP label sizes below slot k - 1 (world -y; slot 0 that
+#: far below the frame's point, where ``world``'s label is when the walk starts at its
+#: origin), so that the labels of frames at one point do not print over each other; a label is about
 #: LABEL_CHAR_WIDTH label sizes wide a character (Lichtblick's label font)
 LABEL_SLOT_STEP = 1.3
 LABEL_CHAR_WIDTH = 0.6
@@ -376,11 +377,13 @@ def _trajectory_topics(pose: str, travel: str, trail: str, path: str, tf: str, c
 
 
 def label_offsets(n: int, label_size: float) -> list[list[float]]:
-    """The ``xyzOffset`` (m, in ``world``) of label slots 0..n-1: slot k is k steps of
+    """The ``xyzOffset`` (m, in ``world``) of label slots 0..n-1: slot k is k + 1 steps of
     LABEL_SLOT_STEP label sizes towards world -y, so that labels of frames at one point stack
-    apart (the ground truth slot 0, version i slot i + 1)."""
+    apart (the ground truth slot 0, version i slot i + 1). The frame's own point is left to
+    ``world``'s label: the root takes no offset (CoordinateFrame.ts applies a frame's offset
+    to its transform to its parent), and a large-scale walk starts at world's origin."""
     step = LABEL_SLOT_STEP * label_size
-    return [[0.0, round(-k * step, 3) if k else 0.0, 0.0] for k in range(n)]
+    return [[0.0, round(-(k + 1) * step, 3), 0.0] for k in range(n)]
 
 
 def _panel_3d(versions: list[str], follow: str, extent: Extent | None, preload: int,

@@ -241,8 +241,9 @@ def _label_boxes(three_d: dict) -> dict[str, tuple[float, float, float, float]]:
     boxes = {}
     for key, frame in three_d["transforms"].items():
         name = key.removeprefix("frame:")
-        if name == names.FRAME_WORLD:
-            continue  # the root: it has no offset, and is not where the trajectories start
+        # the root takes no offset (Lichtblick offsets a frame's transform to its parent);
+        # a large-scale walk starts at its origin
+        assert name != names.FRAME_WORLD or "xyzOffset" not in frame
         dx, dy, _ = frame.get("xyzOffset", [0, 0, 0]) if tf.get("editable") else [0, 0, 0]
         half_w = layout.LABEL_CHAR_WIDTH * size * len(name) / 2
         boxes[name] = (dx - half_w, dx + half_w, dy - size / 2, dy + size / 2)
@@ -255,8 +256,8 @@ def test_the_labels_of_frames_at_one_point_do_not_overlap(extent):
     versions = VERSIONS + ["pdr", "a-much-longer-version-name", "x"]
     (three_d,) = panels(layout.build_layout(versions, extent=extent), "3D")
     boxes = _label_boxes(three_d)
-    assert sorted(boxes) == sorted([names.FRAME_GT] + [names.frame_est(v) for v in versions])
-    assert three_d["transforms"][f"frame:{names.FRAME_GT}"]["xyzOffset"] == [0, 0, 0]  # slot 0
+    assert sorted(boxes) == sorted([names.FRAME_WORLD, names.FRAME_GT]
+                                   + [names.frame_est(v) for v in versions])
     items = list(boxes.items())
     for i, (a, (ax0, ax1, ay0, ay1)) in enumerate(items):
         for b, (bx0, bx1, by0, by1) in items[i + 1:]:
@@ -264,7 +265,8 @@ def test_the_labels_of_frames_at_one_point_do_not_overlap(extent):
             assert apart, f"labels {a} and {b} overlap"
     # slot k a step of LABEL_SLOT_STEP label sizes below slot k - 1, in world -y
     size = three_d["scene"]["transforms"]["labelSize"]
-    ys = [three_d["transforms"][f"frame:{names.frame_est(v)}"]["xyzOffset"][1] for v in versions]
+    ys = [three_d["transforms"][f"frame:{f}"]["xyzOffset"][1]
+          for f in [names.FRAME_GT] + [names.frame_est(v) for v in versions]]
     assert np.diff([0.0] + ys) == pytest.approx(-layout.LABEL_SLOT_STEP * size, abs=2e-3)
 
 
