@@ -95,7 +95,7 @@ def print_ingest_report(report) -> None:
 def print_log_info(info) -> None:
     out(f"{info.path}  ({info.size_bytes / 1e6:.2f} MB, {info.chunks} chunks, "
         f"written by {info.library})")
-    seq = info.metadata.get(names.METADATA_SEQUENCE, {})
+    seq = info.record(names.METADATA_SEQUENCE)
     when = ""
     if seq.get(names.START_TIME_KEY) and seq.get(names.TIME_SOURCE_KEY) != names.TIME_SOURCE_NONE:
         prec = seq.get(names.TIME_PRECISION_KEY)
@@ -107,9 +107,9 @@ def print_log_info(info) -> None:
     for c in info.channels:
         t.add_row(str(c.id), c.topic, c.schema, c.encoding, f"{c.messages:,}")
     _out.print(t)
-    for name, values in info.metadata.items():
-        out(f"metadata {name}:")
-        for k, v in values.items():
+    for m in info.metadata:
+        out(f"metadata {m.name}:")
+        for k, v in m.metadata.items():
             out(f"  {k} = {v}")
     for a in info.attachments:
         out(f"attachment {a['name']} ({a['media_type']}, {a['bytes']:,} bytes)")

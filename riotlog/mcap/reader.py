@@ -94,6 +94,15 @@ class ChannelInfo:
 
 
 @dataclass
+class MetadataInfo:
+    """One metadata record: its name and its string map. A log holds several of one name
+    (a ``riotlog.estimate`` record a version), so records are kept as a list, in file order."""
+
+    name: str
+    metadata: dict[str, str]
+
+
+@dataclass
 class LogInfo:
     path: str
     size_bytes: int
@@ -104,18 +113,23 @@ class LogInfo:
     messages: int
     chunks: int
     channels: list[ChannelInfo]
-    metadata: dict[str, dict[str, str]]
+    metadata: list[MetadataInfo]  #: every record, in file order (names repeat)
     attachments: list[dict]
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
         d["channels"] = [c.__dict__ for c in self.channels]
+        d["metadata"] = [m.__dict__ for m in self.metadata]
         d["duration_s"] = (self.end_ns - self.start_ns) / 1e9
         return d
 
     @property
     def topics(self) -> list[str]:
         return [c.topic for c in self.channels]
+
+    def record(self, name: str) -> dict[str, str]:
+        """The first metadata record named ``name`` (empty where there is none)."""
+        return next((m.metadata for m in self.metadata if m.name == name), {})
 
 
 def info(path: Path, *, verify: bool = False) -> LogInfo:
@@ -134,7 +148,7 @@ def info(path: Path, *, verify: bool = False) -> LogInfo:
         chans = [ChannelInfo(c.id, c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
                              c.message_encoding, counts.get(c.id, 0))
                  for c in sorted(s.channels.values(), key=lambda c: c.topic)]
-        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+        meta = [MetadataInfo(m.name, dict(m.metadata)) for m in r.iter_metadata()]
         atts = [{"name": a.name, "media_type": a.media_type, "bytes": a.data_size}
                 for a in sorted(s.attachment_indexes, key=lambda a: a.offset)]
         st = s.statistics
