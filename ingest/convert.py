@@ -23,7 +23,7 @@ import numpy as np
 
 from riotlog import geometry
 from riotlog.errors import InputError
-from riotlog.lake.recording import Recording
+from riotlog.lake.recording import Recording, round_start
 from riotlog.schemas import names
 
 from . import format as fmt
@@ -66,12 +66,18 @@ def to_recording(src: SequenceSource, imu: np.ndarray, gt: np.ndarray,
 
 
 def _dated(rec: Recording, time_cell: str | None) -> Recording:
-    """``rec`` (time from 0) moved onto the recording's unix time that ``time_cell`` gives:
-    sample k at start + k * 10 ms; left from 0 where the cell dates nothing."""
+    """``rec`` (time from 0) moved onto the recording's unix time that ``time_cell`` gives,
+    rounded down to a round instant where the cell dates it coarser than a second (the
+    midnight of its day for +-14 h, the first of its month for +-58 days:
+    :func:`~riotlog.lake.recording.round_start`), so that no viewer shows a date as a
+    measured moment: sample k at that start + k * 10 ms; the cell's own value kept in the
+    log's metadata. Left from 0 where the cell dates nothing."""
     start = fmt.syn_start_time(time_cell) if time_cell is not None else None
     if start is not None:
-        rec.t_ns = rec.t_ns + start[0]
-        rec.time_source, rec.time_precision_ns = names.TIME_SOURCE_SYN, start[1]
+        file_start, precision = start
+        rec.t_ns = rec.t_ns + round_start(file_start, precision)
+        rec.time_source, rec.time_precision_ns = names.TIME_SOURCE_SYN, precision
+        rec.time_file_start_ns = file_start
     return rec
 
 

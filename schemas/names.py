@@ -306,5 +306,15 @@ START_TIME_KEY = "start_time"  #: the first sample's time, RFC 3339 UTC
 START_NS_KEY = "start_ns"  #: the first sample's unix time, ns
 TIME_SOURCE_KEY = "time_source"
 TIME_PRECISION_KEY = "time_precision_s"  #: +- seconds of the absolute time (relative: exact)
+#: the first sample's unix time, ns, as the source file gives it: where that is dated coarser
+#: than a second (syn/ column 0) the log starts at START_NS_KEY, this rounded down to a round
+#: instant (riotlog.lake.recording.round_start); elsewhere the two are equal
+START_NS_FILE_KEY = "start_ns_file"
+#: the start as far as it is known: a month (2017-07), a day (2017-05-23), or the RFC 3339 time
+START_DATE_KEY = "start_date"
+TIME_NOTE_KEY = "time_note"  #: a plain sentence: what the log's time means, how precise it is
+#: JSON list of [start_s, end_s] (seconds from the log's first sample, 2 decimals) where the
+#: ground truth is present, gaps under 1 s not splitting a span
+GT_SPANS_KEY = "gt_spans_s"
 LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/view/layouts/<name>.json, the layouts the package ships
 LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version

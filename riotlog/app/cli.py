@@ -149,9 +149,9 @@ def _cmd_ingest(a: argparse.Namespace) -> int:
 
 def _cmd_info(a: argparse.Namespace) -> int:
     from riotlog.app import console
-    from riotlog.lake import logs
+    from riotlog.lake import loginfo
 
-    result = logs.info(Path(a.log), verify=True)
+    result = loginfo.describe(Path(a.log), verify=True)
     if a.json:
         import json
 

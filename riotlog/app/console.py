@@ -92,15 +92,19 @@ def print_ingest_report(report) -> None:
         err(f"riotlog: {len(failed)} of {len(report.results)} sequences failed (see above)")
 
 
-def print_log_info(info) -> None:
+def print_log_info(desc) -> None:
+    """``desc``: a :class:`riotlog.lake.loginfo.LogDescription`."""
+    from riotlog.lake import loginfo
+
+    info = desc.info
     out(f"{info.path}  ({info.size_bytes / 1e6:.2f} MB, {info.chunks} chunks, "
         f"written by {info.library})")
-    seq = info.record(names.METADATA_SEQUENCE)
-    when = ""
-    if seq.get(names.START_TIME_KEY) and seq.get(names.TIME_SOURCE_KEY) != names.TIME_SOURCE_NONE:
-        prec = seq.get(names.TIME_PRECISION_KEY)
-        when = f"from {seq[names.START_TIME_KEY]}" + (f" (+-{prec} s)" if prec else "") + ", "
-    out(f"time  {when}{(info.end_ns - info.start_ns) / 1e9:.2f} s, {info.messages:,} messages")
+    out(f"time  {loginfo.time_text(desc.time)}, {(info.end_ns - info.start_ns) / 1e9:.2f} s, "
+        f"{info.messages:,} messages")
+    if desc.time["note"]:
+        out(f"      {desc.time['note']}")
+    if desc.ground_truth is not None:
+        out(f"ground truth  {loginfo.ground_truth_text(desc.ground_truth)}")
     t = Table(title="channels", title_justify="left")
     for col in ("id", "topic", "schema", "encoding", "messages"):
         t.add_column(col, justify="right" if col in ("id", "messages") else "left")

@@ -12,10 +12,96 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 
 import numpy as np
 
 from riotlog.schemas import names
+
+
+# --- what a log's clock can say --------------------------------------------------------------
+#: the calendar units a coarsely dated start is rounded down to, shortest first, each with its
+#: length in seconds (a month's longest)
+START_UNITS = (("second", 1), ("minute", 60), ("hour", 3_600), ("day", 86_400),
+               ("month", 31 * 86_400))
+#: each unit's start, as the time note says it, and the date format that names it
+_UNIT_TEXT = {"second": ("the start of its second", "%Y-%m-%dT%H:%M:%SZ"),
+              "minute": ("the start of its minute", "%Y-%m-%dT%H:%MZ"),
+              "hour": ("the start of its hour", "%Y-%m-%dT%H:00Z"),
+              "day": ("the midnight (UTC) of its day", "%Y-%m-%d"),
+              "month": ("the first of its month, 00:00 UTC", "%Y-%m")}
+
+
+def start_unit(precision_ns: int | None) -> str | None:
+    """The calendar unit (one of :data:`START_UNITS`) a start dated to +- ``precision_ns``
+    is rounded down to: the longest no longer than the span the file allows (twice the
+    precision): a day for +-14 h, a month for +-58 days. None where the start is dated to a
+    second or better, or not dated: it is kept as it is."""
+    if precision_ns is None or precision_ns <= names.NS_PER_S:
+        return None
+    return [u for u, s in START_UNITS if s * names.NS_PER_S <= 2 * precision_ns][-1]
+
+
+def round_start(start_ns: int, precision_ns: int | None) -> int:
+    """``start_ns`` (unix ns) rounded down to the start of its :func:`start_unit`, in UTC:
+    a date, not a moment that looks measured; unchanged where the unit is None."""
+    unit = start_unit(precision_ns)
+    if unit is None:
+        return start_ns
+    if unit == "month":
+        d = datetime.fromtimestamp(start_ns // names.NS_PER_S, tz=timezone.utc)
+        return int(datetime(d.year, d.month, 1, tzinfo=timezone.utc).timestamp()) * names.NS_PER_S
+    step = dict(START_UNITS)[unit] * names.NS_PER_S
+    return start_ns - start_ns % step
+
+
+def rfc3339(t_ns: int, *, short: bool = False) -> str:
+    """``t_ns`` (unix ns) as RFC 3339 UTC, to the nanosecond (``short``: its fraction left
+    out where it is zero)."""
+    secs, ns = divmod(int(t_ns), names.NS_PER_S)
+    frac = "" if short and ns == 0 else f".{ns:09d}"
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(secs)) + f"{frac}Z"
+
+
+def start_date(start_ns: int, precision_ns: int | None) -> str:
+    """The start as far as it is known: the month (``2017-07``) or the day (``2017-05-23``)
+    that holds it where it is rounded to one, else its RFC 3339 time."""
+    unit = start_unit(precision_ns)
+    if unit is None:
+        return rfc3339(start_ns)
+    return time.strftime(_UNIT_TEXT[unit][1], time.gmtime(start_ns // names.NS_PER_S))
+
+
+def precision_text(precision_ns: int) -> str:
+    """``precision_ns`` in the unit a reader thinks in: ``58 days``, ``14 h``, ``5 ms``."""
+    s = precision_ns / names.NS_PER_S
+    if s >= 2 * 86_400:
+        return f"{s / 86_400:.0f} days"
+    for unit, length in (("h", 3_600), ("min", 60), ("s", 1)):
+        if s >= length:
+            return f"{s / length:.0f} {unit}"
+    return f"{s * 1e3:.3g} ms"
+
+
+#: what each TIME_SOURCE_* is, in a note
+_SOURCE_TEXT = {names.TIME_SOURCE_SYN: "the syn/ file's time column",
+                names.TIME_SOURCE_IMU: "the IMU file's unix time column"}
+
+
+def time_note(source: str, precision_ns: int | None, start_ns: int, file_start_ns: int) -> str:
+    """A plain sentence: what a log's time means and how precise it is."""
+    if source == names.TIME_SOURCE_NONE or precision_ns is None:
+        return ("the files date nothing: log time counts from 0 (1970-01-01); times relative "
+                "to the first sample are exact")
+    where = _SOURCE_TEXT.get(source, source)
+    unit = start_unit(precision_ns)
+    if unit is None:
+        return f"log time is the recording's unix time, to ±{precision_text(precision_ns)} ({where})"
+    return (f"the recording's date is known to ±{precision_text(precision_ns)} only ({where} "
+            f"is printed with too few digits), so the log starts at {_UNIT_TEXT[unit][0]}, "
+            f"{rfc3339(start_ns, short=True)}: a round instant, not a measured moment; the file gives "
+            f"{rfc3339(file_start_ns, short=True)} ({names.START_NS_FILE_KEY}); times relative to the first "
+            f"sample are exact")
 
 
 @dataclass
@@ -55,18 +141,24 @@ class Recording:
     #: per-sequence figures for the sequences table (the Tango alignment's), column -> value
     figures: dict = field(default_factory=dict)
     time_source: str = names.TIME_SOURCE_NONE  #: where t_ns's absolute time comes from
-    #: +- ns of t_ns's absolute time (the spacing of samples is exact); None: no date
+    #: +- ns of the source's absolute time (the spacing of samples is exact); None: no date
     time_precision_ns: int | None = None
+    #: the first sample's unix time ns as the source gives it, where t_ns starts at it
+    #: rounded down (:func:`round_start`); None: t_ns[0]
+    time_file_start_ns: int | None = None
 
     def clock_metadata(self) -> dict[str, str]:
         """The METADATA_SEQUENCE entries that say what the log's clock means."""
         start = int(self.t_ns[0]) if self.n else 0
-        secs, ns = divmod(start, names.NS_PER_S)
-        stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(secs)) + f".{ns:09d}Z"
+        file_start = start if self.time_file_start_ns is None else int(self.time_file_start_ns)
         prec = ("" if self.time_precision_ns is None
                 else f"{self.time_precision_ns / names.NS_PER_S:.9f}".rstrip("0").rstrip("."))
-        return {names.START_TIME_KEY: stamp, names.START_NS_KEY: str(start),
-                names.TIME_SOURCE_KEY: self.time_source, names.TIME_PRECISION_KEY: prec}
+        return {names.START_TIME_KEY: rfc3339(start), names.START_NS_KEY: str(start),
+                names.TIME_SOURCE_KEY: self.time_source, names.TIME_PRECISION_KEY: prec,
+                names.START_NS_FILE_KEY: str(file_start),
+                names.START_DATE_KEY: start_date(start, self.time_precision_ns),
+                names.TIME_NOTE_KEY: time_note(self.time_source, self.time_precision_ns, start,
+                                               file_start)}
 
     @property
     def imu_fields(self) -> tuple[str, ...]:

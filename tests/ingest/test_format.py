@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from riotlog.ingest import format as fmt
+from riotlog.lake import recording
 from riotlog.schemas import names
 
 S = names.NS_PER_S
@@ -21,6 +22,24 @@ def test_column_zero_is_the_unix_time_in_10_ms_units(cell, start_s, precision_s)
     start, precision = fmt.syn_start_time(cell)
     assert start == start_s * S  # exact: decimal arithmetic, no float rounding
     assert precision == round(precision_s * S)
+
+
+@pytest.mark.parametrize("cell, log_start, date", [
+    ("1.4955e+11", "2017-05-23T00:00:00Z", "2017-05-23"),  # 00:40, +-14 h: its day
+    ("1.4956e+11", "2017-05-24T00:00:00Z", "2017-05-24"),  # 04:26:40
+    ("1.5145e+11", "2017-12-28T00:00:00Z", "2017-12-28"),  # 22:26:40: its day, not the next
+    ("1.501e+11", "2017-07-25T00:00:00Z", "2017-07-25"),  # 16:26:40, +-6 days: its day
+    ("1.50E+11", "2017-07-01T00:00:00Z", "2017-07"),  # 07-14 02:40, +-58 days: its month
+    ("1.53E+11", "2018-06-01T00:00:00Z", "2018-06"),  # 06-26 17:20
+    ("1.495512e+11", "2017-05-23T04:00:00Z", "2017-05-23T04:00Z"),  # 04:00, +-8 min: minute
+    ("149550000000", "2017-05-23T00:40:00Z", "2017-05-23T00:40:00.000000000Z"),  # 10 ms: kept
+], ids=lambda v: str(v))
+def test_a_coarse_date_starts_the_log_at_a_round_instant(cell, log_start, date):
+    start, precision = fmt.syn_start_time(cell)
+    rounded = recording.round_start(start, precision)
+    assert recording.rfc3339(rounded, short=True) == log_start
+    assert 0 <= start - rounded < 31 * 86_400 * S  # down, by less than a month
+    assert recording.start_date(rounded, precision) == date
 
 
 @pytest.mark.parametrize("cell", ["0", "0.0", "", "-1.4955e+11", "nan", "inf", "x",

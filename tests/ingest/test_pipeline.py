@@ -7,6 +7,8 @@ import os
 import signal
 import subprocess
 import sys
+from datetime import datetime, timezone
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +36,21 @@ def _hidden(lake: Path) -> list[Path]:
     return [p for p in lake.rglob(".*") if names.LAKE_LOCKS not in p.relative_to(lake).parts]
 
 
+def _log_start_ns(imu_path: Path) -> tuple[int, int]:
+    """(the log's first sample time, the file's own) in unix ns: the file's column 0 is the
+    unix time in 10 ms units, printed with 3 to 5 significant digits (+-58 days to +-14 h),
+    so the log starts at the first of that month, 00:00 UTC (3 digits), or at that day's
+    midnight, UTC (4 or 5)."""
+    cell = Decimal(imu_path.read_text().split(",", 1)[0])
+    digits = len(cell.as_tuple().digits)
+    assert 3 <= digits <= 5, cell
+    file_ns = int(cell * fmt.SYN_TIME_UNIT_NS)
+    day = datetime.fromtimestamp(file_ns // names.NS_PER_S, tz=timezone.utc).replace(
+        hour=0, minute=0, second=0)
+    start = day.replace(day=1) if digits == 3 else day
+    return int(start.timestamp()) * names.NS_PER_S, file_ns
+
+
 def check_lake_against_sources(root: Path, lake: Path) -> None:
     """Every CSV row is in the samples table and in /imu, values equal after conversion;
     logs read back with CRCs; attachments are byte-identical to the sources."""
@@ -54,9 +71,10 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
         assert counts[src.seq_id] == n == seqs[src.seq_id]["n_samples"]
         s = pl.read_parquet(tables.samples_path(lake, src.seq_id))
         assert s["sample"].to_list() == list(range(n))
-        # the samples table is on the log's clock: its t_ns joins the log's messages
-        assert s["t_ns"].to_list() == [int(imu[0, 0]) * fmt.SYN_TIME_UNIT_NS
-                                       + k * names.SYN_PERIOD_NS for k in range(n)]
+        # the samples table is on the log's clock: its t_ns joins the log's messages; the
+        # recording's date rounded down to what the file's digits can say, then 10 ms a row
+        start, file_start = _log_start_ns(src.imu_path)
+        assert s["t_ns"].to_list() == [start + k * names.SYN_PERIOD_NS for k in range(n)]
         f32 = np.float32
         assert np.array_equal(s.select("gyro_x", "gyro_y", "gyro_z").to_numpy(), imu[:, 4:7].astype(f32))
         acc = (-(imu[:, 7:10] + imu[:, 10:13]) * names.G).astype(f32)
@@ -72,8 +90,7 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
             gyro, poses = [], []
             for schema, channel, m in r.iter_messages(topics=[names.TOPIC_IMU, names.TOPIC_GT_POSE]):
                 msg = ch.decoder(schema.name, schema.data)(m.data)
-                # log time: the recording's unix time from column 0 (10 ms units), + 10 ms a row
-                start = int(imu[0, 0]) * fmt.SYN_TIME_UNIT_NS
+                # log time: the recording's rounded date from column 0, + 10 ms a row
                 assert msg.timestamp.seconds * names.NS_PER_S + msg.timestamp.nanos == m.log_time
                 if channel.topic == names.TOPIC_IMU:
                     assert m.log_time == start + msg.sample * names.SYN_PERIOD_NS
@@ -89,6 +106,8 @@ def check_lake_against_sources(root: Path, lake: Path) -> None:
                             src.vicon_path.name: src.vicon_path.read_bytes()}
             [meta] = [m for m in r.iter_metadata() if m.name == names.METADATA_SEQUENCE]
             assert meta.metadata["seq_id"] == src.seq_id
+            assert (meta.metadata[names.START_NS_KEY], meta.metadata[names.START_NS_FILE_KEY]) \
+                == (str(start), str(file_start))
             counts_by_topic = {summary.channels[c].topic: k
                                for c, k in summary.statistics.channel_message_counts.items()}
             assert counts_by_topic[names.TOPIC_IMU] == n

@@ -144,6 +144,10 @@ def test_tango_is_aligned_interpolated_and_flagged(lake):
     assert meta["gt_source"] == names.GT_TANGO and meta["tango_lag"] == "0"
     assert (meta[names.TIME_SOURCE_KEY], meta[names.START_NS_KEY]) == (names.TIME_SOURCE_IMU,
                                                                       str(t[0]))
+    # an exact clock is not rounded: the file's first time is the log's, to the 10 ms
+    assert meta[names.START_NS_FILE_KEY] == str(t[0])
+    assert meta[names.START_DATE_KEY] == meta[names.START_TIME_KEY]
+    assert "±5 ms" in meta[names.TIME_NOTE_KEY] and "round" not in meta[names.TIME_NOTE_KEY]
     seq, gt = infer.read_sequence(lake / r["log_path"])
     assert seq.n == s.num_rows and np.isnan(gt).any() and np.isfinite(seq.pos0).all()
 

@@ -49,8 +49,9 @@ def test_ingested_log_reads_to_the_footer_and_decodes(node_reader, tmp_path):
     pose = out["decoded"][names.TOPIC_GT_POSE]
     assert pose["frame_id"] == names.FRAME_WORLD
     # the second pose, on the recording's own clock: write_pair's column 0 is 1.4955e11 x 10 ms
+    # (2017-05-23T00:40Z, +-14 h), so the log starts at that day's midnight, UTC
     t0 = int(logs.read_all(log).topic(names.TOPIC_GT_POSE).log_time[0])
-    assert t0 == 1_495_500_000 * names.NS_PER_S
+    assert t0 == 1_495_497_600 * names.NS_PER_S
     assert pose["timestamp"] == dict(zip(("seconds", "nanos"),
                                          divmod(t0 + names.SYN_PERIOD_NS, names.NS_PER_S)))
     assert np.isclose(pose["pose"]["position"]["x"], 0.01, atol=1e-4)  # vicon_rows walks along x

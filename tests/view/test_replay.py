@@ -27,8 +27,10 @@ from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from tests.helpers.raw import write_pair
 
-T0 = 1_495_500_000 * 10**9  # unix time of the handheld log's first sample (1.4955e+11 x 10 ms)
-T0_B = 1_501_100_000 * 10**9  # the pocket log's (1.5011e+11 x 10 ms)
+#: unix time of the handheld log's first sample: its file dates it 1.4955e+11 x 10 ms
+#: (2017-05-23T00:40Z, +-14 h), so the log starts at that day's midnight, UTC
+T0 = 1_495_497_600 * 10**9
+T0_B = 1_501_027_200 * 10**9  # the pocket log's: 1.5011e+11 x 10 ms (2017-07-26T20:13Z), its day
 
 N = 600  # samples a sequence: 6 s of log time
 FAST = 100.0  # replay speed of the tests that read a whole log: 60 ms a pass
