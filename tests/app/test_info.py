@@ -49,3 +49,45 @@ def test_every_estimate_record_is_listed_in_file_order(log, capsys):
     assert headings == [f"metadata {name}:" for name, _ in want]
     versions = [line.split(" = ")[1] for line in text.splitlines() if line.startswith("  version = ")]
     assert versions == list(VERSIONS)
+
+
+def _with_sequence_keys(log: Path, out: Path, **keys: str) -> Path:
+    """A copy of ``log`` at ``out`` whose riotlog.sequence record has ``keys`` set."""
+    import shutil
+
+    shutil.copyfile(log, out)
+    seq = logs.info(out).record(names.METADATA_SEQUENCE)
+    logs.rewrite_log(out, keep_metadata_record=lambda m: m.name != names.METADATA_SEQUENCE,
+                     add=lambda w: w.add_metadata(names.METADATA_SEQUENCE, {**seq, **keys}))
+    return out
+
+
+@pytest.mark.parametrize("spans, duration, line", [
+    ([[12.3, 150.4]], "169.40", "12.3-150.4 s of 169.4 s (starts 12.3 s late, ends 19.0 s early)"),
+    ([[1.5, 8.0], [9.6, 10.2]], "11.99",
+     "1.5-8.0, 9.6-10.2 s of 12.0 s (starts 1.5 s late, pauses 1.6 s at 8.0 s, ends 1.8 s early)"),
+    ([[0.0, 11.99]], "11.99", "0.0-12.0 s of 12.0 s (the whole log)"),
+    ([[0.4, 11.5]], "11.99", "0.4-11.5 s of 12.0 s (the whole log)"),  # within 1 s at both ends
+    ([], "11.99", "none in 12.0 s"),
+], ids=["ends-early", "pauses", "whole", "within-1-s", "none"])
+def test_info_says_where_the_ground_truth_is(log, tmp_path, capsys, spans, duration, line):
+    copy = _with_sequence_keys(log, tmp_path / "gt.mcap", duration_s=duration,
+                               **{names.GT_SPANS_KEY: json.dumps(spans)})
+    text = _info(copy, capsys).splitlines()
+    assert [x for x in text if x.startswith("ground truth  ")] == [f"ground truth  {line}"]
+    got = json.loads(_info(copy, capsys, "--json"))["ground_truth"]
+    assert got["spans_s"] == spans and got["log_s"] == float(duration)
+    if spans:
+        assert got["starts_late_s"] == spans[0][0]
+        assert got["ends_early_s"] == round(float(duration) - spans[-1][1], 2)
+        assert got["pauses_s"] == [[a[1], b[0]] for a, b in zip(spans, spans[1:])]
+
+
+def test_info_without_the_spans_says_nothing_of_them(log, tmp_path, capsys):
+    assert names.GT_SPANS_KEY not in logs.info(log).record(names.METADATA_SEQUENCE)
+    assert not any(x.startswith("ground truth") for x in _info(log, capsys).splitlines())
+    assert json.loads(_info(log, capsys, "--json"))["ground_truth"] is None
+    bad = _with_sequence_keys(log, tmp_path / "bad.mcap", **{names.GT_SPANS_KEY: "[[1, 2"})
+    text = _info(bad, capsys).splitlines()  # still exit status 0: the rest of the log is shown
+    assert f"ground truth  {names.GT_SPANS_KEY} is '[[1, 2': expected a JSON list of " \
+           "[start_s, end_s]" in text
