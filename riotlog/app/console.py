@@ -10,7 +10,6 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from riotlog.schemas import names
 
 # tables keep their columns when stdout is a file or a pipe
 # no file given: rich writes to whatever sys.stdout / sys.stderr are at the time

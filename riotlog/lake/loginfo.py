@@ -46,11 +46,12 @@ def _precision_ns(text: str | None) -> int | None:
 def clock(seq: dict[str, str], first_ns: int) -> dict:
     """What the log's time means, from its sequence record (``first_ns``: the first message's
     time, where the record says nothing): the source, the first sample's time and the file's,
-    the date as far as it is known, the precision (s) and the unit the start is rounded to."""
-    source = seq.get(names.TIME_SOURCE_KEY) or names.TIME_SOURCE_NONE
+    the date as far as it is known, the precision (s) and the unit the start is rounded to.
+    ``source`` None: not a riotlog log (no sequence record), nothing said of its clock."""
+    source = seq.get(names.TIME_SOURCE_KEY) or (names.TIME_SOURCE_NONE if seq else None)
     start = int(seq.get(names.START_NS_KEY) or first_ns)
     precision = _precision_ns(seq.get(names.TIME_PRECISION_KEY))
-    if source == names.TIME_SOURCE_NONE:
+    if source in (names.TIME_SOURCE_NONE, None):
         precision = None
     return {"source": source, "start_ns": start, "start_time": recording.rfc3339(start),
             "start_ns_file": int(seq.get(names.START_NS_FILE_KEY) or start),

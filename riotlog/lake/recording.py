@@ -95,13 +95,14 @@ def time_note(source: str, precision_ns: int | None, start_ns: int, file_start_n
                 "to the first sample are exact")
     where = _SOURCE_TEXT.get(source, source)
     unit = start_unit(precision_ns)
+    prec = precision_text(precision_ns)
     if unit is None:
-        return f"log time is the recording's unix time, to ±{precision_text(precision_ns)} ({where})"
-    return (f"the recording's date is known to ±{precision_text(precision_ns)} only ({where} "
-            f"is printed with too few digits), so the log starts at {_UNIT_TEXT[unit][0]}, "
-            f"{rfc3339(start_ns, short=True)}: a round instant, not a measured moment; the file gives "
-            f"{rfc3339(file_start_ns, short=True)} ({names.START_NS_FILE_KEY}); times relative to the first "
-            f"sample are exact")
+        return f"log time is the recording's unix time, to ±{prec} ({where})"
+    start, file_start = rfc3339(start_ns, short=True), rfc3339(file_start_ns, short=True)
+    return (f"the recording's date is known to ±{prec} only ({where} is printed with too few "
+            f"digits), so the log starts at {_UNIT_TEXT[unit][0]}, {start}: a round instant, "
+            f"not a measured moment; the file gives {file_start} ({names.START_NS_FILE_KEY}); "
+            f"times relative to the first sample are exact")
 
 
 @dataclass

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from riotlog.app import cli
-from riotlog.lake import logs
+from riotlog.lake import logs, recording
 from riotlog.schemas import names
 from tests.helpers.lakes import make_lake, seq_ids
 
@@ -43,11 +43,12 @@ def test_every_estimate_record_is_listed_in_file_order(log, capsys):
                     *((names.METADATA_ESTIMATE, v) for v in VERSIONS)]
     got = json.loads(_info(log, capsys, "--json"))["metadata"]
     assert [(m["name"], m["metadata"].get("version")) for m in got] == want
-    assert got[1]["metadata"]["method"] == VERSIONS[0] and got[2]["metadata"]["method"] == VERSIONS[1]
+    assert [m["metadata"].get("method") for m in got[1:]] == list(VERSIONS)
     text = _info(log, capsys)
     headings = [line for line in text.splitlines() if line.startswith("metadata ")]
     assert headings == [f"metadata {name}:" for name, _ in want]
-    versions = [line.split(" = ")[1] for line in text.splitlines() if line.startswith("  version = ")]
+    versions = [line.split(" = ")[1] for line in text.splitlines()
+                if line.startswith("  version = ")]
     assert versions == list(VERSIONS)
 
 
@@ -91,3 +92,16 @@ def test_info_without_the_spans_says_nothing_of_them(log, tmp_path, capsys):
     text = _info(bad, capsys).splitlines()  # still exit status 0: the rest of the log is shown
     assert f"ground truth  {names.GT_SPANS_KEY} is '[[1, 2': expected a JSON list of " \
            "[start_s, end_s]" in text
+
+
+def test_info_of_a_log_without_a_sequence_record_claims_no_clock(log, tmp_path, capsys):
+    import shutil
+
+    bare = tmp_path / "bare.mcap"
+    shutil.copyfile(log, bare)
+    logs.rewrite_log(bare, keep_metadata_record=lambda m: m.name != names.METADATA_SEQUENCE)
+    first = logs.info(bare).start_ns
+    line = _info(bare, capsys).splitlines()[1]
+    assert line.startswith(f"time  from {recording.rfc3339(first)}, ")
+    got = json.loads(_info(bare, capsys, "--json"))["time"]
+    assert got["source"] is None and got["precision_s"] is None and got["note"] is None
