@@ -10,7 +10,6 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from riotlog.schemas import names
 
 # tables keep their columns when stdout is a file or a pipe
 # no file given: rich writes to whatever sys.stdout / sys.stderr are at the time
@@ -92,24 +91,28 @@ def print_ingest_report(report) -> None:
         err(f"riotlog: {len(failed)} of {len(report.results)} sequences failed (see above)")
 
 
-def print_log_info(info) -> None:
+def print_log_info(desc) -> None:
+    """``desc``: a :class:`riotlog.lake.loginfo.LogDescription`."""
+    from riotlog.lake import loginfo
+
+    info = desc.info
     out(f"{info.path}  ({info.size_bytes / 1e6:.2f} MB, {info.chunks} chunks, "
         f"written by {info.library})")
-    seq = info.metadata.get(names.METADATA_SEQUENCE, {})
-    when = ""
-    if seq.get(names.START_TIME_KEY) and seq.get(names.TIME_SOURCE_KEY) != names.TIME_SOURCE_NONE:
-        prec = seq.get(names.TIME_PRECISION_KEY)
-        when = f"from {seq[names.START_TIME_KEY]}" + (f" (+-{prec} s)" if prec else "") + ", "
-    out(f"time  {when}{(info.end_ns - info.start_ns) / 1e9:.2f} s, {info.messages:,} messages")
+    out(f"time  {loginfo.time_text(desc.time)}, {(info.end_ns - info.start_ns) / 1e9:.2f} s, "
+        f"{info.messages:,} messages")
+    if desc.time["note"]:
+        out(f"      {desc.time['note']}")
+    if desc.ground_truth is not None:
+        out(f"ground truth  {loginfo.ground_truth_text(desc.ground_truth)}")
     t = Table(title="channels", title_justify="left")
     for col in ("id", "topic", "schema", "encoding", "messages"):
         t.add_column(col, justify="right" if col in ("id", "messages") else "left")
     for c in info.channels:
         t.add_row(str(c.id), c.topic, c.schema, c.encoding, f"{c.messages:,}")
     _out.print(t)
-    for name, values in info.metadata.items():
-        out(f"metadata {name}:")
-        for k, v in values.items():
+    for m in info.metadata:
+        out(f"metadata {m.name}:")
+        for k, v in m.metadata.items():
             out(f"  {k} = {v}")
     for a in info.attachments:
         out(f"attachment {a['name']} ({a['media_type']}, {a['bytes']:,} bytes)")
