@@ -196,3 +196,52 @@ def xy_ellipse(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r = np.hypot(0.5 * (a - d), b)
     return (np.sqrt(mean + r), np.sqrt(np.maximum(mean - r, 0.0)),
             0.5 * np.arctan2(2.0 * b, a - d))
+
+
+# --- the direction of travel: the arrows of the /gt/travel and /est/V/travel channels ---
+#: travel_yaw's defaults: riotlog.schemas.names.TRAVEL_WINDOW_S and TRAVEL_MIN_SPEED_M_S
+#: (the foundation imports no stage; tests/test_geometry.py checks that they agree)
+TRAVEL_WINDOW_S = 1.0
+TRAVEL_MIN_SPEED_M_S = 0.2
+
+
+def travel_yaw(t_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray | None = None, *,
+               window_s: float = TRAVEL_WINDOW_S,
+               min_speed: float = TRAVEL_MIN_SPEED_M_S) -> np.ndarray:
+    """(n,) rad in [-pi, pi): the direction of travel of a trajectory, the angle from x
+    towards y of its horizontal displacement over the last ``window_s`` seconds
+    (1 s): ``pos(t) - pos(t - window_s)``, from the earliest sample
+    where less than that is there.
+
+    Where the horizontal speed over that span is under ``min_speed`` m/s
+    (0.2 m/s), or positions are NaN, the last direction is held;
+    before the first movement, the first direction of travel; a trajectory that never moves
+    keeps the yaw of its first pose's +x axis (``quat`` (n, 4) or (4,) w, x, y, z; 0 without
+    one). ``t_ns`` (n,) int ns, non-decreasing; ``pos`` (n, >= 2) m.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    p = np.asarray(pos, dtype=np.float64)[:, :2]
+    n = t.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    back = np.searchsorted(t, t - round(window_s * 1e9), side="left")  # (n,) earliest in the span
+    d = p - p[back]  # (n, 2) m
+    dt = (t - t[back]) / 1e9
+    with np.errstate(invalid="ignore", divide="ignore"):
+        speed = np.hypot(d[:, 0], d[:, 1]) / dt
+    moving = (dt > 0) & np.isfinite(speed) & (speed >= min_speed)
+    if not moving.any():
+        if quat is None:
+            return np.zeros(n)
+        q = np.asarray(quat, dtype=np.float64).reshape(-1, 4)[0]
+        x = rotate(q, np.array([1.0, 0.0, 0.0]))
+        return np.full(n, wrap_angle(np.arctan2(x[1], x[0])))
+    last = np.where(moving, np.arange(n), -1)
+    last = np.maximum.accumulate(last)  # (n,) the latest moving sample at or before each
+    last[last < 0] = int(np.flatnonzero(moving)[0])  # before the first movement: its direction
+    return wrap_angle(np.arctan2(d[last, 1], d[last, 0]))
+
+
+def yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    """(n, 4) w, x, y, z: rotations by ``yaw`` (n,) rad about world z (+x turned to ``yaw``)."""
+    return axis_angle_quat("z", np.asarray(yaw, dtype=np.float64))

@@ -5,6 +5,8 @@ Nothing else in the project spells a topic or a table name as a literal.
 
 from __future__ import annotations
 
+import math
+
 # --- time -------------------------------------------------------------------------------
 NS_PER_S = 1_000_000_000
 #: OxIOD ``syn/`` files are resampled onto one 100 Hz clock: sample k is at k * 10 ms.
@@ -38,6 +40,13 @@ TOPIC_IMU = "/imu"  #: riotlog.Imu at 100 Hz
 TOPIC_GT_POSE = "/gt/pose"  #: foxglove.PoseInFrame at 100 Hz, world frame
 TOPIC_GT_TRAIL = "/gt/trail"  #: foxglove.PosesInFrame, the recent path (see TRAIL_*)
 TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone_gt at TF_RATE_HZ
+#: foxglove.PoseInFrame at 100 Hz: the ground truth's position, turned to its direction of
+#: travel (riotlog.geometry.travel_yaw), so that its +x arrow points the way it goes
+TOPIC_GT_TRAVEL = "/gt/travel"
+TOPIC_GT_PATH = "/gt/path"  #: foxglove.PosesInFrame, the whole path so far (see PATH_*)
+#: foxglove.SceneUpdate, only where the ground truth does not cover the log: where it
+#: stops, resumes or starts late (entity GT_STATUS_ENTITY_ID)
+TOPIC_GT_STATUS = "/gt/status"
 EST_PREFIX = "/est/"
 
 
@@ -73,6 +82,23 @@ def topic_est_covariance(version: str) -> str:
     return f"{EST_PREFIX}{version}/covariance"
 
 
+def topic_est_travel(version: str) -> str:
+    """foxglove.PoseInFrame, one a pose: the pose's position, turned to its direction of
+    travel (:func:`riotlog.geometry.travel_yaw`): the arrow of +x points the way it goes."""
+    return f"{EST_PREFIX}{version}/travel"
+
+
+def topic_est_path(version: str) -> str:
+    """foxglove.PosesInFrame at PATH_RATE_HZ: the whole path so far (see PATH_*)."""
+    return f"{EST_PREFIX}{version}/path"
+
+
+def topic_est_ellipse(version: str) -> str:
+    """foxglove.SceneUpdate at ELLIPSE_RATE_HZ, where the version has a covariance: the x-y
+    2-sigma ellipse at the pose (see ELLIPSE_*)."""
+    return f"{EST_PREFIX}{version}/ellipse"
+
+
 #: Transforms at 20 Hz: viewers interpolate between them, and the poses are at 100 Hz.
 TF_RATE_HZ = 20
 
@@ -83,6 +109,37 @@ TRAIL_RATE_HZ = 2
 TRAIL_SPAN_S = 10
 TRAIL_STEP = 20  #: samples between two poses of a trail (0.2 s at 100 Hz)
 
+#: The direction of travel (riotlog.geometry.travel_yaw, the /gt/travel and /est/V/travel
+#: channels): of the horizontal displacement over the last TRAVEL_WINDOW_S seconds, held
+#: while its speed is under TRAVEL_MIN_SPEED_M_S
+TRAVEL_WINDOW_S = 1.0
+TRAVEL_MIN_SPEED_M_S = 0.2
+
+#: The path channels (/gt/path, /est/V/path) hold, at PATH_RATE_HZ, the whole path from its
+#: first sample to now: a pose every PATH_STEP samples, the current sample last. A log's
+#: size grows with the square of its length here (the trail's grows linearly).
+PATH_RATE_HZ = 1
+PATH_STEP = 50  #: samples between two poses of a path (0.5 s at 100 Hz)
+
+#: /est/V/ellipse: at ELLIPSE_RATE_HZ, one entity ELLIPSE_ENTITY_ID, a LINE_LOOP of
+#: ELLIPSE_POINTS points on the x-y ellipse holding 95.45% (ELLIPSE_SIGMA_SCALE times the
+#: 1-sigma semi-axes of riotlog.geometry.xy_ellipse: the one riotlog eval's cover_2sigma counts)
+ELLIPSE_RATE_HZ = 5
+ELLIPSE_ENTITY_ID = "ellipse"
+ELLIPSE_POINTS = 48
+#: 2.486: the square root of the chi-square (2 degrees of freedom) quantile of 95.45%, the
+#: value riotlog.eval.metrics.COVER_CHI2 is the square of
+ELLIPSE_SIGMA_SCALE = math.sqrt(-2.0 * math.log(math.erfc(math.sqrt(2.0))))
+ELLIPSE_COLOR = "#808080"  #: grey, opaque: a layout's topic colour overrides it a version
+ELLIPSE_THICKNESS_PX = 2.0
+
+#: /gt/status: its entity, and the shortest start, end or pause of the ground truth it marks
+GT_STATUS_ENTITY_ID = "gt-status"
+GT_STATUS_MIN_GAP_S = 1.0  #: ground truth missing for less than this is not a stop
+GT_STATUS_FONT_PX = 14.0
+GT_STATUS_COLOR = "#ff8c00"  #: orange: the text and the marker
+GT_STATUS_MARKER_M = 0.3  #: the marker's edge at the last ground-truth position, m
+
 # --- channel schemas --------------------------------------------------------------------
 SCHEMA_IMU = "riotlog.Imu"
 SCHEMA_ERROR = "riotlog.PositionError"
@@ -90,6 +147,7 @@ SCHEMA_COVARIANCE = "riotlog.PositionCovariance"
 SCHEMA_POSE = "foxglove.PoseInFrame"
 SCHEMA_POSES = "foxglove.PosesInFrame"
 SCHEMA_TF = "foxglove.FrameTransform"
+SCHEMA_SCENE_UPDATE = "foxglove.SceneUpdate"  #: /est/V/ellipse, /gt/status
 SCHEMA_COMPRESSED_IMAGE = "foxglove.CompressedImage"  #: every viewer's Image panel shows it
 IMAGE_FORMAT_PNG = "png"
 ENCODING_PROTOBUF = "protobuf"
@@ -306,5 +364,9 @@ START_TIME_KEY = "start_time"  #: the first sample's time, RFC 3339 UTC
 START_NS_KEY = "start_ns"  #: the first sample's unix time, ns
 TIME_SOURCE_KEY = "time_source"
 TIME_PRECISION_KEY = "time_precision_s"  #: +- seconds of the absolute time (relative: exact)
+#: key of the METADATA_SEQUENCE record: JSON list of [start_s, end_s] (seconds from the log's
+#: first sample, 2 decimals) where the ground truth is present, gaps under
+#: GT_STATUS_MIN_GAP_S not splitting a span (written on every log)
+GT_SPANS_KEY = "gt_spans_s"
 LAYOUTS_PACKAGE_DIR = "layouts"  #: riotlog/view/layouts/<name>.json, the layouts the package ships
 LAYOUT_DEFAULT = "default.json"  #: the shipped layout: ground truth and IMU, no estimate version

@@ -149,6 +149,219 @@ def encode_trail(
     return pb.concat(_timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD), *poses)
 
 
+def encode_travel(t_ns: np.ndarray, pos: np.ndarray, quat_wxyz: np.ndarray) -> pb.Encoded:
+    """foxglove.PoseInFrame in the world frame: each pose's position, its orientation turned
+    to the trajectory's direction of travel (:func:`riotlog.geometry.travel_yaw`; ``quat``
+    only for a trajectory that never moves), so that its +x arrow points the way it goes."""
+    yaw = geometry.travel_yaw(t_ns, pos, quat_wxyz, window_s=names.TRAVEL_WINDOW_S,
+                              min_speed=names.TRAVEL_MIN_SPEED_M_S)
+    return encode_pose_in_frame(t_ns, pos, geometry.yaw_quat(yaw))
+
+
+def path_indices(n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where path messages go and what each one draws.
+
+    Returns ``at`` (m,) the sample index of each path message (one every
+    ``SYN_RATE_HZ // PATH_RATE_HZ`` samples, and the last sample), ``grid`` (g,) the samples
+    a path draws (every ``PATH_STEP``-th), and ``before`` (m,) how many of ``grid`` message i
+    draws (those before its own sample, which it draws last).
+    """
+    every = names.SYN_RATE_HZ // names.PATH_RATE_HZ
+    at = np.arange(0, n_samples, every, dtype=np.int64)
+    if n_samples and at[-1] != n_samples - 1:
+        at = np.append(at, n_samples - 1)
+    grid = np.arange(0, n_samples, names.PATH_STEP, dtype=np.int64)
+    before = -(-at // names.PATH_STEP)  # ceil: the grid samples < at
+    return at, grid, before
+
+
+def _path_pose(field: int, pos: np.ndarray) -> pb.Encoded:
+    """A foxglove.Pose at ``pos``, orientation identity: w = 1, the rest left out (0)."""
+    ones = np.ones((pos.shape[0], 1))
+    return pb.field_message(field, pb.concat(_vec(1, pos),
+                                             pb.field_message(2, pb.fields_double(4, ones))))
+
+
+def encode_path(t_ns: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, pb.Encoded]:
+    """foxglove.PosesInFrame of the whole path so far: ``(at, messages)``, message i at sample
+    ``at[i]`` (:func:`path_indices`) holding the poses of every ``PATH_STEP``-th sample before
+    it, then its own. Each pose of the grid is encoded once; a message is a prefix of those
+    bytes (the same in every message that holds them) and its own pose."""
+    n = t_ns.shape[0]
+    at, grid, before = path_indices(n)
+    data, rows, _ = _path_pose(3, pos[grid]).run()  # rows[k]: the bytes of the first k poses
+    blob = np.frombuffer(bytes(data), dtype=np.uint8)
+    m = at.shape[0]
+    prefix = pb.Encoded(m, [(pb.OP_BYTES, 0, 1)],
+                        icols=[np.zeros(m, dtype=np.int64), rows[before]], blob=blob)
+    return at, pb.concat(_timestamp(1, t_ns[at]), pb.field_string(2, m, names.FRAME_WORLD),
+                         prefix, _path_pose(3, pos[at]))
+
+
+def _rgba(hex_color: str) -> tuple[float, float, float, float]:
+    """``#rrggbb`` as foxglove.Color's r, g, b, a in [0, 1] (opaque)."""
+    h = hex_color.lstrip("#")
+    return (*(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4)), 1.0)
+
+
+def _color(field: int, n: int, hex_color: str) -> pb.Encoded:
+    return pb.field_message(field, pb.fields_double(1, np.tile(_rgba(hex_color), (n, 1))))
+
+
+def ellipse_points(pos: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(n, ELLIPSE_POINTS, 3) m: points on the x-y ellipse holding 95.45% of each (n, 3, 3)
+    covariance (``ELLIPSE_SIGMA_SCALE`` times the 1-sigma semi-axes of
+    :func:`riotlog.geometry.xy_ellipse`), around each position (n, 3), at its height."""
+    major, minor, angle = geometry.xy_ellipse(cov)
+    theta = 2.0 * np.pi * np.arange(names.ELLIPSE_POINTS) / names.ELLIPSE_POINTS  # (k,)
+    a = names.ELLIPSE_SIGMA_SCALE * major[:, None] * np.cos(theta)[None, :]  # (n, k) along major
+    b = names.ELLIPSE_SIGMA_SCALE * minor[:, None] * np.sin(theta)[None, :]  # along minor
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    out = np.empty((pos.shape[0], names.ELLIPSE_POINTS, 3))
+    out[:, :, 0] = pos[:, None, 0] + a * c - b * s
+    out[:, :, 1] = pos[:, None, 1] + a * s + b * c
+    out[:, :, 2] = pos[:, None, 2]
+    return out
+
+
+#: foxglove.LinePrimitive.Type.LINE_LOOP; foxglove.SceneEntityDeletion.Type.MATCHING_ID
+LINE_LOOP = 1
+
+
+def ellipse_indices(n_samples: int) -> np.ndarray:
+    """The sample indices of the ellipse messages: one every ``SYN_RATE_HZ // ELLIPSE_RATE_HZ``."""
+    return np.arange(0, n_samples, names.SYN_RATE_HZ // names.ELLIPSE_RATE_HZ, dtype=np.int64)
+
+
+def encode_ellipse(t_ns: np.ndarray, pos: np.ndarray, cov: np.ndarray) -> pb.Encoded:
+    """foxglove.SceneUpdate, one a given sample: entity ``ELLIPSE_ENTITY_ID`` in the world
+    frame (lifetime 0: it stays until the next replaces it) holding a LINE_LOOP of
+    :func:`ellipse_points` (world coordinates, identity pose), ``ELLIPSE_COLOR``,
+    ``ELLIPSE_THICKNESS_PX`` pixels wide whatever the zoom."""
+    n = t_ns.shape[0]
+    pts = ellipse_points(np.asarray(pos, dtype=np.float64), np.asarray(cov, dtype=np.float64))
+    identity = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))  # x, y, z, w
+    line = pb.concat(
+        pb.const(n, bytes([0x08, LINE_LOOP])),  # type
+        _pose_xyzw(2, np.zeros((n, 3)), identity),
+        pb.fields_double(3, np.full((n, 1), names.ELLIPSE_THICKNESS_PX)),
+        pb.const(n, bytes([0x20, 1])),  # scale_invariant: thickness in pixels
+        *(_vec(5, pts[:, k]) for k in range(names.ELLIPSE_POINTS)),
+        _color(6, n, names.ELLIPSE_COLOR),
+    )
+    entity = pb.concat(
+        _timestamp(1, t_ns), pb.field_string(2, n, names.FRAME_WORLD),
+        pb.field_string(3, n, names.ELLIPSE_ENTITY_ID),
+        pb.const(n, bytes([0x22, 0])),  # lifetime: a Duration of 0, never expires
+        pb.field_message(11, line),
+    )
+    return pb.field_message(2, entity)
+
+
+# --- where the ground truth is: the sequence record's gt_spans_s and /gt/status -------------------
+def gt_spans(t_ns: np.ndarray, present: np.ndarray) -> list[tuple[int, int]]:
+    """The sample index spans ``(first, last)`` (both inclusive) of a log's samples ``t_ns``
+    (n,) where the ground truth is ``present`` (n,) bool, a gap shorter than
+    ``GT_STATUS_MIN_GAP_S`` between two samples with ground truth not splitting a span."""
+    idx = np.flatnonzero(np.asarray(present, dtype=bool))
+    if idx.size == 0:
+        return []
+    t = np.asarray(t_ns, dtype=np.int64)
+    gap = np.diff(t[idx]) >= round(names.GT_STATUS_MIN_GAP_S * names.NS_PER_S)
+    starts = np.concatenate([[idx[0]], idx[1:][gap]])
+    ends = np.concatenate([idx[:-1][gap], [idx[-1]]])
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def gt_spans_seconds(t_ns: np.ndarray, spans: list[tuple[int, int]]) -> list[list[float]]:
+    """``spans`` as ``[start_s, end_s]`` from the log's first sample, 2 decimals."""
+    t0 = int(t_ns[0]) if len(t_ns) else 0
+    return [[round((int(t_ns[a]) - t0) / names.NS_PER_S, 2),
+             round((int(t_ns[b]) - t0) / names.NS_PER_S, 2)] for a, b in spans]
+
+
+def gt_incomplete(t_ns: np.ndarray, spans: list[tuple[int, int]]) -> bool:
+    """Whether ground truth ``spans`` leave part of the log uncovered: they start or end more
+    than ``GT_STATUS_MIN_GAP_S`` from the log's first or last sample, or pause (two spans)."""
+    if not spans:
+        return False
+    gap = round(names.GT_STATUS_MIN_GAP_S * names.NS_PER_S)
+    return (len(spans) > 1 or int(t_ns[spans[0][0]]) - int(t_ns[0]) > gap
+            or int(t_ns[-1]) - int(t_ns[spans[-1][1]]) > gap)
+
+
+def encode_gt_status(t_ns: np.ndarray, pos: np.ndarray, spans: list[tuple[int, int]]
+                     ) -> list[tuple[int, bytes]]:
+    """``(log time, foxglove.SceneUpdate bytes)`` of ``/gt/status``: where the ground truth
+    ``spans`` (:func:`gt_spans`) of the log's samples ``t_ns`` (n,), positions ``pos`` (n, 3)
+    (NaN where there is none), start late, stop and resume.
+
+    A ground truth starting late gets, at the first sample, a text "ground truth from +X s" at
+    its first position; each stop (a pause, or the end more than GT_STATUS_MIN_GAP_S before
+    the log's) a text and a cube at the last position, at the first sample without it; each
+    start of a span after the first sample a deletion of the entity. One entity,
+    ``GT_STATUS_ENTITY_ID``, lifetime 0. A handful of messages a log: built one at a time.
+    """
+    from riotlog.schemas import channels as ch
+
+    cls = ch.message_type(ch.foxglove_schema(names.SCHEMA_SCENE_UPDATE))
+    t = np.asarray(t_ns, dtype=np.int64)
+    gap = round(names.GT_STATUS_MIN_GAP_S * names.NS_PER_S)
+    rgba = _rgba(names.GT_STATUS_COLOR)
+    out: list[tuple[int, bytes]] = []
+
+    def stamp(m, at: int) -> None:
+        m.timestamp.seconds, m.timestamp.nanos = divmod(at, names.NS_PER_S)
+
+    def show(at: int, where: np.ndarray, text: str, marker: bool) -> None:
+        u = cls()
+        e = u.entities.add()
+        stamp(e, at)
+        e.frame_id, e.id = names.FRAME_WORLD, names.GT_STATUS_ENTITY_ID
+        e.lifetime.SetInParent()
+        x, y, z = (float(v) for v in where)
+        tp = e.texts.add()
+        tp.pose.position.x, tp.pose.position.y = x, y
+        tp.pose.position.z = z + names.GT_STATUS_MARKER_M
+        tp.pose.orientation.w = 1.0
+        tp.billboard, tp.scale_invariant, tp.font_size, tp.text = True, True, \
+            names.GT_STATUS_FONT_PX, text
+        tp.color.r, tp.color.g, tp.color.b, tp.color.a = rgba
+        if marker:
+            c = e.cubes.add()
+            c.pose.position.x, c.pose.position.y, c.pose.position.z = x, y, z
+            c.pose.orientation.w = 1.0
+            c.size.x = c.size.y = c.size.z = names.GT_STATUS_MARKER_M
+            c.color.r, c.color.g, c.color.b, c.color.a = rgba
+        out.append((at, u.SerializeToString()))
+
+    def delete(at: int) -> None:
+        u = cls()
+        d = u.deletions.add()
+        stamp(d, at)
+        d.type, d.id = 0, names.GT_STATUS_ENTITY_ID  # MATCHING_ID
+        out.append((at, u.SerializeToString()))
+
+    if not spans:
+        return out
+    first, last = int(t[0]), int(t[-1])
+    if int(t[spans[0][0]]) - first > gap:
+        late = (int(t[spans[0][0]]) - first) / names.NS_PER_S
+        show(first, pos[spans[0][0]], f"ground truth from +{late:.1f} s", marker=False)
+    for k, (a, b) in enumerate(spans):
+        if int(t[a]) > first and out:
+            delete(int(t[a]))
+        end = int(t[b])
+        if k + 1 < len(spans):
+            pause = (int(t[spans[k + 1][0]]) - end) / names.NS_PER_S
+            show(int(t[b + 1]), pos[b], f"ground truth pauses: {pause:.1f} s", marker=True)
+        elif last - end > gap:
+            show(int(t[b + 1]), pos[b],
+                 f"ground truth ends: {(last - end) / names.NS_PER_S:.1f} s before the log",
+                 marker=True)
+    return out
+
+
 # --- bulk decoders: messages of a channel back to columns ------------------------------------------
 _XYZ = "xyz"
 _QUAT_FIELDS = ("w", "x", "y", "z")  # the order the arrays take, not the fields'

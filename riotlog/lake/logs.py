@@ -1,9 +1,12 @@
 """A sequence's MCAP log: written from a Recording, read back for info and later stages.
 
 Channels (names in riotlog.schemas.names): ``/imu`` (riotlog.Imu), ``/gt/pose``
-(foxglove.PoseInFrame), ``/gt/trail`` (foxglove.PosesInFrame, the recent path), ``/tf``
-(foxglove.FrameTransform world -> phone_gt); a metadata record describing the sequence;
-the two source CSV files as attachments.
+(foxglove.PoseInFrame), ``/gt/travel`` (foxglove.PoseInFrame, turned to the direction of
+travel), ``/gt/trail`` (foxglove.PosesInFrame, the recent path), ``/gt/path`` (the path so
+far), ``/tf`` (foxglove.FrameTransform world -> phone_gt), ``/gt/status``
+(foxglove.SceneUpdate, where the ground truth does not cover the log); a metadata record
+describing the sequence (its ``gt_spans_s``: where the ground truth is); the two source CSV
+files as attachments.
 """
 
 from __future__ import annotations
@@ -36,21 +39,43 @@ def log_path(lake: Path, seq_id: str) -> Path:
 
 def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray, *,
                       pose_topic: str, trail_topic: str, tf_topic: str, frame: str,
+                      travel_topic: str, path_topic: str,
                       extra: list[tuple[int, object]] | None = None) -> None:
-    """Pose, trail and transform channels of one trajectory (ground truth or an estimate).
+    """Pose, travel, trail, path and transform channels of one trajectory (ground truth or an
+    estimate): the pose, the pose turned to its direction of travel and ``extra`` channels
+    (one message a sample) in the same rows, the trail (the last seconds) and the path (all
+    of it so far) at their rates, the transform at TF_RATE_HZ.
 
-    ``extra`` channels, one message a sample, go into the same rows as the poses. The
-    transform of a row comes first (the first sample always has one): at every time a
+    The transform of a row comes first (the first sample always has one): at every time a
     viewer meets a frame's transform before any message placed in ``world``.
     """
     pose_id = w.add_channel(pose_topic, ch.foxglove_schema(names.SCHEMA_POSE))
+    travel_id = w.add_channel(travel_topic, ch.foxglove_schema(names.SCHEMA_POSE))
     tf_id = w.add_channel(tf_topic, ch.foxglove_schema(names.SCHEMA_TF))
     trail_id = w.add_channel(trail_topic, ch.foxglove_schema(names.SCHEMA_POSES))
+    path_id = w.add_channel(path_topic, ch.foxglove_schema(names.SCHEMA_POSES))
     tf_at = np.arange(len(t_ns)) % (names.SYN_RATE_HZ // names.TF_RATE_HZ) == 0
     w.add_rows(t_ns, [(tf_id, enc.encode_frame_transform(t_ns, frame, pos, quat), tf_at),
-                      (pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)), *(extra or [])])
+                      (pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)),
+                      (travel_id, enc.encode_travel(t_ns, pos, quat)), *(extra or [])])
     at, idx, present = enc.trail_indices(len(t_ns))
     w.add_messages(trail_id, t_ns[at], enc.encode_trail(t_ns[at], pos, quat, idx, present))
+    if len(t_ns):
+        at, path = enc.encode_path(t_ns, pos)
+        w.add_messages(path_id, t_ns[at], path)
+
+
+def add_gt_status(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray,
+                  spans: list[tuple[int, int]]) -> None:
+    """``/gt/status`` where the ground truth ``spans`` (sample index spans of ``t_ns``,
+    :func:`riotlog.lake.channels.gt_spans`) leave part of the log uncovered; nothing where
+    they cover it. ``pos`` (n, 3): the ground truth at every sample (NaN where none)."""
+    if not enc.gt_incomplete(t_ns, spans):
+        return
+    got = enc.encode_gt_status(t_ns, pos, spans)
+    cid = w.add_channel(names.TOPIC_GT_STATUS, ch.foxglove_schema(names.SCHEMA_SCENE_UPDATE))
+    t = np.array([a for a, _ in got], dtype=np.int64)
+    w.add_raw_messages(cid, t, t, np.arange(len(got)), [b for _, b in got])
 
 
 def write_log(path: Path, rec: Recording, sources: list[tuple[str, bytes]],
@@ -62,17 +87,21 @@ def write_log(path: Path, rec: Recording, sources: list[tuple[str, bytes]],
                         rec.attitude, rec.samples_index, rec.flags)
     gt = rec.has_gt
     poses = dict(pose_topic=names.TOPIC_GT_POSE, trail_topic=names.TOPIC_GT_TRAIL,
-                 tf_topic=names.TOPIC_TF, frame=names.FRAME_GT)
+                 tf_topic=names.TOPIC_TF, frame=names.FRAME_GT,
+                 travel_topic=names.TOPIC_GT_TRAVEL, path_topic=names.TOPIC_GT_PATH)
     if gt.all():
         add_pose_channels(w, rec.t_ns, rec.pos, rec.quat, extra=[(imu_id, imu)], **poses)
     else:  # ground truth where there is some (never NaN poses), the IMU at every sample
         w.add_rows(rec.t_ns, [(imu_id, imu)])
         add_pose_channels(w, rec.t_ns[gt], rec.pos[gt], rec.quat[gt], **poses)
+    spans = enc.gt_spans(rec.t_ns, gt)
+    add_gt_status(w, rec.t_ns, rec.pos, spans)
     meta = dict(rec.metadata)
     meta.update({
         "n_samples": str(rec.n), "rate_hz": str(names.SYN_RATE_HZ),
         "duration_s": f"{rec.duration_s():.2f}", "distance_m": f"{rec.distance_m():.3f}",
         "quality": json.dumps(rec.quality.__dict__), "written_by": LIBRARY,
+        names.GT_SPANS_KEY: json.dumps(enc.gt_spans_seconds(rec.t_ns, spans)),
         **rec.clock_metadata(),
     })
     if rec.imu_fields != names.IMU_FIELDS_ALL or rec.gt_source != names.GT_VICON:
@@ -242,9 +271,11 @@ def write_estimates(log: Path | LogContents, version: str, t_ns: np.ndarray, pos
                     cov: np.ndarray | None = None) -> int:
     """Replace version ``version``'s channels in the log with these estimates.
 
-    Writes ``/est/V/pose``, ``/est/V/trail``, ``/est/V/tf`` (world -> phone_est/V), where
-    the ground truth ``gt`` (n, 3) is given ``/est/V/error``, and where the covariance
-    ``cov`` (n, 3, 3) m² is given ``/est/V/covariance`` (one a pose, in the same rows); a
+    Writes ``/est/V/pose``, ``/est/V/travel``, ``/est/V/trail``, ``/est/V/path``,
+    ``/est/V/tf`` (world -> phone_est/V) (:func:`add_pose_channels`), where the ground truth
+    ``gt`` (n, 3) is given ``/est/V/error``, and where the covariance ``cov`` (n, 3, 3) m² is
+    given ``/est/V/covariance`` (one a pose, in the same rows) and ``/est/V/ellipse`` (its
+    2-sigma ellipse at ELLIPSE_RATE_HZ); a
     ``riotlog.estimate`` metadata record says what made them. The version's earlier
     channels all go (a covariance the new estimate lacks too). Every other record is kept
     unchanged, the chunks of other channels copied as they are (:func:`rewrite_log`).
@@ -263,7 +294,13 @@ def write_estimates(log: Path | LogContents, version: str, t_ns: np.ndarray, pos
         add_pose_channels(w, t_ns, pos, quat, pose_topic=names.topic_est_pose(version),
                           trail_topic=names.topic_est_trail(version),
                           tf_topic=names.topic_est_tf(version), frame=names.frame_est(version),
-                          extra=extra)
+                          travel_topic=names.topic_est_travel(version),
+                          path_topic=names.topic_est_path(version), extra=extra)
+        if cov is not None and len(t_ns):
+            at = enc.ellipse_indices(len(t_ns))
+            lid = w.add_channel(names.topic_est_ellipse(version),
+                                ch.foxglove_schema(names.SCHEMA_SCENE_UPDATE))
+            w.add_messages(lid, t_ns[at], enc.encode_ellipse(t_ns[at], pos[at], cov[at]))
         w.add_metadata(names.METADATA_ESTIMATE, {"version": version, **meta})
 
     def keep_meta(m) -> bool:
