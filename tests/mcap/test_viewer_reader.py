@@ -111,3 +111,54 @@ def test_the_covariance_channel_reads_and_decodes_as_the_viewers_read_it(node_re
     # proto3 leaves fields of value 0 out of toObject: the off-diagonal terms and the angle
     assert all(cov.get(f, 0) == 0 for f in ("cov_xy_m2", "cov_xz_m2", "cov_yz_m2",
                                              "major_angle_rad"))
+
+
+def test_the_viewing_channels_read_and_decode_as_the_viewers_read_them(node_reader, tmp_path):
+    """``/gt/travel``, ``/gt/path``, ``/gt/status`` and an estimate's travel, path and
+    ellipse (foxglove.PoseInFrame, PosesInFrame, SceneUpdate) decoded by @mcap/support's
+    protobuf with the schemas the log carries."""
+    from riotlog.ingest import format as fmt
+    from riotlog.ingest import synth
+    from riotlog.odometry import infer
+    from tests.helpers.uncertain import NoisyTruth
+
+    root = tmp_path / "root"
+    synth.synthesize(root, seed=0, sequences=1, minutes=1.0, large_scale=1)
+    (tango,) = sorted(root.rglob("tango*.csv"))
+    lines = tango.read_text().splitlines()
+    lost = ",".join(["0", "0", "0", *(f"{v:g}" for v in fmt.TANGO_PLACEHOLDER_QUAT_XYZW)])
+    lines[-700:] = [",".join(r.split(",")[:2]) + "," + lost for r in lines[-700:]]
+    tango.write_text("\n".join(lines) + "\n")  # the tracker lost for the last 7 s
+    lake = tmp_path / "lake"
+    assert not pipeline.ingest(root, lake).failed
+    (log,) = sorted((lake / "logs").glob("large_scale*.mcap"))
+    infer.infer(NoisyTruth("noisy", sigma=0.25), lake, log_paths=[log], log=None)
+    v = "noisy"
+    topics = (names.TOPIC_GT_POSE, names.TOPIC_GT_TRAVEL, names.TOPIC_GT_PATH,
+              names.TOPIC_GT_STATUS, names.topic_est_travel(v), names.topic_est_path(v),
+              names.topic_est_ellipse(v))
+    out = read_with_mcap_core(node_reader, log, *topics)
+    assert out["done"] is True
+    c, d = out["counts"], out["decoded"]
+    assert c[names.TOPIC_GT_TRAVEL] == c[names.TOPIC_GT_POSE]
+    assert d[names.TOPIC_GT_TRAVEL]["frame_id"] == names.FRAME_WORLD
+    q = d[names.TOPIC_GT_TRAVEL]["pose"]["orientation"]
+    assert np.isclose(q["z"] ** 2 + q["w"] ** 2, 1.0) and q["x"] == q["y"] == 0  # level
+    path = d[names.TOPIC_GT_PATH]  # the second: at 1 s, the poses of 0, 0.5 s and 1 s
+    assert len(path["poses"]) == 3 and path["poses"][0]["orientation"] == {"w": 1}
+    n = c[names.topic_est_travel(v)]  # every sample: the estimate goes on where the truth stops
+    assert c[names.topic_est_path(v)] == len(range(0, n, names.SYN_RATE_HZ // names.PATH_RATE_HZ)) + 1
+    assert c[names.TOPIC_GT_STATUS] == 1  # where it ends: the one message (decoded: the first)
+    status = d[names.TOPIC_GT_STATUS]["entities"][0]
+    assert status["id"] == names.GT_STATUS_ENTITY_ID and status["frame_id"] == names.FRAME_WORLD
+    assert status["texts"][0]["text"].startswith("ground truth ends: ")
+    assert status["texts"][0]["billboard"] is True and len(status["cubes"]) == 1
+    assert c[names.TOPIC_GT_POSE] < n
+    ell = d[names.topic_est_ellipse(v)]["entities"][0]
+    assert ell["id"] == names.ELLIPSE_ENTITY_ID and ell["frame_id"] == names.FRAME_WORLD
+    line = ell["lines"][0]
+    assert line["type"] == 1 and line["scale_invariant"] is True and line["thickness"] == 2
+    assert len(line["points"]) == names.ELLIPSE_POINTS
+    assert ell["lifetime"] == {}  # present, 0: never expires
+    assert c[names.topic_est_ellipse(v)] == len(range(0, n, names.SYN_RATE_HZ // names.ELLIPSE_RATE_HZ))
+    assert d[names.topic_est_travel(v)]["frame_id"] == names.FRAME_WORLD

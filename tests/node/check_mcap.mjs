@@ -1,6 +1,6 @@
 // Reads an MCAP file the way the Foxglove app does (@mcap/core): every record with CRC
-// validation to the footer, then by index, decoding one message of each given topic with
-// its protobuf schema. Prints one JSON object; exits 1 on any problem.
+// validation to the footer, then by index, decoding one message of each given topic (the
+// second, or the only one) with its protobuf schema. Prints one JSON object; exits 1 on any problem.
 import { McapIndexedReader, McapStreamReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
 import { loadDecompressHandlers, protobufFromBinaryDescriptor } from "@mcap/support";
@@ -30,7 +30,8 @@ for (const topic of topics) {
   for await (const m of indexed.readMessages({ topics: [topic] })) {
     if (m.logTime < last) throw new Error(`${topic}: log times go back`);
     last = m.logTime;
-    if (n === 1) decoded[topic] = type.toObject(type.decode(m.data), { longs: Number });
+    // the second message (the first where a topic has one only)
+    if (n <= 1) decoded[topic] = type.toObject(type.decode(m.data), { longs: Number });
     n++;
   }
   counts[topic] = n;
