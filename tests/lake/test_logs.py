@@ -138,8 +138,13 @@ def test_replacing_a_version_in_mixed_chunks_keeps_every_other_message(log):
     before = _snapshot(logs.read_all(log))
     logs.write_estimates(log, "a", t, np.full((n, 3), 5.0), q, {"run": "y"})
     after = _snapshot(logs.read_all(log))
-    for cid, (topic, *rest) in before["channels"].items():
-        if not topic.startswith("/est/a/"):
-            assert after["channels"][cid] == (topic, *rest)
+
+    def in_time_order(c):  # the chunks of kept channels alone are copied first, the rest after
+        topic, schema_id, encoding, schema, messages = c
+        return topic, schema_id, encoding, schema, sorted(messages, key=lambda m: (m[0], m[2]))
+
+    for cid, c in before["channels"].items():
+        if not c[0].startswith("/est/a/"):
+            assert in_time_order(after["channels"][cid]) == in_time_order(c)
     _, pos, _ = logs.read_poses(logs.open_bulk(log), names.topic_est_pose("a"))
     assert (pos == 5.0).all()
