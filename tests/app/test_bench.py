@@ -142,8 +142,10 @@ def test_bench_replay_gets_every_message_of_a_log_with_four_versions() -> None:
     from riotlog.app.benchlogs import TARGET_REALTIME_FACTOR, bench_replay, format_replay
 
     r = bench_replay(repeats=1, minutes=0.2)
-    assert r["versions"] == 4 and r["channels"] == 4 + 4 * 4
-    assert r["messages"] > 1200 * 2 + 4 * 1200 * 2 and r["log_seconds"] == pytest.approx(12, abs=0.1)
+    # /imu, /gt/pose, /gt/travel, /gt/trail, /gt/path, /tf; each version's pose, travel,
+    # trail, path, tf and error: 1200 messages a sample channel (imu, poses, travel, error)
+    assert r["versions"] == 4 and r["channels"] == 6 + 4 * 6
+    assert r["messages"] > 1200 * 3 + 4 * 1200 * 3 and r["log_seconds"] == pytest.approx(12, abs=0.1)
     assert r["target_realtime_factor"] == TARGET_REALTIME_FACTOR
     _positive(r, "replay_s", "sdk_floor_s", "realtime_factor", "floor_realtime_factor", "ratio")
     lines = format_replay(r)
