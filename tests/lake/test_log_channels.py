@@ -235,6 +235,10 @@ def test_the_ellipse_lies_on_the_2_sigma_ellipse_of_the_covariance(tmp_path):
         assert np.allclose(p[:, 2], pos[i, 2])
         ang = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))  # once round, in order
         assert abs(abs(ang[-1] - ang[0]) - 2 * np.pi * (1 - 1 / names.ELLIPSE_POINTS)) < 0.3
+    # the scale is the one riotlog eval's cover_2sigma counts inside
+    from riotlog.eval.metrics import COVER_CHI2
+
+    assert names.ELLIPSE_SIGMA_SCALE ** 2 == pytest.approx(COVER_CHI2, rel=1e-14)
     # a version without a covariance has none; rewriting without it drops the old one
     logs.write_estimates(log, "u", t, pos, quat, {"run": "y"})
     assert read_decoded(log, names.topic_est_ellipse("u")) == []
