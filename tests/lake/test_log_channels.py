@@ -312,33 +312,39 @@ def test_a_pause_splits_the_spans_and_is_marked(tmp_path):
 
 
 def test_real_large_scale_ground_truth_that_ends_early_is_said(tmp_path):
-    """A real large-scale walk (RIOTLOG_OXIOD_ROOT): gt_spans_s against the poses the log
-    holds, and /gt/status where the spans leave the log uncovered."""
+    """A real large-scale walk (RIOTLOG_OXIOD_ROOT's large scale/floor1 sequence 2, whose
+    Tango stops 14.6 s before its IMU; of the ten walks, floor1-2 and floor4-6 end 14.6 and
+    13.1 s early, floor4-1 pauses 1.1 s, the others cover their logs): gt_spans_s against the
+    poses the log holds, and the /gt/status text where it ends."""
     from tests.helpers.raw import ROOT_ENV, env_folder
 
     root = env_folder(ROOT_ENV, "real OxIOD dataset")
-    found = sorted(root.rglob("large scale/floor1/syn/imu1.csv"))
+    found = sorted(root.rglob("large scale/floor1/syn/imu2.csv"))
     if not found:
-        pytest.skip(f"{root} has no large scale/floor1/syn/imu1.csv")
+        pytest.skip(f"{root} has no large scale/floor1/syn/imu2.csv")
     src = tmp_path / "root" / "large scale" / "floor1" / "syn"
     src.mkdir(parents=True)
-    for name in ("imu1.csv", "tango1.csv"):
+    for name in ("imu2.csv", "tango2.csv"):
         shutil.copy(found[0].parent / name, src / name)
     lake = tmp_path / "lake"
     assert not pipeline.ingest(tmp_path / "root", lake).failed
     (log,) = sorted((lake / names.LAKE_LOGS).glob("*.mcap"))
     rec = sequence_record(log)
     spans = json.loads(rec[names.GT_SPANS_KEY])
-    gt_t, _, _ = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
+    gt_t, gt_pos, _ = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     t0 = int(rec[names.START_NS_KEY])
     assert spans[0][0] == round((int(gt_t[0]) - t0) / 1e9, 2)
     assert spans[-1][1] == round((int(gt_t[-1]) - t0) / 1e9, 2)
     duration = float(rec["duration_s"])
-    uncovered = spans[0][0] > 1.0 or duration - spans[-1][1] > 1.0 or len(spans) > 1
+    early = duration - spans[-1][1]
+    assert early > 10.0  # measured: 14.6 s
     status = read_decoded(log, names.TOPIC_GT_STATUS)
-    assert bool(status) == uncovered
-    if duration - spans[-1][1] > 1.0:
-        text = status[-1][1].entities[0].texts[0].text
-        assert text.startswith("ground truth ends: ") and text.endswith(" s before the log")
-        said = float(text.removeprefix("ground truth ends: ").removesuffix(" s before the log"))
-        assert said == pytest.approx(duration - spans[-1][1], abs=0.06)
+    assert len(spans) == 1 and len(status) == 1  # no pause: the one stop, at its end
+    t_end, end = status[-1]
+    assert t_end > gt_t[-1] and t_end - gt_t[-1] <= 3 * names.SYN_PERIOD_NS
+    text = end.entities[0].texts[0].text
+    assert text.startswith("ground truth ends: ") and text.endswith(" s before the log")
+    said = float(text.removeprefix("ground truth ends: ").removesuffix(" s before the log"))
+    assert said == pytest.approx(early, abs=0.06)
+    assert np.allclose([end.entities[0].cubes[0].pose.position.x,
+                        end.entities[0].cubes[0].pose.position.y], gt_pos[-1, :2])
