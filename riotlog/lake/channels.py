@@ -224,8 +224,8 @@ def ellipse_points(pos: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return out
 
 
-#: foxglove.LinePrimitive.Type.LINE_LOOP; foxglove.SceneEntityDeletion.Type.MATCHING_ID
-LINE_LOOP = 1
+LINE_LOOP = 1  #: foxglove.LinePrimitive.Type.LINE_LOOP
+MATCHING_ID = 0  #: foxglove.SceneEntityDeletion.Type.MATCHING_ID
 
 
 def ellipse_indices(n_samples: int) -> np.ndarray:
@@ -324,8 +324,8 @@ def encode_gt_status(t_ns: np.ndarray, pos: np.ndarray, spans: list[tuple[int, i
         tp.pose.position.x, tp.pose.position.y = x, y
         tp.pose.position.z = z + names.GT_STATUS_MARKER_M
         tp.pose.orientation.w = 1.0
-        tp.billboard, tp.scale_invariant, tp.font_size, tp.text = True, True, \
-            names.GT_STATUS_FONT_PX, text
+        tp.billboard = tp.scale_invariant = True  # facing the camera, in pixels
+        tp.font_size, tp.text = names.GT_STATUS_FONT_PX, text
         tp.color.r, tp.color.g, tp.color.b, tp.color.a = rgba
         if marker:
             c = e.cubes.add()
@@ -339,7 +339,7 @@ def encode_gt_status(t_ns: np.ndarray, pos: np.ndarray, spans: list[tuple[int, i
         u = cls()
         d = u.deletions.add()
         stamp(d, at)
-        d.type, d.id = 0, names.GT_STATUS_ENTITY_ID  # MATCHING_ID
+        d.type, d.id = MATCHING_ID, names.GT_STATUS_ENTITY_ID
         out.append((at, u.SerializeToString()))
 
     if not spans:
