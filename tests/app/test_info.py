@@ -52,14 +52,16 @@ def test_every_estimate_record_is_listed_in_file_order(log, capsys):
     assert versions == list(VERSIONS)
 
 
-def _with_sequence_keys(log: Path, out: Path, **keys: str) -> Path:
-    """A copy of ``log`` at ``out`` whose riotlog.sequence record has ``keys`` set."""
+def _with_sequence_keys(log: Path, out: Path, drop: tuple[str, ...] = (), **keys: str) -> Path:
+    """A copy of ``log`` at ``out`` whose riotlog.sequence record has ``keys`` set and the
+    keys ``drop`` removed."""
     import shutil
 
     shutil.copyfile(log, out)
     seq = logs.info(out).record(names.METADATA_SEQUENCE)
+    seq = {k: v for k, v in {**seq, **keys}.items() if k not in drop}
     logs.rewrite_log(out, keep_metadata_record=lambda m: m.name != names.METADATA_SEQUENCE,
-                     add=lambda w: w.add_metadata(names.METADATA_SEQUENCE, {**seq, **keys}))
+                     add=lambda w: w.add_metadata(names.METADATA_SEQUENCE, seq))
     return out
 
 
@@ -85,6 +87,9 @@ def test_info_says_where_the_ground_truth_is(log, tmp_path, capsys, spans, durat
 
 
 def test_info_without_the_spans_says_nothing_of_them(log, tmp_path, capsys):
+    # ingest writes the spans on every log; a log written before them has none
+    assert names.GT_SPANS_KEY in logs.info(log).record(names.METADATA_SEQUENCE)
+    log = _with_sequence_keys(log, tmp_path / "old.mcap", drop=(names.GT_SPANS_KEY,))
     assert names.GT_SPANS_KEY not in logs.info(log).record(names.METADATA_SEQUENCE)
     assert not any(x.startswith("ground truth") for x in _info(log, capsys).splitlines())
     assert json.loads(_info(log, capsys, "--json"))["ground_truth"] is None
