@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(VENV)/bin/riotlog demo
 
 test: $(STAMP) $(NODE_STAMP)
-	$(PY) -m pytest -n auto
+	$(PY) -m pytest -n auto --durations=15
 
 clean:
 	rm -rf $(VENV) riotlog-demo .pytest_cache tests/node/node_modules

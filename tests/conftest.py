@@ -4,11 +4,25 @@ OxIOD-format trees written by the tests themselves. The helpers that make them a
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from tests.helpers.raw import SAMPLE_ENV, env_folder, write_pair
+
+
+def pytest_configure(config):  # type: ignore[no-untyped-def]
+    """Under pytest-xdist (``-n auto``: one worker a core) each worker's torch, and the
+    commands its tests start, run on one thread: with every worker's thread pool as wide as
+    the machine, the cores are oversubscribed (a tiny model's 150 training steps took 77 s
+    instead of 4 on two loaded cores)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        os.environ.setdefault("MKL_NUM_THREADS", "1")
+        import torch
+
+        torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")
