@@ -1,51 +1,122 @@
 // Screenshots of a riotlog log in Lichtblick's web app, in headless Chromium.
 //
+//   from a file:
 //   NODE_PATH=DIR/node_modules node docs/scripts/lichtblick_shots.js \
-//       APP_URL LOG_URL LAYOUT_URL OUT_DIR WAIT_S WIDTHxHEIGHT [--logs] NAME=TIME [NAME=TIME ...]
+//       APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WIDTHxHEIGHT [--logs] NAME=TIME [NAME=TIME ...]
+//   live (riotlog replay):
+//   NODE_PATH=DIR/node_modules node docs/scripts/lichtblick_shots.js \
+//       APP_URL --live WS_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WIDTHxHEIGHT [--logs] NAME=SECONDS [...]
 //
 // DIR holds playwright-core (npm install playwright-core@1.66.0); Chromium is /usr/bin/chromium
-// (or $CHROMIUM), with WebGL through SwiftShader. For each NAME=TIME (RFC 3339, e.g.
-// 2017-05-23T00:40:00Z) a fresh page opens APP_URL?ds=remote-file&ds.url=LOG_URL
-// &layoutUrl=LAYOUT_URL&time=TIME, waits WAIT_S seconds of real time (the app preloads the
-// whole log; on 2 cores a 21 MB log takes about 90 s), reads what a user would check, closes
-// the left sidebar, and writes OUT_DIR/NAME.png (the window) and OUT_DIR/NAME-3d.png (the 3D
-// panel). With --logs it then opens the 3D panel's logs and writes OUT_DIR/NAME-logs.png.
-// It prints one JSON line a shot: the time bar, each panel's "Show logs" button title (a red
-// badge shows while a panel has logs), the Alerts tab and the browser console's errors and
-// warnings. Nothing of Lichtblick is in this repository; docs/viewers.md says how it was built.
+// (or $CHROMIUM), with WebGL through SwiftShader.
+//
+// From a file, each NAME=TIME (RFC 3339, e.g. 2017-05-23T00:40:00Z) opens a fresh page at
+// APP_URL/?ds=remote-file&ds.url=LOG_URL&layoutUrl=LAYOUT_URL&time=TIME and waits until the
+// app has read the whole log (no range request for LOG_URL in 8 s) and then until three
+// screenshots 3 s apart are the same (the panels have drawn it), at most MAX_WAIT_S seconds
+// in all.
+// Live, one page opens APP_URL/?ds=foxglove-websocket&ds.url=WS_URL&layoutUrl=LAYOUT_URL and
+// each NAME=SECONDS is shot that many seconds after the time bar first shows a time (the
+// shots in the order given, SECONDS rising; MAX_WAIT_S caps the wait for the connection).
+//
+// For each shot it reads what a user would check, closes the left sidebar and writes
+// OUT_DIR/NAME.png (the window) and OUT_DIR/NAME-3d.png (the 3D panel); with --logs it then
+// opens the 3D panel's logs and writes OUT_DIR/NAME-logs.png. It prints one JSON line a
+// shot: the time bar's own text field (data-testid "PlaybackTime-text"), the log's range
+// requests, the seconds to its last byte and waited in all, whether the page had settled
+// (false: MAX_WAIT_S ran out first), each panel's
+// "Show logs" button title (a red badge shows while a panel has logs), the Alerts tab and
+// the browser console's errors and warnings. Every wait and screenshot has an explicit
+// timeout of TIMEOUT_S (300 s; $SHOTS_TIMEOUT_S), above playwright's 30 s, which a loaded
+// machine exceeds. Nothing of Lichtblick is in this repository; docs/viewers.md says how it
+// was built.
 const { chromium } = require("playwright-core");
 
 const ARGS = ["--no-sandbox", "--disable-quic", "--no-first-run", "--disable-background-networking",
   "--disable-component-update", "--disable-sync", "--use-angle=swiftshader",
   "--enable-unsafe-swiftshader"];
+const TIMEOUT_MS = 1000 * Number(process.env.SHOTS_TIMEOUT_S || 300);
+const POLL_MS = 3000;
+const QUIET_MS = 8000;
 
-async function shoot(browser, url, out, name, waitS, size, openLogs) {
-  const page = await browser.newPage({ viewport: size });
-  const consoleLines = [];
+// What the time bar says: its own text field (data-testid "PlaybackTime-text"), not any stamp
+// elsewhere on the page (the Raw Messages panel prints the same time format).
+function readTimeBar() {
+  const input = document.querySelector('[data-testid="PlaybackTime-text"] input');
+  return input ? input.value : null;
+}
+
+// The log's HTTP range requests: the app reads the whole log once (its block loader, which
+// feeds the plots and the 3D panel's transform preload) and then stops asking for it. (The
+// time bar's grey range is only the read-ahead buffer around the playback time, never the
+// whole log, so it says nothing about the plots.)
+function watchLog(page, logUrl) {
+  const io = { requests: 0, inflight: 0, last: null };
+  const mine = (r) => r.url().startsWith(logUrl);
+  page.on("request", (r) => { if (mine(r)) { io.requests += 1; io.inflight += 1; } });
+  const done = (r) => { if (mine(r)) { io.inflight -= 1; io.last = Date.now(); } };
+  page.on("requestfinished", done);
+  page.on("requestfailed", done);
+  return io;
+}
+
+async function settle(page, io, t0, capMs) {
+  // until the log has been quiet for QUIET_MS, then until three screenshots POLL_MS apart match
+  while (Date.now() - t0 < capMs
+         && !(io.last !== null && io.inflight === 0 && Date.now() - io.last > QUIET_MS)) {
+    await page.waitForTimeout(1000);
+  }
+  let last = null;
+  let same = 0;
+  while (Date.now() - t0 < capMs) {
+    const png = await page.screenshot({ timeout: TIMEOUT_MS });
+    same = last && png.equals(last) ? same + 1 : 0;
+    if (same === 2) {
+      return true;
+    }
+    last = png;
+    await page.waitForTimeout(POLL_MS);
+  }
+  return false;
+}
+
+async function waitForTime(page, t0, capMs) {
+  // live: until the time bar shows a time (the source has connected and sent a message)
+  while (Date.now() - t0 < capMs && !(await page.evaluate(readTimeBar))) {
+    await page.waitForTimeout(1000);
+  }
+}
+
+function watchConsole(page) {
+  const lines = [];
   page.on("console", (m) => {
     if (m.type() === "error" || m.type() === "warning") {
-      consoleLines.push(`${m.type()}: ${m.text().slice(0, 160)}`);
+      lines.push(`${m.type()}: ${m.text().slice(0, 160)}`);
     }
   });
-  page.on("pageerror", (e) => consoleLines.push(`pageerror: ${String(e).slice(0, 160)}`));
-  await page.goto(url);
-  await page.waitForTimeout(waitS * 1000);
+  page.on("pageerror", (e) => lines.push(`pageerror: ${String(e).slice(0, 160)}`));
+  return lines;
+}
+
+async function capture(page, out, name, openLogs, extra, consoleLines) {
+  const timeBar = await page.evaluate(readTimeBar);
   const panelLogs = await page.evaluate(() =>
     [...document.querySelectorAll('[title^="Show logs"]')]
       .filter((e) => !e.disabled).map((e) => e.getAttribute("title")));
-  const timeBar = await page.evaluate(() =>
-    (document.body.innerText.match(/\d{4}-\d\d-\d\d \d+:\d\d:\d\d\.\d+ [AP]M \w+/) || [null])[0]);
   let alerts = null;
   const tab = page.getByRole("tab", { name: /Alerts/ });
   if (await tab.count()) {
-    await tab.first().click();
+    await tab.first().click({ timeout: TIMEOUT_MS });
     await page.waitForTimeout(1000);
     alerts = await page.evaluate(() =>
       (document.querySelector('[role="tabpanel"]') || { innerText: "" }).innerText.trim());
   }
-  await page.keyboard.press("[");  // close the left sidebar
-  await page.waitForTimeout(5000);  // the panels resize and draw again
-  await page.screenshot({ path: `${out}/${name}.png` });
+  if (!page.sidebarClosed) {  // live, the later shots of the same page find it closed
+    await page.keyboard.press("[");  // close the left sidebar
+    page.sidebarClosed = true;
+    await page.waitForTimeout(5000);  // the panels resize and draw again
+  }
+  await page.screenshot({ path: `${out}/${name}.png`, timeout: TIMEOUT_MS });
   // the 3D panel: its canvas (the largest one) and the panel's toolbar above it
   const box = await page.evaluate(() => {
     const c = [...document.querySelectorAll("canvas")].map((e) => e.getBoundingClientRect())
@@ -53,39 +124,94 @@ async function shoot(browser, url, out, name, waitS, size, openLogs) {
     return c && { x: c.x, y: Math.max(c.y - 30, 0), width: c.width, height: c.height + 30 };
   });
   if (box) {
-    await page.screenshot({ path: `${out}/${name}-3d.png`, clip: box });
+    await page.screenshot({ path: `${out}/${name}-3d.png`, clip: box, timeout: TIMEOUT_MS });
   }
   if (openLogs) {
     const button = page.locator('[title^="Show logs ("]');
     if (await button.count()) {
-      await button.first().click();
+      await button.first().click({ timeout: TIMEOUT_MS });
       await page.waitForTimeout(1500);
-      await page.screenshot({ path: `${out}/${name}-logs.png` });
+      await page.screenshot({ path: `${out}/${name}-logs.png`, timeout: TIMEOUT_MS });
+      await page.keyboard.press("Escape");  // close them again (the button is covered now)
     }
   }
+  return { name, url: page.url(), timeBar, ...extra, panelLogs, alerts,
+    console: [...new Set(consoleLines)] };
+}
+
+async function fileShot(browser, app, log, layoutUrl, out, name, time, capMs, size, openLogs) {
+  const page = await browser.newPage({ viewport: size });
+  page.setDefaultTimeout(TIMEOUT_MS);
+  const consoleLines = watchConsole(page);
+  const io = watchLog(page, log);
+  const t0 = Date.now();
+  await page.goto(`${app}/?ds=remote-file&ds.url=${log}&layoutUrl=${layoutUrl}&time=${time}`,
+    { timeout: TIMEOUT_MS });
+  const settled = await settle(page, io, t0, capMs);
+  const extra = { logRequests: io.requests, loadedS: io.last && Math.round((io.last - t0) / 1000),
+    waitedS: Math.round((Date.now() - t0) / 1000), settled };
+  const result = await capture(page, out, name, openLogs, extra, consoleLines);
   await page.close();
-  return { name, url, timeBar, panelLogs, alerts, console: [...new Set(consoleLines)] };
+  return result;
+}
+
+async function liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, openLogs) {
+  const page = await browser.newPage({ viewport: size });
+  page.setDefaultTimeout(TIMEOUT_MS);
+  const consoleLines = watchConsole(page);
+  const t0 = Date.now();
+  await page.goto(`${app}/?ds=foxglove-websocket&ds.url=${ws}&layoutUrl=${layoutUrl}`,
+    { timeout: TIMEOUT_MS });
+  await waitForTime(page, t0, capMs);
+  const t1 = Date.now();
+  const results = [];
+  for (const [name, seconds] of shots) {
+    const left = t1 + 1000 * Number(seconds) - Date.now();
+    if (left > 0) await page.waitForTimeout(left);
+    const waitedS = Math.round((Date.now() - t0) / 1000);
+    results.push(await capture(page, out, name, openLogs, { waitedS }, consoleLines));
+    console.log(JSON.stringify(results[results.length - 1]));
+  }
+  await page.close();
+  return results;
 }
 
 (async () => {
-  const argv = process.argv.slice(2);
+  let argv = process.argv.slice(2);
   const openLogs = argv.includes("--logs");
-  const [app, log, layoutUrl, out, waitS, wh, ...shots] = argv.filter((a) => a !== "--logs");
-  if (!shots.length) {
-    console.error("usage: lichtblick_shots.js APP_URL LOG_URL LAYOUT_URL OUT_DIR WAIT_S WxH [--logs] NAME=TIME ...");
+  argv = argv.filter((a) => a !== "--logs");
+  const live = argv.indexOf("--live");
+  let ws = null;
+  if (live >= 0) {
+    ws = argv[live + 1];
+    argv.splice(live, 2, ws);
+  }
+  const [app, source, layoutUrl, out, maxWaitS, wh, ...args] = argv;
+  const [width, height] = (wh || "").split("x").map(Number);
+  const shots = args.map((a) => a.split("="));
+  if (!shots.length || !(width > 0 && height > 0) || !(Number(maxWaitS) > 0)
+      || shots.some((s) => s.length !== 2 || !s[0] || !s[1])) {
+    console.error("usage: lichtblick_shots.js APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WxH [--logs] NAME=TIME ...\n"
+      + "       lichtblick_shots.js APP_URL --live WS_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WxH [--logs] NAME=SECONDS ...");
     process.exit(2);
   }
-  const [width, height] = wh.split("x").map(Number);
+  const size = { width, height };
+  const capMs = 1000 * Number(maxWaitS);
   const browser = await chromium.launch({
-    executablePath: process.env.CHROMIUM || "/usr/bin/chromium", args: ARGS });
+    executablePath: process.env.CHROMIUM || "/usr/bin/chromium", args: ARGS, timeout: TIMEOUT_MS });
   try {
-    for (const shot of shots) {
-      const [name, time] = shot.split("=");
-      const url = `${app}/?ds=remote-file&ds.url=${log}&layoutUrl=${layoutUrl}&time=${time}`;
-      console.log(JSON.stringify(
-        await shoot(browser, url, out, name, +waitS, { width, height }, openLogs)));
+    if (ws) {
+      await liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, openLogs);
+    } else {
+      for (const [name, time] of shots) {
+        console.log(JSON.stringify(
+          await fileShot(browser, app, source, layoutUrl, out, name, time, capMs, size, openLogs)));
+      }
     }
   } finally {
     await browser.close();
   }
-})();
+})().catch((e) => {
+  console.error(`lichtblick_shots.js: ${String(e).split("\n")[0]}`);
+  process.exit(1);
+});
