@@ -2,7 +2,7 @@
 //
 //   from a file:
 //   NODE_PATH=DIR/node_modules node docs/scripts/lichtblick_shots.js \
-//       APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WIDTHxHEIGHT [--logs] NAME=TIME [NAME=TIME ...]
+//       APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WIDTHxHEIGHT [--logs] [--seek] NAME=TIME [...]
 //   live (riotlog replay):
 //   NODE_PATH=DIR/node_modules node docs/scripts/lichtblick_shots.js \
 //       APP_URL --live WS_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WIDTHxHEIGHT [--logs] NAME=SECONDS [...]
@@ -16,17 +16,21 @@
 // screenshots 3 s apart are the same (the panels have drawn it), at most MAX_WAIT_S seconds
 // in all.
 // Live, one page opens APP_URL/?ds=foxglove-websocket&ds.url=WS_URL&layoutUrl=LAYOUT_URL and
-// each NAME=SECONDS is shot that many seconds after the time bar first shows a time (the
-// shots in the order given, SECONDS rising; MAX_WAIT_S caps the wait for the connection).
+// each NAME=SECONDS is shot that many seconds after the app bar first shows the source's
+// time (the shots in the order given, SECONDS rising; MAX_WAIT_S caps the wait for it).
+//
+// With --seek, the file's shots share one page: the first opens at its TIME, each later one
+// types its TIME into the time bar (as a user seeks) and waits until the page is steady
+// again, which saves reading the log again (a minute or two a shot).
 //
 // For each shot it reads what a user would check, closes the left sidebar and writes
-// OUT_DIR/NAME.png (the window) and OUT_DIR/NAME-3d.png (the 3D panel); with --logs it then
-// opens the 3D panel's logs and writes OUT_DIR/NAME-logs.png. It prints one JSON line a
-// shot: the time bar's own text field (data-testid "PlaybackTime-text"), the log's range
-// requests, the seconds to its last byte and waited in all, whether the page had settled
-// (false: MAX_WAIT_S ran out first), each panel's
-// "Show logs" button title (a red badge shows while a panel has logs), the Alerts tab and
-// the browser console's errors and warnings. Every wait and screenshot has an explicit
+// OUT_DIR/NAME.png (the window) and OUT_DIR/NAME-3d.png (the 3D panel); with --logs, at the
+// last shot of a page, it then opens the 3D panel's logs and writes OUT_DIR/NAME-logs.png.
+// It prints one JSON line a shot: the time bar's own text field (data-testid
+// "PlaybackTime-text"; live, the app bar's latest time), the log's range requests, the
+// seconds to its last byte and waited in all, whether the page had settled (false:
+// MAX_WAIT_S ran out first), each panel's "Show logs" button title (a red badge shows while
+// a panel has logs), the Alerts tab and the browser console's errors and warnings. Every wait and screenshot has an explicit
 // timeout of TIMEOUT_S (300 s; $SHOTS_TIMEOUT_S), above playwright's 30 s, which a loaded
 // machine exceeds. Nothing of Lichtblick is in this repository; docs/viewers.md says how it
 // was built.
@@ -41,9 +45,14 @@ const QUIET_MS = 8000;
 
 // What the time bar says: its own text field (data-testid "PlaybackTime-text"), not any stamp
 // elsewhere on the page (the Raw Messages panel prints the same time format).
+// Live there is no time bar: the app bar shows the source's latest time after a "/"
+// (AppBar/DataSource.tsx, EndTimestamp), read instead.
 function readTimeBar() {
   const input = document.querySelector('[data-testid="PlaybackTime-text"] input');
-  return input ? input.value : null;
+  if (input) return input.value;
+  const slash = [...document.querySelectorAll("header span")].find((e) => e.textContent === "/");
+  const end = slash && slash.nextElementSibling && slash.nextElementSibling.innerText.trim();
+  return end || null;
 }
 
 // The log's HTTP range requests: the app reads the whole log once (its block loader, which
@@ -61,11 +70,16 @@ function watchLog(page, logUrl) {
 }
 
 async function settle(page, io, t0, capMs) {
-  // until the log has been quiet for QUIET_MS, then until three screenshots POLL_MS apart match
+  // until the log has been quiet for QUIET_MS, then until the page is steady
   while (Date.now() - t0 < capMs
          && !(io.last !== null && io.inflight === 0 && Date.now() - io.last > QUIET_MS)) {
     await page.waitForTimeout(1000);
   }
+  return steady(page, t0, capMs);
+}
+
+async function steady(page, t0, capMs) {
+  // until three screenshots POLL_MS apart are the same (false: capMs ran out first)
   let last = null;
   let same = 0;
   while (Date.now() - t0 < capMs) {
@@ -78,6 +92,25 @@ async function settle(page, io, t0, capMs) {
     await page.waitForTimeout(POLL_MS);
   }
   return false;
+}
+
+// The time bar's own format ("2017-08-31 4:26:54.000 PM GMT", the page in UTC), which its text
+// field takes back: typed there and entered, it seeks, as a user would.
+function timeBarText(rfc3339) {
+  const d = new Date(rfc3339);
+  const p2 = (n) => String(n).padStart(2, "0");
+  const h = d.getUTCHours();
+  return `${d.getUTCFullYear()}-${p2(d.getUTCMonth() + 1)}-${p2(d.getUTCDate())} ${h % 12 || 12}:`
+    + `${p2(d.getUTCMinutes())}:${p2(d.getUTCSeconds())}.${String(d.getUTCMilliseconds()).padStart(3, "0")}`
+    + ` ${h < 12 ? "AM" : "PM"} GMT`;
+}
+
+async function seek(page, rfc3339) {
+  const input = page.locator('[data-testid="PlaybackTime-text"] input');
+  await input.click({ timeout: TIMEOUT_MS });
+  await input.fill(timeBarText(rfc3339), { timeout: TIMEOUT_MS });
+  await input.press("Enter", { timeout: TIMEOUT_MS });
+  await input.evaluate((e) => e.blur());
 }
 
 async function waitForTime(page, t0, capMs) {
@@ -132,31 +165,46 @@ async function capture(page, out, name, openLogs, extra, consoleLines) {
       await button.first().click({ timeout: TIMEOUT_MS });
       await page.waitForTimeout(1500);
       await page.screenshot({ path: `${out}/${name}-logs.png`, timeout: TIMEOUT_MS });
-      await page.keyboard.press("Escape");  // close them again (the button is covered now)
     }
   }
   return { name, url: page.url(), timeBar, ...extra, panelLogs, alerts,
     console: [...new Set(consoleLines)] };
 }
 
-async function fileShot(browser, app, log, layoutUrl, out, name, time, capMs, size, openLogs) {
-  const page = await browser.newPage({ viewport: size });
-  page.setDefaultTimeout(TIMEOUT_MS);
-  const consoleLines = watchConsole(page);
-  const io = watchLog(page, log);
-  const t0 = Date.now();
-  await page.goto(`${app}/?ds=remote-file&ds.url=${log}&layoutUrl=${layoutUrl}&time=${time}`,
-    { timeout: TIMEOUT_MS });
-  const settled = await settle(page, io, t0, capMs);
-  const extra = { logRequests: io.requests, loadedS: io.last && Math.round((io.last - t0) / 1000),
-    waitedS: Math.round((Date.now() - t0) / 1000), settled };
-  const result = await capture(page, out, name, openLogs, extra, consoleLines);
+async function fileShots(browser, app, log, layoutUrl, out, shots, capMs, size, openLogs, seekIn) {
+  // each shot in a fresh page opened at its time, or (seekIn) one page at the first shot's
+  // time, the later ones sought with the time bar
+  let page = null;
+  let io = null;
+  let consoleLines = null;
+  for (const [name, time] of shots) {
+    const t0 = Date.now();
+    let extra;
+    if (page && seekIn) {
+      await seek(page, time);
+      const settled = await steady(page, t0, capMs);
+      extra = { sought: time, waitedS: Math.round((Date.now() - t0) / 1000), settled };
+    } else {
+      if (page) await page.close();
+      page = await browser.newPage({ viewport: size, timezoneId: "UTC" });
+      page.setDefaultTimeout(TIMEOUT_MS);
+      consoleLines = watchConsole(page);
+      io = watchLog(page, log);
+      await page.goto(`${app}/?ds=remote-file&ds.url=${log}&layoutUrl=${layoutUrl}&time=${time}`,
+        { timeout: TIMEOUT_MS });
+      const settled = await settle(page, io, t0, capMs);
+      extra = { logRequests: io.requests, loadedS: io.last && Math.round((io.last - t0) / 1000),
+        waitedS: Math.round((Date.now() - t0) / 1000), settled };
+    }
+    const lastOfPage = !seekIn || name === shots[shots.length - 1][0];
+    console.log(JSON.stringify(await capture(page, out, name, openLogs && lastOfPage, extra,
+      consoleLines)));
+  }
   await page.close();
-  return result;
 }
 
 async function liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, openLogs) {
-  const page = await browser.newPage({ viewport: size });
+  const page = await browser.newPage({ viewport: size, timezoneId: "UTC" });
   page.setDefaultTimeout(TIMEOUT_MS);
   const consoleLines = watchConsole(page);
   const t0 = Date.now();
@@ -164,22 +212,22 @@ async function liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, o
     { timeout: TIMEOUT_MS });
   await waitForTime(page, t0, capMs);
   const t1 = Date.now();
-  const results = [];
   for (const [name, seconds] of shots) {
     const left = t1 + 1000 * Number(seconds) - Date.now();
     if (left > 0) await page.waitForTimeout(left);
     const waitedS = Math.round((Date.now() - t0) / 1000);
-    results.push(await capture(page, out, name, openLogs, { waitedS }, consoleLines));
-    console.log(JSON.stringify(results[results.length - 1]));
+    const last = name === shots[shots.length - 1][0];
+    console.log(JSON.stringify(await capture(page, out, name, openLogs && last, { waitedS },
+      consoleLines)));
   }
   await page.close();
-  return results;
 }
 
 (async () => {
   let argv = process.argv.slice(2);
   const openLogs = argv.includes("--logs");
-  argv = argv.filter((a) => a !== "--logs");
+  const seekIn = argv.includes("--seek");
+  argv = argv.filter((a) => a !== "--logs" && a !== "--seek");
   const live = argv.indexOf("--live");
   let ws = null;
   if (live >= 0) {
@@ -191,7 +239,7 @@ async function liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, o
   const shots = args.map((a) => a.split("="));
   if (!shots.length || !(width > 0 && height > 0) || !(Number(maxWaitS) > 0)
       || shots.some((s) => s.length !== 2 || !s[0] || !s[1])) {
-    console.error("usage: lichtblick_shots.js APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WxH [--logs] NAME=TIME ...\n"
+    console.error("usage: lichtblick_shots.js APP_URL LOG_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WxH [--logs] [--seek] NAME=TIME ...\n"
       + "       lichtblick_shots.js APP_URL --live WS_URL LAYOUT_URL OUT_DIR MAX_WAIT_S WxH [--logs] NAME=SECONDS ...");
     process.exit(2);
   }
@@ -203,10 +251,7 @@ async function liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, o
     if (ws) {
       await liveShots(browser, app, ws, layoutUrl, out, shots, capMs, size, openLogs);
     } else {
-      for (const [name, time] of shots) {
-        console.log(JSON.stringify(
-          await fileShot(browser, app, source, layoutUrl, out, name, time, capMs, size, openLogs)));
-      }
+      await fileShots(browser, app, source, layoutUrl, out, shots, capMs, size, openLogs, seekIn);
     }
   } finally {
     await browser.close();
