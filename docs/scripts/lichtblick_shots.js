@@ -50,7 +50,8 @@ const QUIET_MS = 8000;
 function readTimeBar() {
   const input = document.querySelector('[data-testid="PlaybackTime-text"] input');
   if (input) return input.value;
-  const slash = [...document.querySelectorAll("header span")].find((e) => e.textContent === "/");
+  const slash = [...document.querySelectorAll('[data-tourid="app-bar"] span')]
+    .find((e) => e.textContent === "/");
   const end = slash && slash.nextElementSibling && slash.nextElementSibling.innerText.trim();
   return end || null;
 }
@@ -111,6 +112,7 @@ async function seek(page, rfc3339) {
   await input.fill(timeBarText(rfc3339), { timeout: TIMEOUT_MS });
   await input.press("Enter", { timeout: TIMEOUT_MS });
   await input.evaluate((e) => e.blur());
+  await page.mouse.move(300, 12);  // off the time bar (its hover outline), onto the bare app bar
 }
 
 async function waitForTime(page, t0, capMs) {
@@ -132,7 +134,6 @@ function watchConsole(page) {
 }
 
 async function capture(page, out, name, openLogs, extra, consoleLines) {
-  const timeBar = await page.evaluate(readTimeBar);
   const panelLogs = await page.evaluate(() =>
     [...document.querySelectorAll('[title^="Show logs"]')]
       .filter((e) => !e.disabled).map((e) => e.getAttribute("title")));
@@ -150,6 +151,7 @@ async function capture(page, out, name, openLogs, extra, consoleLines) {
     await page.waitForTimeout(5000);  // the panels resize and draw again
   }
   await page.screenshot({ path: `${out}/${name}.png`, timeout: TIMEOUT_MS });
+  const timeBar = await page.evaluate(readTimeBar);  // live, the time of the picture
   // the 3D panel: its canvas (the largest one) and the panel's toolbar above it
   const box = await page.evaluate(() => {
     const c = [...document.querySelectorAll("canvas")].map((e) => e.getBoundingClientRect())
