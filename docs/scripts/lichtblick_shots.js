@@ -27,7 +27,8 @@
 // OUT_DIR/NAME.png (the window) and OUT_DIR/NAME-3d.png (the 3D panel); with --logs, at the
 // last shot of a page, it then opens the 3D panel's logs and writes OUT_DIR/NAME-logs.png.
 // It prints one JSON line a shot: the time bar's own text field (data-testid
-// "PlaybackTime-text"; live, the app bar's latest time), the log's range requests, the
+// "PlaybackTime-text"; live, the app bar's latest time, before the window's screenshot and,
+// where it moved on meanwhile, after it: timeBarAfter), the log's range requests, the
 // seconds to its last byte and waited in all, whether the page had settled (false:
 // MAX_WAIT_S ran out first), each panel's "Show logs" button title (a red badge shows while
 // a panel has logs), the Alerts tab and the browser console's errors and warnings. Every wait and screenshot has an explicit
@@ -150,8 +151,11 @@ async function capture(page, out, name, openLogs, extra, consoleLines) {
     page.sidebarClosed = true;
     await page.waitForTimeout(5000);  // the panels resize and draw again
   }
+  // live the source goes on while a screenshot is taken (25 s on 2 busy cores): the time
+  // just before it and just after it
+  const timeBar = await page.evaluate(readTimeBar);
   await page.screenshot({ path: `${out}/${name}.png`, timeout: TIMEOUT_MS });
-  const timeBar = await page.evaluate(readTimeBar);  // live, the time of the picture
+  const timeBarAfter = await page.evaluate(readTimeBar);
   // the 3D panel: its canvas (the largest one) and the panel's toolbar above it
   const box = await page.evaluate(() => {
     const c = [...document.querySelectorAll("canvas")].map((e) => e.getBoundingClientRect())
@@ -169,7 +173,8 @@ async function capture(page, out, name, openLogs, extra, consoleLines) {
       await page.screenshot({ path: `${out}/${name}-logs.png`, timeout: TIMEOUT_MS });
     }
   }
-  return { name, url: page.url(), timeBar, ...extra, panelLogs, alerts,
+  return { name, url: page.url(), timeBar, ...(timeBarAfter !== timeBar && { timeBarAfter }),
+    ...extra, panelLogs, alerts,
     console: [...new Set(consoleLines)] };
 }
 
