@@ -147,8 +147,10 @@ LABEL_CHAR_WIDTH = 0.6
 #: step smaller where more series would pass LINE_SIZE_MAX). Chart.js (Lichtblick's Plot)
 #: draws a chart's datasets last to first, so the first listed is on top and the widest, the
 #: last, is drawn first: lines that coincide show as a narrow line inside a wider one of
-#: another colour
-LINE_SIZE_MIN, LINE_SIZE_STEP, LINE_SIZE_MAX = 1.0, 1.25, 5.0
+#: another colour. Seen in Lichtblick: with a step of 1.25 px, pdr's 1 px line on standing
+#: still's 2.25 px (a trolley, where pdr never moves) read as one line; 2.5 px leaves a
+#: band of the wider colour on each side
+LINE_SIZE_MIN, LINE_SIZE_STEP, LINE_SIZE_MAX = 1.0, 2.5, 6.0
 
 #: Lichtblick keeps this many transform messages when it preloads them (its default, 10,000,
 #: lasts 100 s of five /tf topics at 20 Hz); the layout sets at least this
@@ -390,10 +392,14 @@ def _panel_3d(versions: list[str], follow: str, extent: Extent | None, preload: 
               arrow: str, labels: bool) -> dict:
     known = extent is not None
     size = extent.size if known else DEFAULT_VIEW_M
-    cx, cy = extent.center if known else (0.0, 0.0)
     long_walk = not known or extent.size > LONG_WALK_M  # not known: it may be a long walk
     label_size = round(min(max(size / 40, 0.08), 1.0), 3)
     slots = label_offsets(1 + len(versions), label_size)
+    if known:  # room below the extent for the labels' stack (a walk may start at its edge)
+        stack = -slots[-1][1] + label_size
+        extent = Extent(extent.x0, extent.x1, extent.y0 - stack, extent.y1, extent.duration_s)
+        size = extent.size
+    cx, cy = extent.center if known else (0.0, 0.0)
     topics = _trajectory_topics(names.TOPIC_GT_POSE, names.TOPIC_GT_TRAVEL, names.TOPIC_GT_TRAIL,
                                 names.TOPIC_GT_PATH, names.TOPIC_TF, GT_COLOR, size, arrow,
                                 long_walk)

@@ -169,15 +169,25 @@ def _visible_half_width(cam: dict) -> float:
     return cam["distance"] * math.tan(math.radians(cam["fovy"] / 2))
 
 
+def _label_stack_m(three_d: dict) -> float:
+    """How far below a frame's point its lowest label slot reaches, m, from the layout."""
+    size = three_d["scene"]["transforms"]["labelSize"]
+    return max(-f.get("xyzOffset", [0, 0, 0])[1] for f in three_d["transforms"].values()) + size
+
+
 @pytest.mark.parametrize("extent", [layout.OXIOD_ROOM, layout.Extent(10, 40, -46, 0, 160.0)],
                          ids=["vicon-room", "large-scale"])
 def test_the_camera_frames_the_extent(extent):
     (three_d,) = panels(layout.build_layout(["a"], extent=extent), "3D")
     cam = three_d["cameraState"]
-    cx, cy = extent.center
+    # the extent and, below it, room for the labels' stack of a frame at its lowest point
+    stack = _label_stack_m(three_d)
+    assert 0 < stack < extent.size / 5
+    framed = layout.Extent(extent.x0, extent.x1, extent.y0 - stack, extent.y1)
+    cx, cy = framed.center
     assert cam["targetOffset"][:2] == pytest.approx([cx, cy], abs=0.01)
     half = _visible_half_width(cam)
-    assert extent.size / 2 <= half <= extent.size  # all of it, and it fills most of the view
+    assert framed.size / 2 <= half <= framed.size  # all of it, and it fills most of the view
     grid = three_d["layers"]["riotlog-grid"]
     assert grid["size"] >= extent.size and grid["position"][:2] == pytest.approx([cx, cy], abs=0.01)
     # sizes follow the extent: a label a fortieth of it, readable from the camera's distance
@@ -298,7 +308,7 @@ def test_the_error_plots_keep_models_and_baselines_apart_each_on_its_own_scale()
 
 def test_many_series_stay_within_the_widest_line():
     assert layout.line_sizes(1) == [layout.LINE_SIZE_MIN]
-    assert layout.line_sizes(3) == [1.0, 2.25, 3.5]
+    assert layout.line_sizes(3) == [1.0, 3.5, 6.0]
     widths = layout.line_sizes(12)
     assert widths[0] == layout.LINE_SIZE_MIN and widths[-1] == pytest.approx(layout.LINE_SIZE_MAX)
     assert all(b > a for a, b in zip(widths, widths[1:]))
@@ -418,6 +428,7 @@ def test_a_layout_for_a_log_frames_its_ground_truth_and_the_estimates_near_it(la
     assert framing.kinds == {"steady": names.ESTIMATE_KIND_BASELINE}
     _, pos, _ = logs.decode_poses(logs.read_all(log).topic(names.TOPIC_GT_POSE))
     lo, hi = pos[:, :2].min(axis=0), pos[:, :2].max(axis=0) + 0.5  # and the estimates 0.5 m off
+    lo[1] -= _label_stack_m(three_d)  # and the labels' stack below
     cam = three_d["cameraState"]
     assert cam["targetOffset"][:2] == pytest.approx(list((lo + hi) / 2), abs=0.2)
     assert _visible_half_width(cam) >= (hi - lo).max() / 2 * 0.95
@@ -430,6 +441,7 @@ def test_a_layout_for_a_log_frames_its_ground_truth_and_the_estimates_near_it(la
     lake_out = layout.write_layout(tmp_path / "k.json", ["model-1"], lake=lake)
     (three_d_lake,) = panels(json.loads(lake_out.read_text()), "3D")
     glo, ghi = pos[:, :2].min(axis=0), pos[:, :2].max(axis=0)
+    glo[1] -= _label_stack_m(three_d_lake)
     assert three_d_lake["cameraState"]["targetOffset"][:2] == pytest.approx(
         list((glo + ghi) / 2), abs=0.2)
     # a layout asked for the log's arrows by the CLI: the same log, its attitude arrows
