@@ -40,7 +40,7 @@ TOPIC_IMU = "/imu"  #: riotlog.Imu at 100 Hz
 TOPIC_GT_POSE = "/gt/pose"  #: foxglove.PoseInFrame at 100 Hz, world frame
 TOPIC_GT_TRAIL = "/gt/trail"  #: foxglove.PosesInFrame, the recent path (see TRAIL_*)
 TOPIC_TF = "/tf"  #: foxglove.FrameTransform world -> phone_gt at TF_RATE_HZ
-#: foxglove.PoseInFrame at 100 Hz: the ground truth's position, turned to its direction of
+#: foxglove.PoseInFrame at TF_RATE_HZ: the ground truth's position, turned to its direction of
 #: travel (riotlog.geometry.travel_yaw), so that its +x arrow points the way it goes
 TOPIC_GT_TRAVEL = "/gt/travel"
 TOPIC_GT_PATH = "/gt/path"  #: foxglove.PosesInFrame, the whole path so far (see PATH_*)
@@ -83,8 +83,8 @@ def topic_est_covariance(version: str) -> str:
 
 
 def topic_est_travel(version: str) -> str:
-    """foxglove.PoseInFrame, one a pose: the pose's position, turned to its direction of
-    travel (:func:`riotlog.geometry.travel_yaw`): the arrow of +x points the way it goes."""
+    """foxglove.PoseInFrame at TF_RATE_HZ, in the pose's rows: the pose's position, turned to
+    its direction of travel (:func:`riotlog.geometry.travel_yaw`): the arrow of +x points the way it goes."""
     return f"{EST_PREFIX}{version}/travel"
 
 

@@ -42,9 +42,10 @@ def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.
                       travel_topic: str, path_topic: str,
                       extra: list[tuple[int, object]] | None = None) -> None:
     """Pose, travel, trail, path and transform channels of one trajectory (ground truth or an
-    estimate): the pose, the pose turned to its direction of travel and ``extra`` channels
-    (one message a sample) in the same rows, the trail (the last seconds) and the path (all
-    of it so far) at their rates, the transform at TF_RATE_HZ.
+    estimate): the pose and ``extra`` channels (one message a sample) in the same rows, the
+    transform and the pose turned to its direction of travel at TF_RATE_HZ in those rows (an
+    arrow needs no more: at 100 Hz the travel channel cost as much as the pose's, 11% of a
+    log), the trail (the last seconds) and the path (all of it so far) at their rates.
 
     The transform of a row comes first (the first sample always has one): at every time a
     viewer meets a frame's transform before any message placed in ``world``.
@@ -57,7 +58,7 @@ def add_pose_channels(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray, quat: np.
     tf_at = np.arange(len(t_ns)) % (names.SYN_RATE_HZ // names.TF_RATE_HZ) == 0
     w.add_rows(t_ns, [(tf_id, enc.encode_frame_transform(t_ns, frame, pos, quat), tf_at),
                       (pose_id, enc.encode_pose_in_frame(t_ns, pos, quat)),
-                      (travel_id, enc.encode_travel(t_ns, pos, quat)), *(extra or [])])
+                      (travel_id, enc.encode_travel(t_ns, pos, quat), tf_at), *(extra or [])])
     at, idx, present = enc.trail_indices(len(t_ns))
     w.add_messages(trail_id, t_ns[at], enc.encode_trail(t_ns[at], pos, quat, idx, present))
     if len(t_ns):

@@ -143,9 +143,11 @@ def test_bench_replay_gets_every_message_of_a_log_with_four_versions() -> None:
 
     r = bench_replay(repeats=1, minutes=0.2)
     # /imu, /gt/pose, /gt/travel, /gt/trail, /gt/path, /tf; each version's pose, travel,
-    # trail, path, tf and error: 1200 messages a sample channel (imu, poses, travel, error)
+    # trail, path, tf and error: 1200 messages a sample channel (imu, poses, error), 240 a
+    # transform channel and a travel channel (TF_RATE_HZ), and the trails and paths besides
     assert r["versions"] == 4 and r["channels"] == 6 + 4 * 6
-    assert r["messages"] > 1200 * 3 + 4 * 1200 * 3 and r["log_seconds"] == pytest.approx(12, abs=0.1)
+    per_trajectory = 1200 * 2 + 240 * 2
+    assert r["messages"] > 5 * per_trajectory and r["log_seconds"] == pytest.approx(12, abs=0.1)
     assert r["target_realtime_factor"] == TARGET_REALTIME_FACTOR
     _positive(r, "replay_s", "sdk_floor_s", "realtime_factor", "floor_realtime_factor", "ratio")
     lines = format_replay(r)

@@ -66,15 +66,27 @@ def reference_travel(t: np.ndarray, pos: np.ndarray, half_s: float = 0.25
     return np.arctan2(v[:, 1], v[:, 0]), np.hypot(v[:, 0], v[:, 1])
 
 
-def offsets_while_walking(t, pos, quat, walking_m_s: float = 0.5
+def offsets_while_walking(t, pos, quat, walking_m_s: float = 0.5, at=None
                           ) -> tuple[np.ndarray, np.ndarray]:
     """|arrow - direction of travel| in degrees at the samples faster than ``walking_m_s``,
-    and which of those the direction of travel turns less than 30°/s at (straight walking)."""
+    and which of those the direction of travel turns less than 30°/s at (straight walking).
+    ``quat``: the arrows at the samples ``at`` (indices of ``t``; None: every sample)."""
     ref, speed = reference_travel(t, pos)
-    walking = speed > walking_m_s
     rate = np.degrees(np.abs(np.gradient(np.unwrap(ref), t / 1e9)))
+    if at is not None:
+        ref, speed, rate = ref[at], speed[at], rate[at]
+    walking = speed > walking_m_s
     off = np.degrees(np.abs(geometry.wrap_angle(arrow_yaw(quat) - ref)))
     return off[walking], (rate < 30.0)[walking]
+
+
+def travel_rows(t: np.ndarray, tt: np.ndarray) -> np.ndarray:
+    """The indices of ``t`` where the travel channel has its messages (times ``tt``): every
+    transform's row, TF_RATE_HZ."""
+    every = names.SYN_RATE_HZ // names.TF_RATE_HZ
+    at = np.arange(0, t.size, every)
+    assert np.array_equal(tt, t[at])
+    return at
 
 
 @pytest.fixture(scope="module")
@@ -100,9 +112,10 @@ def test_the_ground_truth_arrow_points_the_way_of_travel_on_real_walks(sample_la
         pytest.skip(f"the sample has no {seq_id}")
     t, pos, quat = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     tt, tpos, tquat = pose_columns(read_decoded(log, names.TOPIC_GT_TRAVEL))
-    assert np.array_equal(tt, t) and np.array_equal(tpos, pos)  # one a pose, at its position
-    off, straight = offsets_while_walking(t, pos, tquat)
-    assert off.size > 0.5 * t.size  # the sequence is mostly walking
+    at = travel_rows(t, tt)  # one a transform, at the pose's position
+    assert np.array_equal(tpos, pos[at])
+    off, straight = offsets_while_walking(t, pos, tquat, at=at)
+    assert off.size > 0.5 * at.size  # the sequence is mostly walking
     assert np.mean(off <= 20.0) >= 0.70
     assert np.mean(off[straight] <= 20.0) >= 0.85
     assert np.median(off) <= 15.0
@@ -126,12 +139,13 @@ def test_a_baseline_estimate_points_along_its_own_path_not_the_truths(sample_lak
     v = names.VERSION_PDR
     t, pos, _ = pose_columns(read_decoded(log, names.topic_est_pose(v)))
     tt, tpos, tquat = pose_columns(read_decoded(log, names.topic_est_travel(v)))
-    assert np.array_equal(tt, t) and np.array_equal(tpos, pos)
-    assert np.allclose(arrow_yaw(tquat), geometry.travel_yaw(t, pos), atol=1e-9)
-    off, _ = offsets_while_walking(t, pos, tquat)
-    assert off.size > 0.3 * t.size and np.median(off) <= 15.0
+    at = travel_rows(t, tt)
+    assert np.array_equal(tpos, pos[at])
+    assert np.allclose(arrow_yaw(tquat), geometry.travel_yaw(t, pos)[at], atol=1e-9)
+    off, _ = offsets_while_walking(t, pos, tquat, at=at)
+    assert off.size > 0.3 * at.size and np.median(off) <= 15.0
     gt_t, _, gt_travel = pose_columns(read_decoded(log, names.TOPIC_GT_TRAVEL))
-    assert np.array_equal(gt_t, t)
+    assert np.array_equal(gt_t, tt)
     apart = np.degrees(np.abs(geometry.wrap_angle(arrow_yaw(tquat) - arrow_yaw(gt_travel))))
     print(f"pdr against its own direction: median {np.median(off):.1f}°; against the truth's "
           f"arrow: median {np.median(apart):.1f}°, {np.mean(apart > 20):.0%} over 20°")
@@ -166,7 +180,7 @@ def test_a_stationary_estimate_keeps_its_first_pose_arrow(tmp_path):
     estimators.infer(names.VERSION_STATIONARY, lake, log_paths=[log], log=None)
     _, _, gt_quat = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     t, _, tquat = pose_columns(read_decoded(log, names.topic_est_travel(names.VERSION_STATIONARY)))
-    assert t.size == 800
+    assert t.size == 800 // (names.SYN_RATE_HZ // names.TF_RATE_HZ)
     assert np.allclose(arrow_yaw(tquat), arrow_yaw(gt_quat[:1])[0], atol=1e-9)
     # while the ground truth walks along x at 1 m/s: its arrow along x from the first sample
     # (1 mm of noise on y moves the first samples' by a few degrees)

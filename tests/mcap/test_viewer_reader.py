@@ -135,19 +135,20 @@ def test_the_viewing_channels_read_and_decode_as_the_viewers_read_them(node_read
     (log,) = sorted((lake / "logs").glob("large_scale*.mcap"))
     infer.infer(NoisyTruth("noisy", sigma=0.25), lake, log_paths=[log], log=None)
     v = "noisy"
-    topics = (names.TOPIC_GT_POSE, names.TOPIC_GT_TRAVEL, names.TOPIC_GT_PATH,
-              names.TOPIC_GT_STATUS, names.topic_est_travel(v), names.topic_est_path(v),
-              names.topic_est_ellipse(v))
+    topics = (names.TOPIC_GT_POSE, names.TOPIC_TF, names.TOPIC_GT_TRAVEL, names.TOPIC_GT_PATH,
+              names.TOPIC_GT_STATUS, names.topic_est_pose(v), names.topic_est_travel(v),
+              names.topic_est_path(v), names.topic_est_ellipse(v))
     out = read_with_mcap_core(node_reader, log, *topics)
     assert out["done"] is True
     c, d = out["counts"], out["decoded"]
-    assert c[names.TOPIC_GT_TRAVEL] == c[names.TOPIC_GT_POSE]
+    assert c[names.TOPIC_GT_TRAVEL] == c[names.TOPIC_TF]  # at the transforms' rate
     assert d[names.TOPIC_GT_TRAVEL]["frame_id"] == names.FRAME_WORLD
     q = d[names.TOPIC_GT_TRAVEL]["pose"]["orientation"]
     assert np.isclose(q["z"] ** 2 + q["w"] ** 2, 1.0) and q["x"] == q["y"] == 0  # level
     path = d[names.TOPIC_GT_PATH]  # the second: at 1 s, the poses of 0, 0.5 s and 1 s
     assert len(path["poses"]) == 3 and path["poses"][0]["orientation"] == {"w": 1}
-    n = c[names.topic_est_travel(v)]  # every sample: the estimate goes on where the truth stops
+    n = c[names.topic_est_pose(v)]  # every sample: the estimate goes on where the truth stops
+    assert c[names.topic_est_travel(v)] == len(range(0, n, names.SYN_RATE_HZ // names.TF_RATE_HZ))
     assert c[names.topic_est_path(v)] == len(range(0, n, names.SYN_RATE_HZ // names.PATH_RATE_HZ)) + 1
     assert c[names.TOPIC_GT_STATUS] == 1  # where it ends: the one message (decoded: the first)
     status = d[names.TOPIC_GT_STATUS]["entities"][0]
