@@ -153,14 +153,18 @@ def test_a_baseline_estimate_points_along_its_own_path_not_the_truths(sample_lak
     assert np.mean(apart > 20.0) > 0.1 and np.median(apart) > 3.0
 
 
+def synthetic_log(tmp_path: Path, folder: str, n: int) -> Path:
+    """The log of one synthetic sequence of ``n`` samples under ``folder``, freshly ingested."""
+    write_pair(tmp_path / "root", folder, 1, n=n)
+    lake = tmp_path / "lake"
+    pipeline.ingest(tmp_path / "root", lake)
+    return logs.log_path(lake, folder.replace("/", "-") + "-1")
+
+
 def test_an_estimate_arrow_follows_its_own_positions(tmp_path):
     """An estimate going the other way from the truth (its path turned by 90°) gets arrows
     along its own way, 90° off the ground truth's."""
-    n = 1500
-    write_pair(tmp_path / "root", "handheld/data1", 1, n=n)
-    lake = tmp_path / "lake"
-    pipeline.ingest(tmp_path / "root", lake)
-    log = logs.log_path(lake, "handheld-data1-1")
+    log = synthetic_log(tmp_path, "handheld/data1", 1500)
     t, gt_pos, gt_quat = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     turned = np.column_stack([-gt_pos[:, 1], gt_pos[:, 0], gt_pos[:, 2]])  # x -> y
     logs.write_estimates(log, "turned", t, turned, gt_quat, {"run": "x"})
@@ -173,11 +177,8 @@ def test_an_estimate_arrow_follows_its_own_positions(tmp_path):
 def test_a_stationary_estimate_keeps_its_first_pose_arrow(tmp_path):
     from riotlog.app import estimators
 
-    write_pair(tmp_path / "root", "pocket/data1", 1, n=800)
-    lake = tmp_path / "lake"
-    pipeline.ingest(tmp_path / "root", lake)
-    log = logs.log_path(lake, "pocket-data1-1")
-    estimators.infer(names.VERSION_STATIONARY, lake, log_paths=[log], log=None)
+    log = synthetic_log(tmp_path, "pocket/data1", 800)
+    estimators.infer(names.VERSION_STATIONARY, log.parent.parent, log_paths=[log], log=None)
     _, _, gt_quat = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     t, _, tquat = pose_columns(read_decoded(log, names.topic_est_travel(names.VERSION_STATIONARY)))
     assert t.size == 800 // (names.SYN_RATE_HZ // names.TF_RATE_HZ)
@@ -191,10 +192,7 @@ def test_a_stationary_estimate_keeps_its_first_pose_arrow(tmp_path):
 # --- the path so far ------------------------------------------------------------------------
 def test_the_path_holds_the_whole_way_so_far(tmp_path):
     n = 1234
-    write_pair(tmp_path / "root", "handheld/data1", 1, n=n)
-    lake = tmp_path / "lake"
-    pipeline.ingest(tmp_path / "root", lake)
-    log = logs.log_path(lake, "handheld-data1-1")
+    log = synthetic_log(tmp_path, "handheld/data1", n)
     t, pos, _ = pose_columns(read_decoded(log, names.TOPIC_GT_POSE))
     msgs = read_decoded(log, names.TOPIC_GT_PATH)
     every = names.SYN_RATE_HZ // names.PATH_RATE_HZ
