@@ -171,11 +171,42 @@ async function capture(page, out, name, openLogs, extra, consoleLines) {
       await button.first().click({ timeout: TIMEOUT_MS });
       await page.waitForTimeout(1500);
       await page.screenshot({ path: `${out}/${name}-logs.png`, timeout: TIMEOUT_MS });
+      extra.panelLogEntries = await readLogEntries(page);
     }
   }
   return { name, url: page.url(), timeBar, ...(timeBarAfter !== timeBar && { timeBarAfter }),
     ...extra, panelLogs, alerts,
     console: [...new Set(consoleLines)] };
+}
+
+// The texts of the opened logs list, each with how often it appears: the list draws only the
+// entries in view, so every scrollable element is scrolled through and read as it goes.
+async function readLogEntries(page) {
+  return page.evaluate(async () => {
+    const seen = new Map();
+    const read = () => {
+      for (const e of document.querySelectorAll("p, span, div")) {
+        const t = (e.childElementCount === 0 ? e.textContent : "").trim();
+        if (/^\[(INFO|WARN|ERROR)\]/.test(t)) {
+          const stamp = e.parentElement ? e.parentElement.textContent : t;
+          if (!seen.has(stamp)) seen.set(stamp, t);
+        }
+      }
+    };
+    read();
+    const scrollers = [...document.querySelectorAll("*")].filter(
+      (e) => e.scrollHeight > e.clientHeight + 10 && /auto|scroll/.test(getComputedStyle(e).overflowY));
+    for (const el of scrollers) {
+      for (let y = 0; y <= el.scrollHeight; y += Math.max(el.clientHeight / 2, 20)) {
+        el.scrollTop = y;
+        await new Promise((r) => setTimeout(r, 60));
+        read();
+      }
+    }
+    const counts = {};
+    for (const t of seen.values()) counts[t] = (counts[t] || 0) + 1;
+    return counts;
+  });
 }
 
 async function fileShots(browser, app, log, layoutUrl, out, shots, capMs, size, openLogs, seekIn) {
