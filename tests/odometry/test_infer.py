@@ -23,6 +23,7 @@ from riotlog.odometry import infer as infer_module
 from riotlog.schemas import channels as ch
 from riotlog.schemas import names
 from riotlog.schemas.tables import ESTIMATE_COVARIANCE
+from tests.helpers.kills import count_writes, kill_at_every_write
 from tests.helpers.lakes import make_lake
 from tests.helpers.uncertain import NoisyTruth
 
@@ -166,27 +167,23 @@ def test_killed_at_any_write_logs_keep_old_or_new_and_the_next_run_repairs(lake,
         assert not list(at.rglob(f"*{atomic.TMP_MARK}*"))
 
     counted = Path(shutil.copytree(lake, tmp_path / "counted"))
-    writes: list[int] = []
-    with monkeypatch.context() as m:
-        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
-        estimators.infer("pdr", counted, log_paths=logs_of(counted), log=None)
-    assert len(writes) == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
-    for at in range(1, len(writes) + 2):
-        copy = Path(shutil.copytree(lake, tmp_path / f"at-{at}"))
-        p = infer(copy, "pdr", env={atomic.KILL_AT_ENV: str(at)})
-        out, err = p.communicate(timeout=300)
-        if at > len(writes):
-            assert p.returncode == 0, err  # no write left to be killed at
-            consistent(copy)
-            continue
-        assert p.returncode == -9, (at, err)
+    n = count_writes(monkeypatch,
+                     lambda: estimators.infer("pdr", counted, log_paths=logs_of(counted), log=None))
+    assert n == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
+
+    def run_killed(copy: Path, env: dict) -> tuple[int, str]:
+        p = infer(copy, "pdr", env=env)
+        _, err = p.communicate(timeout=300)
+        return p.returncode, err
+
+    def after_kill(copy: Path, at: int) -> None:
         behind = check(copy)
         said: list[str] = []
         estimators.infer("pdr", copy, log_paths=logs_of(copy), log=said.append)
         assert any("removed" in line and "temporary files" in line for line in said), at
         assert any("repaired" in line for line in said) is behind, (at, said)
-        consistent(copy)
-        shutil.rmtree(copy)
+
+    kill_at_every_write(lake, tmp_path, n, run_killed, after_kill, consistent)
 
     first = seq_ids(lake)[0]
     for at, says_repaired in ((3, False), (6, True)):
@@ -250,23 +247,19 @@ def test_killed_at_any_write_the_covariance_goes_with_its_pose(lake, tmp_path, m
         assert not list(at.rglob(f"*{atomic.TMP_MARK}*"))
 
     counted = Path(shutil.copytree(lake, tmp_path / "counted"))
-    writes: list[int] = []
-    with monkeypatch.context() as m:
-        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
-        infer_module.infer(NoisyTruth(v), counted, log_paths=logs_of(counted), log=None)
+    n = count_writes(monkeypatch, lambda: infer_module.infer(
+        NoisyTruth(v), counted, log_paths=logs_of(counted), log=None))
     consistent(counted)
-    assert len(writes) == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
-    for at in range(1, len(writes) + 2):
-        copy = Path(shutil.copytree(lake, tmp_path / f"at-{at}"))
-        p = run(copy, {atomic.KILL_AT_ENV: str(at)})
-        if at > len(writes):
-            assert p.returncode == 0, p.stderr  # no write left to be killed at
-            consistent(copy)
-            continue
-        assert p.returncode == -9, (at, p.stderr)
+    assert n == 3 * len(seq_ids(lake))  # a journal entry, a log, a table each
+
+    def run_killed(copy: Path, env: dict) -> tuple[int, str]:
+        p = run(copy, env)
+        return p.returncode, p.stderr
+
+    def after_kill(copy: Path, at: int) -> None:
         behind = check(copy)
         said: list[str] = []
         infer_module.infer(NoisyTruth(v), copy, log_paths=logs_of(copy), log=said.append)
         assert any("repaired" in line for line in said) is behind, (at, said)
-        consistent(copy)
-        shutil.rmtree(copy)
+
+    kill_at_every_write(lake, tmp_path, n, run_killed, after_kill, consistent)

@@ -24,6 +24,7 @@ from riotlog.train.trainer import train_run
 
 from riotlog.lake import splits
 from riotlog.errors import RiotlogError
+from tests.helpers.kills import count_writes
 from tests.helpers.raw import write_pair
 from tests.helpers.training import STRIDE, WINDOW, make_lake, tiny
 
@@ -293,12 +294,10 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(
     from riotlog import atomic
 
     cfg = tiny("gru", epochs_cycle2=2)
-    writes: list[int] = []
-    with monkeypatch.context() as m:
-        m.setattr(atomic, "_maybe_killed", lambda: writes.append(1))
-        train_run(lake, "seq", "gru", config=cfg, name="kill-straight", log=None)
+    n_writes = count_writes(monkeypatch, lambda: train_run(
+        lake, "seq", "gru", config=cfg, name="kill-straight", log=None))
     epochs = cfg.train.epochs_cycle1 + cfg.train.epochs_cycle2
-    assert len(writes) == 4 * epochs
+    assert n_writes == 4 * epochs
     straight = weights(lake, "kill-straight")
     config = tmp_path / "cfg.json"
     config.write_text(json.dumps(cfg.to_dict()))
@@ -336,7 +335,7 @@ def test_a_run_killed_at_any_write_resumes_to_the_weights_of_a_straight_run(
         assert hist.column("epoch").to_pylist() == list(range(1, epochs + 1))
         assert not list(rdir.glob(f"*{atomic.TMP_MARK}*"))
 
-    points = sorted({*range(1, len(writes) + 1, 3), len(writes)})
+    points = sorted({*range(1, n_writes + 1, 3), n_writes})
     assert points == [1, 4, 7, 10, 12]
     for at in points:
         name = f"killed-{at}"
