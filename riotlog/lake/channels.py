@@ -280,16 +280,6 @@ def gt_spans_seconds(t_ns: np.ndarray, spans: list[tuple[int, int]]) -> list[lis
              round((int(t_ns[b]) - t0) / names.NS_PER_S, 2)] for a, b in spans]
 
 
-def gt_incomplete(t_ns: np.ndarray, spans: list[tuple[int, int]]) -> bool:
-    """Whether ground truth ``spans`` leave part of the log uncovered: they start or end more
-    than ``GT_STATUS_MIN_GAP_S`` from the log's first or last sample, or pause (two spans)."""
-    if not spans:
-        return False
-    gap = round(names.GT_STATUS_MIN_GAP_S * names.NS_PER_S)
-    return (len(spans) > 1 or int(t_ns[spans[0][0]]) - int(t_ns[0]) > gap
-            or int(t_ns[-1]) - int(t_ns[spans[-1][1]]) > gap)
-
-
 def encode_gt_status(t_ns: np.ndarray, pos: np.ndarray, spans: list[tuple[int, int]]
                      ) -> list[tuple[int, bytes]]:
     """``(log time, foxglove.SceneUpdate bytes)`` of ``/gt/status``: where the ground truth
@@ -301,6 +291,7 @@ def encode_gt_status(t_ns: np.ndarray, pos: np.ndarray, spans: list[tuple[int, i
     the log's) a text and a cube at the last position, at the first sample without it; each
     start of a span after the first sample a deletion of the entity. One entity,
     ``GT_STATUS_ENTITY_ID``, lifetime 0. A handful of messages a log: built one at a time.
+    None at all where the spans cover the log (no late start, pause or early end).
     """
     from riotlog.schemas import channels as ch
 

@@ -71,9 +71,9 @@ def add_gt_status(w: LogWriter, t_ns: np.ndarray, pos: np.ndarray,
     """``/gt/status`` where the ground truth ``spans`` (sample index spans of ``t_ns``,
     :func:`riotlog.lake.channels.gt_spans`) leave part of the log uncovered; nothing where
     they cover it. ``pos`` (n, 3): the ground truth at every sample (NaN where none)."""
-    if not enc.gt_incomplete(t_ns, spans):
+    got = enc.encode_gt_status(t_ns, pos, spans)  # nothing where they cover the log
+    if not got:
         return
-    got = enc.encode_gt_status(t_ns, pos, spans)
     cid = w.add_channel(names.TOPIC_GT_STATUS, ch.foxglove_schema(names.SCHEMA_SCENE_UPDATE))
     t = np.array([a for a, _ in got], dtype=np.int64)
     w.add_raw_messages(cid, t, t, np.arange(len(got)), [b for _, b in got])
