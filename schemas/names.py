@@ -155,10 +155,13 @@ ENCODING_PROTOBUF = "protobuf"
 # --- MCAP metadata and attachments ------------------------------------------------------
 METADATA_SEQUENCE = "riotlog.sequence"  #: metadata record describing the sequence
 METADATA_ESTIMATE = "riotlog.estimate"  #: one a version: which run or method made /est/V/
-#: key of a METADATA_ESTIMATE record: what made the version; ESTIMATE_KIND_BASELINE for the
-#: baselines (riotlog.odometry.baselines), none for a trained run
+#: key of a METADATA_ESTIMATE record: what made the version: a baseline
+#: (riotlog.odometry.baselines), a trained run (riotlog.train.estimator) or a run's filter
+#: (riotlog.train.ekf_estimator)
 ESTIMATE_KIND_KEY = "kind"
 ESTIMATE_KIND_BASELINE = "baseline"
+ESTIMATE_KIND_RUN = "run"
+ESTIMATE_KIND_FILTER = "filter"
 METADATA_ATTENTION = "riotlog.attention"  #: one a version with /est/V/attention: what it shows
 MEDIA_TYPE_CSV = "text/csv"
 

@@ -50,7 +50,7 @@ class EkfEstimator:
                                       f"{n.fixed_step_z_m:g} m vertical, a step of "
                                       f"{n.fixed_step_samples} samples)"
                                       if "fixed" in self._step_cov else ""))
-        return {**self.run.info(), "method": self.version, "kind": "filter", "filter": "ekf",
+        return {**self.run.info(), "method": self.version, names.ESTIMATE_KIND_KEY: names.ESTIMATE_KIND_FILTER, "filter": "ekf",
                 "run": self.run.version, "heading": "ekf",
                 "heading_updates": (f"magnetometer every {n.mag_every_s:g} s where the field is "
                                     "steady (auto), the gyro alone elsewhere"),

@@ -183,7 +183,7 @@ class RunEstimator:
         members = self.run_info.members
         ens = {"ensemble": f"{len(members)} members: {', '.join(m.version for m in members)}"
                } if members else {}
-        return {"method": self.version, "kind": "run", "model": self.run_info.model,
+        return {"method": self.version, names.ESTIMATE_KIND_KEY: names.ESTIMATE_KIND_RUN, "model": self.run_info.model,
                 "split": self.run_info.split, "passes": str(self.passes),
                 "input_frame": self.frame, **ens, **self._heading_info}
 

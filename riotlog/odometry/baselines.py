@@ -372,7 +372,7 @@ class BaselineEstimator:
         return out
 
     def info(self) -> dict[str, str]:
-        return {"method": self.version, "kind": "baseline", **BASELINE_INFO[self.version]}
+        return {"method": self.version, names.ESTIMATE_KIND_KEY: names.ESTIMATE_KIND_BASELINE, **BASELINE_INFO[self.version]}
 
     def windows(self, seqs: list[SequenceInput]) -> int:
         return 0

@@ -296,12 +296,6 @@ def log_framing(log: Path) -> Framing:
     return Framing(extent, versions, framed, kinds)
 
 
-def log_extent(log: Path) -> tuple[Extent, list[str]]:
-    """The extent :func:`log_framing` frames and the estimate versions the log holds."""
-    f = log_framing(log)
-    return f.extent, f.versions
-
-
 def split_baselines(versions: list[str], kinds: dict[str, str] | None = None
                     ) -> tuple[list[str], list[str]]:
     """(trained versions, baselines), each in the order given: a baseline is a version whose
