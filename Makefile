@@ -8,7 +8,7 @@ NODE_STAMP := tests/node/node_modules/.installed
 
 $(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[train,test]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[train,cluster,test]'
 	touch $(STAMP)
 
 # the viewers' own MCAP reader (@mcap/core) for the tests; skipped where there is no npm

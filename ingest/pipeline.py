@@ -28,7 +28,7 @@ from concurrent.futures import (FIRST_COMPLETED, Future, ProcessPoolExecutor,
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from riotlog import atomic
+from riotlog import atomic, stage
 from riotlog.lake import lock, logs
 from riotlog.lake import tables
 from riotlog.lake.recording import Recording
@@ -79,7 +79,7 @@ def _unchanged(old: dict | None, imu_sha: str, vi_sha: str, window: int, stride:
         imu_sha, vi_sha, window, stride)
     outputs = (lake / old["log_path"], tables.samples_path(lake, old["seq_id"]),
                tables.windows_path(lake, old["seq_id"]))
-    return same and all(p.exists() for p in outputs)
+    return same and all(stage.exists(p) for p in outputs)  # an object-store lake's: listed
 
 
 @dataclass

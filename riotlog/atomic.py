@@ -9,6 +9,9 @@ of one path (threads or processes) never share a temporary file.
 
 :func:`write_parquet` is the one way a Parquet table is written.
 
+Observers (:func:`observe`) hear of every file committed or removed (:func:`remove`) by this
+process: an object-store lake's stage (:mod:`riotlog.stage`) publishes each one as it lands.
+
 Kill-safety tests set :data:`KILL_AT_ENV` to ``K`` (or ``K:INT``): the process then sends
 itself SIGKILL (or SIGINT) at its K-th atomic write, once the temporary file is complete
 and before it is renamed into place: a kill at every write, one run each, reproducibly.
@@ -21,13 +24,16 @@ import os
 import shutil
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
 TMP_MARK = ".riotlog-tmp-"
 KILL_AT_ENV = "RIOTLOG_KILL_AT"  #: "K" or "K:INT": kill this process at its K-th atomic write
+
+#: called with (path, removed) after each commit or removal (see :func:`observe`)
+_observers: list[Callable[[Path, bool], None]] = []
 
 _names = itertools.count()  # next() of a count is atomic under the GIL
 _commits = itertools.count(1)
@@ -55,12 +61,41 @@ def _maybe_killed() -> None:
         os.kill(os.getpid(), signal.SIGINT if sig == "INT" else signal.SIGKILL)
 
 
-class AtomicFile:
-    """``with AtomicFile(path) as f: f.write(...)`` writes ``path`` atomically."""
+def observe(fn: Callable[[Path, bool], None]) -> None:
+    """Call ``fn(path, removed)`` after every file this process commits (``removed`` False)
+    or removes through :func:`remove` (True), until :func:`unobserve`."""
+    _observers.append(fn)
 
-    def __init__(self, path: Path | str) -> None:
+
+def unobserve(fn: Callable[[Path, bool], None]) -> None:
+    if fn in _observers:
+        _observers.remove(fn)
+
+
+def _tell(path: Path, removed: bool) -> None:
+    for fn in list(_observers):
+        fn(path, removed)
+
+
+def remove(path: Path | str) -> bool:
+    """Delete a file of the lake (if it is there), and tell the observers; whether it was."""
+    path = Path(path)
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        return False
+    _tell(path, True)
+    return True
+
+
+class AtomicFile:
+    """``with AtomicFile(path) as f: f.write(...)`` writes ``path`` atomically.
+    ``observed=False``: a commit the observers do not hear of (a stage's own download)."""
+
+    def __init__(self, path: Path | str, *, observed: bool = True) -> None:
         self.path = Path(path)
         self.tmp = temp_path(self.path)
+        self.observed = observed
         self._f: BinaryIO | None = None
 
     def __enter__(self) -> BinaryIO:
@@ -73,7 +108,7 @@ class AtomicFile:
         try:
             self._f.close()
             if exc_type is None:
-                _commit(self.tmp, self.path)
+                _commit(self.tmp, self.path, observed=self.observed)
         finally:
             if self.tmp.exists():
                 self.tmp.unlink()
@@ -95,9 +130,17 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
             tmp.unlink()
 
 
-def _commit(tmp: Path, path: Path) -> None:
+def commit(tmp: Path | str, path: Path | str) -> None:
+    """Rename a complete temporary file (see :func:`temp_path`) into place, as every atomic
+    write ends: for a writer that must close the file itself first (DuckDB's database)."""
+    _commit(Path(tmp), Path(path))
+
+
+def _commit(tmp: Path, path: Path, *, observed: bool = True) -> None:
     _maybe_killed()
     os.replace(tmp, path)
+    if observed:
+        _tell(path, False)
 
 
 def write_bytes(path: Path | str, data: bytes) -> None:

@@ -49,3 +49,23 @@ def one_torch_thread():  # type: ignore[no-untyped-def]
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def s3_server(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """moto's S3 server on 127.0.0.1, one a test process (tests/helpers/s3.py)."""
+    from tests.helpers.s3 import S3Server
+
+    server = S3Server(tmp_path_factory.mktemp("s3") / "moto.log")
+    yield server
+    server.stop()
+
+
+@pytest.fixture
+def s3_lake(s3_server, tmp_path: Path, monkeypatch) -> str:  # type: ignore[no-untyped-def]
+    """``s3://BUCKET/lake`` in a fresh bucket, this process's environment (and the commands
+    it starts) pointed at the server, the stages' cache in the test's folder."""
+    for k, v in s3_server.env.items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.setenv("RIOTLOG_CACHE", str(tmp_path / "stage-cache"))
+    return f"s3://{s3_server.bucket()}/lake"

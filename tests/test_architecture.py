@@ -22,7 +22,8 @@ APP = ("riotlog.app", "riotlog.__main__")
 
 #: the stages, lowest first: a module may import its own layer and lower ones only
 LAYERS = (
-    ("riotlog", "riotlog.errors", "riotlog.atomic", "riotlog.geometry", "riotlog.timing"),  # the foundation
+    ("riotlog", "riotlog.errors", "riotlog.atomic", "riotlog.geometry", "riotlog.timing",
+     "riotlog.store", "riotlog.stage", "riotlog.engine"),  # the foundation
     ("riotlog.schemas",),
     ("riotlog.mcap",),
     ("riotlog.lake",),

@@ -831,7 +831,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)  # bad arguments: exit status 2 (argparse)
     try:
-        return args.func(args)
+        from riotlog.app import remote
+
+        with remote.lake_args(args):
+            return args.func(args)
     except RiotlogError as e:
         print(f"riotlog: error: {e}", file=sys.stderr)
         return getattr(e, "exit_status", EXIT_ERROR)

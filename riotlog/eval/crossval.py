@@ -224,7 +224,7 @@ def _evaluate_folds(lake: Path, name: str, folds: list[Fold], baselines: list[st
                             pooled, estimated_by, weighted, ratios, notes,
                             created=now.isoformat(timespec="seconds"))
     out.mkdir(parents=True, exist_ok=True)
-    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)  # a folder with a report.md is complete
+    atomic.remove(out / names.REPORT_MARKDOWN)  # a folder with a report.md is complete
     atomic.remove_stale(out)
     if plots:
         styles = report.version_styles(labels)

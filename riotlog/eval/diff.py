@@ -124,7 +124,7 @@ def _diff(lake: Path, version_a: str, version_b: str, tolerance_pct: float, spli
         if progress:
             progress(i + 1, len(seqs))
     out.mkdir(parents=True, exist_ok=True)
-    (out / names.DIFF_MARKDOWN).unlink(missing_ok=True)  # written last: there, it is complete
+    atomic.remove(out / names.DIFF_MARKDOWN)  # written last: there, it is complete
     atomic.remove_stale(out)
     if plots:
         for e in evs:

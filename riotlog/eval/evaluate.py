@@ -321,7 +321,7 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
                 for val, ids in values.items())}
     out.mkdir(parents=True, exist_ok=True)
     # a folder with a report.md is complete: an earlier run's goes before this one's files
-    (out / names.REPORT_MARKDOWN).unlink(missing_ok=True)
+    atomic.remove(out / names.REPORT_MARKDOWN)
     atomic.remove_stale(out)
     if plots:
         for ev in evs:

@@ -48,7 +48,6 @@ import csv
 import io
 import json
 import math
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -388,7 +387,7 @@ def write_catalog(lake: Path) -> Catalog:
             con.execute("CHECKPOINT")
         finally:
             con.close()
-        os.replace(tmp, path)
+        atomic.commit(tmp, path)
     except duckdb.Error as e:
         raise RiotlogError(f"{path}: cannot write the catalog ({_one_line(e)})") from e
     finally:

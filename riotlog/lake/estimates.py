@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -83,10 +84,20 @@ def write(lake: Path, log: Path, seq_id: str, version: str, t_ns: np.ndarray, po
     entry = _journal_entry(lake, version, seq_id)
     table = estimates_path(lake, version, seq_id)
     atomic.write_bytes(entry, json.dumps({"version": version, "seq_id": seq_id,
-                                          "log": str(log), "table": str(table)}).encode())
+                                          "log": _in_lake(lake, log),
+                                          "table": _in_lake(lake, table)}).encode())
     logs.write_estimates(log, version, t_ns, pos, quat, info, gt=gt, cov=cov)
     atomic.write_parquet(table, estimates_table(seq_id, t_ns, pos, quat, cov))
-    entry.unlink()
+    atomic.remove(entry)
+
+
+def _in_lake(lake: Path, path: Path) -> str:
+    """A journal's path: relative to the lake where it is in it (so that the entry means the
+    same in a copy of the lake, or in an object-store lake's stage on another machine)."""
+    try:
+        return Path(os.path.abspath(path)).relative_to(os.path.abspath(lake)).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def _journal_entry(lake: Path, version: str, seq_id: str) -> Path:
@@ -107,9 +118,10 @@ def repair(lake: Path) -> list[str]:
     for entry in sorted(folder.glob("estimates-*.json")):
         try:
             e = json.loads(entry.read_text())
-            version, seq_id, log, table = e["version"], e["seq_id"], Path(e["log"]), Path(e["table"])
+            version, seq_id = e["version"], e["seq_id"]
+            log, table = Path(lake) / e["log"], Path(lake) / e["table"]  # relative, or absolute
         except (ValueError, KeyError, TypeError, OSError):
-            entry.unlink(missing_ok=True)  # written atomically: only another program makes this
+            atomic.remove(entry)  # written atomically: only another program makes this
             continue
         if log.is_file() and version in logs.log_versions(log):
             t_ns, pos, quat, cov = logs.read_estimate(logs.open_bulk(log), version)
@@ -118,5 +130,5 @@ def repair(lake: Path) -> list[str]:
                 atomic.write_parquet(table, want)
                 lines.append(f"repaired {table}: rebuilt from {log}, whose {version} estimates "
                              "an interrupted run had written without it")
-        entry.unlink()
+        atomic.remove(entry)
     return lines

@@ -16,6 +16,7 @@ writer (``demo`` runs ``ingest``, ``split``, ``train``, ``infer``) does not wait
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import sys
@@ -24,6 +25,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from riotlog import stage
 from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 
@@ -37,13 +39,14 @@ def run_lock_path(lake: Path, version: str) -> Path:
 
 
 _guard = threading.Lock()
-#: the locks this process holds: for each lock file, a thread lock and [depth, open fd]
-_held: dict[str, tuple[threading.RLock, list[int]]] = {}
+#: the locks this process holds: for each lock file, a thread lock and [depth, open fd, the
+#: lease's exit stack where the lake is on an object store]
+_held: dict[str, tuple[threading.RLock, list]] = {}
 
 
-def _state(path: Path) -> tuple[threading.RLock, list[int]]:
+def _state(path: Path) -> tuple[threading.RLock, list]:
     with _guard:
-        return _held.setdefault(os.path.realpath(path), (threading.RLock(), [0, -1]))
+        return _held.setdefault(os.path.realpath(path), (threading.RLock(), [0, -1, None]))
 
 
 def _stderr(line: str) -> None:
@@ -75,14 +78,18 @@ def locked(path: Path, what: str, *, wait: bool = True,
     try:
         if state[0] == 0:
             state[1] = _acquire(path, what, wait, on_wait)
+            state[2] = _lease(path, what, wait, on_wait, state[1])
         state[0] += 1
         try:
             yield
         finally:
             state[0] -= 1
             if state[0] == 0:
-                os.close(state[1])  # releases the flock
-                state[1] = -1
+                try:
+                    state[2].close()  # the lease object, deleted
+                finally:
+                    os.close(state[1])  # releases the flock
+                    state[1], state[2] = -1, None
     finally:
         thread_lock.release()
 
@@ -109,6 +116,22 @@ def _acquire(path: Path, what: str, wait: bool, on_wait: Callable[[str], None] |
     except BaseException:
         os.close(fd)
         raise
+
+
+def _lease(path: Path, what: str, wait: bool, on_wait: Callable[[str], None] | None,
+           fd: int) -> contextlib.ExitStack:
+    """Where the lock file is in an object-store lake's stage, the lease object of the same
+    key held too (:func:`riotlog.stage.lease`): writers on other machines see it."""
+    stack = contextlib.ExitStack()
+    s = stage.active(path)
+    key = s.key(path) if s is not None else None
+    if s is not None and key is not None:
+        try:
+            stack.enter_context(stage.lease(s, key, what, wait=wait, on_wait=on_wait))
+        except BaseException:
+            os.close(fd)
+            raise
+    return stack
 
 
 @contextmanager

@@ -1,0 +1,452 @@
+"""A lake on object storage, worked on through a local stage.
+
+riotlog's stages read and write files. An ``s3://bucket/prefix`` lake is worked on through a
+*stage*: a local folder standing for the prefix, holding the objects a command reads
+(pulled, and kept between commands: only objects whose ETag changed are downloaded again)
+and publishing every file the command commits, at the moment it commits it. Each write of
+the project is atomic (:mod:`riotlog.atomic`); the stage observes those commits and PUTs
+each file as one object (:mod:`riotlog.store`), in the order they were made, conditional
+on the version it last saw (``If-Match``) or on its absence (``If-None-Match``). So:
+
+* readers of the bucket see every object complete or absent, never a part of one;
+* a command killed at any moment has published a prefix of its commits, the same state a
+  killed command leaves in a local lake; the next command pulls it and repairs or reports
+  it as on disk (the estimates' journal travels with the lake);
+* a writer that finds an object changed behind it stops in one line (:class:`Conflict`),
+  and the lake's lock is a lease object as well as a local lock (:func:`lease`): a second
+  writer waits for it, or with ``--no-wait`` is refused in one line naming the holder.
+
+The files of the stage itself (``.riotlog-stage/``), the lake's local lock files and the
+atomic writes' temporary files are never published. Removals (:func:`riotlog.atomic.remove`)
+delete their objects. When a command ends, anything written without an atomic commit is
+published too (:meth:`Stage.push_changes`).
+
+A worker that processes one sequence (``--jobs``, ``--ray``) opens a stage of its own on the
+keys it needs (:func:`task_stage`): nothing passes through the driver but the small
+per-sequence results.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import socket
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from riotlog import atomic, store
+from riotlog.errors import RiotlogError
+
+STAGE_DIR = ".riotlog-stage"  #: the stage's own files: its manifest and its cache lock
+LOCKS_DIR = ".riotlog-locks"  #: the lake's local lock files (riotlog.lake.lock): never published
+CACHE_ENV = "RIOTLOG_CACHE"  #: where stages live (default ~/.cache/riotlog/stages)
+LEASE_ENV = "RIOTLOG_LEASE_S"  #: a lease's life in seconds unless renewed (default 30)
+DEFAULT_LEASE_S = 30.0
+
+_active: list[Stage] = []
+_active_lock = threading.Lock()
+
+
+def private(key: str) -> bool:
+    """Whether a relative key is the stage's own (never published, never pulled)."""
+    parts = key.split("/")
+    return parts[0] in (STAGE_DIR, LOCKS_DIR) or any(atomic.TMP_MARK in p for p in parts)
+
+
+class Stage:
+    """The local folder ``local`` standing for the object-store prefix ``url``."""
+
+    def __init__(self, url: str, local: Path) -> None:
+        self.store = store.Store(url)
+        self.url = self.store.url
+        self.local = Path(local).resolve()
+        #: the remote objects as last listed, read or written by this stage: key -> Obj
+        self.remote: dict[str, store.Obj] = {}
+        #: local files in step with an object: key -> [etag, size, mtime_ns]
+        self.held: dict[str, list] = {}
+        self._lock = threading.RLock()
+        self.lease_lost: str | None = None
+        self._load()
+
+    # --- the manifest: what the local files are copies of
+
+    @property
+    def _manifest(self) -> Path:
+        return self.local / STAGE_DIR / "manifest.json"
+
+    def _load(self) -> None:
+        try:
+            self.held = json.loads(self._manifest.read_text())["held"]
+        except (OSError, ValueError, KeyError):
+            self.held = {}
+
+    def save(self) -> None:
+        with self._lock:
+            with atomic.AtomicFile(self._manifest, observed=False) as f:
+                f.write(json.dumps({"url": self.url, "held": self.held}).encode())
+
+    def key(self, path: Path | str) -> str | None:
+        """The key of a local path under the stage (None outside it)."""
+        p = Path(os.path.abspath(path))
+        try:
+            rel = p.relative_to(self.local)
+        except ValueError:
+            return None
+        return rel.as_posix() if rel.parts else None
+
+    def path(self, key: str) -> Path:
+        return self.local / key
+
+    def _in_step(self, key: str) -> bool:
+        """Whether the local file is the copy of the remote object it was pulled or pushed as."""
+        h, obj = self.held.get(key), self.remote.get(key)
+        if h is None or obj is None or h[0] != obj.etag:
+            return False
+        try:
+            st = self.path(key).stat()
+        except OSError:
+            return False
+        return [st.st_size, st.st_mtime_ns] == h[1:]
+
+    def _hold(self, key: str, etag: str) -> None:
+        st = self.path(key).stat()
+        self.held[key] = [etag, st.st_size, st.st_mtime_ns]
+        self.remote[key] = store.Obj(st.st_size, etag)
+
+    # --- pulling
+
+    def list(self) -> dict[str, store.Obj]:
+        """List the whole prefix (the stage then knows what exists without downloading it)."""
+        listed = {k: o for k, o in self.store.list().items() if not private(k)}
+        with self._lock:
+            self.remote = listed
+        return listed
+
+    def pull(self, include: Callable[[str], bool] | None = None) -> int:
+        """Make the local files of the keys ``include`` accepts (all by default) copies of
+        the remote objects: download those that changed, delete those that are gone. Lists
+        the prefix first. Returns how many objects were downloaded."""
+        self.list()
+        n = 0
+        for key in sorted(self.remote):
+            if include is None or include(key):
+                n += self._fetch(key)
+        for key in list(self._local_keys()):
+            if key not in self.remote and (include is None or include(key)):
+                self.path(key).unlink(missing_ok=True)
+                self.held.pop(key, None)
+        self.save()
+        return n
+
+    def fetch(self, key: str) -> Path:
+        """The local copy of one object (downloaded unless in step); FileNotFoundError if the
+        object does not exist."""
+        if key not in self.remote:
+            obj = self.store.head(key)
+            if obj is None:
+                raise FileNotFoundError(self.store.key_url(key))
+            self.remote[key] = obj
+        self._fetch(key)
+        return self.path(key)
+
+    def fetch_all(self, keys: Iterable[str]) -> None:
+        """The local copies of those of ``keys`` that exist (HEAD each; the absent are absent
+        locally too)."""
+        for key in keys:
+            obj = self.store.head(key)
+            if obj is None:
+                self.remote.pop(key, None)
+                self.path(key).unlink(missing_ok=True)
+                self.held.pop(key, None)
+            else:
+                self.remote[key] = obj
+                self._fetch(key)
+
+    def know(self, keys: Iterable[str]) -> None:
+        """Learn whether each of ``keys`` exists, and its version (HEAD each), without
+        downloading: a worker's stage knows the objects it may overwrite or skip."""
+        for key in keys:
+            obj = self.store.head(key)
+            if obj is None:
+                self.remote.pop(key, None)
+            else:
+                self.remote[key] = obj
+
+    def _fetch(self, key: str) -> int:
+        if self._in_step(key):
+            return 0
+        etag = self.store.get_to(key, self.path(key))
+        with self._lock:
+            self._hold(key, etag)
+        return 1
+
+    def exists(self, path: Path | str) -> bool:
+        """Whether the object of a local path exists (pulled or not)."""
+        key = self.key(path)
+        return key is not None and (key in self.remote or Path(path).exists())
+
+    def _local_keys(self) -> Iterator[str]:
+        if not self.local.is_dir():
+            return
+        for p in self.local.rglob("*"):
+            if p.is_file():
+                key = p.relative_to(self.local).as_posix()
+                if not private(key):
+                    yield key
+
+    # --- publishing
+
+    def committed(self, path: Path, removed: bool) -> None:
+        """An observer of :mod:`riotlog.atomic`: publish a file (or a folder's files) just
+        committed under the stage, or delete the object of a file removed."""
+        key = self.key(path)
+        if key is None or private(key):
+            return
+        if removed:
+            self.unpublish(key)
+        elif Path(path).is_dir():
+            for p in sorted(Path(path).rglob("*")):
+                if p.is_file():
+                    self.publish(p.relative_to(self.local).as_posix())
+        else:
+            self.publish(key)
+
+    def publish(self, key: str) -> None:
+        """PUT the local file of ``key``: if the stage knows the object, only while it is still
+        that version; if not, only while there is none."""
+        with self._lock:
+            if self.lease_lost:
+                raise RiotlogError(self.lease_lost)
+            known = self.remote.get(key)
+            etag = self.store.put(key, self.path(key), if_absent=known is None,
+                                  if_etag=known.etag if known else None)
+            self._hold(key, etag)
+
+    def unpublish(self, key: str) -> None:
+        with self._lock:
+            if self.lease_lost:
+                raise RiotlogError(self.lease_lost)
+            if key in self.remote:
+                self.store.delete(key)
+            self.remote.pop(key, None)
+            self.held.pop(key, None)
+
+    def push_changes(self) -> int:
+        """Publish every local file that is no copy of its object (written without an atomic
+        commit), oldest first, and delete the objects of pulled files deleted locally;
+        returns how many objects changed."""
+        changed = []
+        for key in self._local_keys():
+            if not self._in_step(key):
+                changed.append((self.path(key).stat().st_mtime_ns, key))
+        for _, key in sorted(changed):
+            self.publish(key)
+        gone = [k for k in self.held if not self.path(k).exists()]
+        for key in gone:
+            self.unpublish(key)
+        self.save()
+        return len(changed) + len(gone)
+
+
+# --- which stage a path is under
+
+
+def active(path: Path | str) -> Stage | None:
+    """The open stage whose folder holds ``path``, if any."""
+    p = os.path.abspath(path)
+    with _active_lock:
+        for s in _active:
+            if p == str(s.local) or p.startswith(str(s.local) + os.sep):
+                return s
+    return None
+
+
+def exists(path: Path | str) -> bool:
+    """``path.exists()``, where a staged lake's objects count though not pulled."""
+    s = active(path)
+    return s.exists(path) if s is not None else Path(path).exists()
+
+
+def local(path: Path | str) -> Path:
+    """A path to read: under a stage, its object is pulled first (if it exists)."""
+    s = active(path)
+    if s is not None:
+        key = s.key(path)
+        if key is not None and not private(key) and key in s.remote:
+            s.fetch(key)
+    return Path(path)
+
+
+@contextmanager
+def opened(s: Stage) -> Iterator[Stage]:
+    """Publish what this process commits under ``s`` while the block runs; at its end (an
+    error included: what was committed stays committed), publish what was written
+    otherwise."""
+    with _active_lock:
+        _active.append(s)
+    atomic.observe(s.committed)
+    ok = False
+    try:
+        yield s
+        ok = True
+    finally:
+        atomic.unobserve(s.committed)
+        with _active_lock:
+            _active.remove(s)
+        if ok:
+            s.push_changes()
+        else:
+            with contextlib.suppress(Exception):
+                s.save()
+
+
+def cache_root() -> Path:
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "riotlog" / "stages")
+
+
+def _cache_dir(url: str) -> Path:
+    bucket, prefix = store.split_url(url)
+    digest = hashlib.sha256(f"{store.endpoint()}|{url}".encode()).hexdigest()[:12]
+    name = f"{bucket}-{prefix.replace('/', '-')}-{digest}".strip("-")
+    rank = os.environ.get("LOCAL_RANK")  # torchrun: a rank a stage
+    return cache_root() / (name + (f"-rank{rank}" if rank else ""))
+
+
+@contextmanager
+def lake_stage(url: str, *, include: Callable[[str], bool] | None = None) -> Iterator[Path]:
+    """The local folder of the lake ``url``, pulled (the keys ``include`` accepts; all by
+    default), published to while the block runs. The folder is kept in the cache for the
+    next command; a second command on this machine while one holds it gets a fresh
+    temporary folder instead."""
+    folder = _cache_dir(url)
+    (folder / STAGE_DIR).mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / STAGE_DIR / "in-use", os.O_RDWR | os.O_CREAT, 0o644)
+    tmp: str | None = None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            tmp = tempfile.mkdtemp(prefix="riotlog-stage-")
+            folder = Path(tmp)
+        s = Stage(url, folder)
+        atomic.remove_stale(folder)
+        s.pull(include)
+        with opened(s):
+            yield s.local
+    finally:
+        os.close(fd)
+        if tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def task_stage(url: str, keys: Iterable[str] = (), prefixes: Iterable[str] = (),
+               know: Iterable[str] = ()) -> Iterator[Path]:
+    """A worker's stage of the lake ``url`` in a temporary folder: the objects ``keys`` (those
+    that exist) and every object under ``prefixes`` pulled, those of ``know`` looked up (the
+    ones the work may write or skip), what the block commits published, the folder deleted
+    after."""
+    folder = Path(tempfile.mkdtemp(prefix="riotlog-task-"))
+    try:
+        s = Stage(url, folder)
+        s.fetch_all(keys)
+        s.know(know)
+        for prefix in prefixes:
+            for key in sorted(s.store.list(prefix)):
+                if not private(key):
+                    s.fetch(key)
+        with opened(s):
+            yield s.local
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+# --- the lake's lease: its lock, on the object store
+
+
+def _lease_s() -> float:
+    try:
+        return float(os.environ.get(LEASE_ENV) or DEFAULT_LEASE_S)
+    except ValueError:
+        return DEFAULT_LEASE_S
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+@contextmanager
+def lease(s: Stage, key: str, what: str, *, wait: bool = True,
+          on_wait: Callable[[str], None] | None = _stderr) -> Iterator[None]:
+    """Hold the lease object ``key`` of the stage's lake while the block runs: created only
+    where there is none (``If-None-Match``), renewed by a thread every third of its life
+    (``If-Match``), taken over only once expired, deleted at the end. A holder killed
+    leaves a lease that expires after ``RIOTLOG_LEASE_S`` seconds (default 30)."""
+    life = _lease_s()
+    holder = f"pid {os.getpid()} on {socket.gethostname()} ({what})"
+    url = s.store.key_url(key)
+    told = False
+    while True:
+        body = json.dumps({"holder": holder, "expires": time.time() + life}).encode()
+        try:
+            etag = s.store.put(key, body, if_absent=True)
+            break
+        except store.Conflict:
+            pass
+        try:
+            data, old = s.store.get(key)
+        except FileNotFoundError:
+            continue  # released meanwhile: try again
+        try:
+            info = json.loads(data)
+            other, expires = str(info["holder"]), float(info["expires"])
+        except (ValueError, KeyError, TypeError):
+            other, expires = "an unreadable lease", 0.0
+        if expires < time.time():
+            try:
+                etag = s.store.put(key, body, if_etag=old)
+                break
+            except store.Conflict:
+                continue  # another writer took it over first
+        if not wait:
+            raise RiotlogError(f"{url}: held by {other}; not waiting (--no-wait)")
+        if on_wait and not told:
+            on_wait(f"riotlog: waiting for {other} to release {url}")
+            told = True
+        time.sleep(min(1.0, life / 10))
+    stop = threading.Event()
+    state = {"etag": etag}
+
+    def renew() -> None:
+        while not stop.wait(life / 3):
+            body = json.dumps({"holder": holder, "expires": time.time() + life}).encode()
+            try:
+                state["etag"] = s.store.put(key, body, if_etag=state["etag"])
+            except store.Conflict:
+                s.lease_lost = (f"{url}: this command's lease was taken over by another "
+                                "writer; nothing more of its work is written")
+                return
+            except RiotlogError:
+                continue  # the store did not answer: try again before the lease runs out
+
+    t = threading.Thread(target=renew, daemon=True, name="riotlog-lease")
+    t.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        t.join()
+        if not s.lease_lost:
+            with contextlib.suppress(RiotlogError):
+                now = s.store.head(key)
+                if now is not None and now.etag == state["etag"]:
+                    s.store.delete(key)
