@@ -8,12 +8,14 @@ expected (:class:`riotlog.errors.InputError`), and no row is ever dropped.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from riotlog.errors import InputError
+from riotlog import store
+from riotlog.errors import InputError, RiotlogError
 from riotlog.schemas import names
 
 from . import format as fmt
@@ -25,10 +27,37 @@ LAYOUT_ANDROID = "android"
 
 
 @dataclass(frozen=True)
+class ObjectFile:
+    """A file of an ``s3://`` ROOT: the object ``key`` under ``root``. Messages name it by its
+    URL; it is read with one GET by the process that reads it (a worker, not the driver)."""
+
+    root: str  #: the ROOT's URL, s3://bucket/prefix
+    key: str  #: relative to ``root``, ``/``-separated: ``handheld/data1/syn/imu1.csv``
+
+    @property
+    def url(self) -> str:
+        return store.join(self.root, self.key)
+
+    @property
+    def name(self) -> str:
+        return self.key.rpartition("/")[2]
+
+    def __str__(self) -> str:
+        return self.url
+
+    def read_bytes(self) -> bytes:
+        """The object's bytes (FileNotFoundError where there is none)."""
+        return store.Store(self.root).get(self.key)[0]
+
+
+Source = Path | ObjectFile  #: where a file of the tree is: a local path or an object
+
+
+@dataclass(frozen=True)
 class Skipped:
     """Something found under the root that riotlog does not ingest, and why."""
 
-    path: Path
+    path: Source
     reason: str
 
 
@@ -37,8 +66,8 @@ class SequenceSource:
     """One ``syn/`` pair and what its place in the tree says about it."""
 
     seq_id: str
-    imu_path: Path
-    vicon_path: Path
+    imu_path: Source
+    vicon_path: Source
     rel_dir: str  # the leaf folder relative to the dataset root, e.g. "handheld/data1"
     index: int  # K of imuK.csv
     scene: str
@@ -85,14 +114,6 @@ def sequence_id(rel_dir: str, index: int) -> str:
     return "-".join([*parts, str(index)])
 
 
-def _attachments_from_readme(readme: Path) -> dict[int, str]:
-    """The placements a multi-users ``Readme.txt`` gives (:func:`format.parse_readme`)."""
-    try:
-        return fmt.parse_readme(readme.read_text(encoding="utf-8", errors="replace"))
-    except OSError:
-        return {}
-
-
 def _describe(rel_parts: tuple[str, ...], index: int, readme: dict[int, str]) -> dict[str, str]:
     scene = rel_parts[0].lower() if rel_parts else "unknown"
     if scene in names.ATTACHMENTS:
@@ -119,20 +140,21 @@ def _dataset_parts(parts: tuple[str, ...]) -> tuple[str, ...]:
     return parts
 
 
-def _part_lists(scene_dir: Path) -> dict[str, tuple[Path, set[str]]]:
+def _part_lists(scene_key: str, read_text: Callable[[str], str | None],
+                path_of: Callable[[str], Source]) -> dict[str, tuple[Source, set[str]]]:
     """The scene's ``Train.txt`` / ``Test.txt`` entries (:func:`format.parse_part_list`)."""
-    out: dict[str, tuple[Path, set[str]]] = {}
+    out: dict[str, tuple[Source, set[str]]] = {}
     for part, name in ((names.OFFICIAL_TRAIN, fmt.TRAIN_LIST), (names.OFFICIAL_TEST, fmt.TEST_LIST)):
-        path = scene_dir / name
-        try:
-            out[part] = (path, fmt.parse_part_list(path.read_text(encoding="utf-8",
-                                                                   errors="replace")))
-        except OSError:
-            out[part] = (path, set())
+        key = _join(scene_key, name)
+        out[part] = (path_of(key), fmt.parse_part_list(read_text(key) or ""))
     return out
 
 
-def _official_part(lists: dict[str, tuple[Path, set[str]]], sub_dir: str, index: int) -> str | None:
+def _join(folder: str, name: str) -> str:
+    return f"{folder}/{name}" if folder else name
+
+
+def _official_part(lists: dict[str, tuple[Source, set[str]]], sub_dir: str, index: int) -> str | None:
     hits = fmt.part_of(sub_dir, index, {p: entries for p, (_, entries) in lists.items()})
     if len(hits) > 1:
         raise InputError(lists[hits[1]][0], None, f"{sub_dir}/{fmt.imu_name(index)} is also in "
@@ -140,8 +162,10 @@ def _official_part(lists: dict[str, tuple[Path, set[str]]], sub_dir: str, index:
     return hits[0] if hits else None
 
 
-def discover(root: Path) -> Discovery:
-    """Every ``syn/`` pair under ``root`` (any root name, any depth), sorted by id.
+def discover(root: Path | str) -> Discovery:
+    """Every ``syn/`` pair under ``root`` (any root name, any depth), sorted by id: a local
+    folder, or an ``s3://bucket/prefix`` whose objects are the tree's files (its sequences'
+    files are then :class:`ObjectFile` objects, each read from the store by whoever reads it).
 
     Ids and metadata come from the path from the scene folder (``handheld/data1``) on, so
     pointing at the dataset root or at a folder above it gives the same ids.
@@ -151,38 +175,93 @@ def discover(root: Path) -> Discovery:
     10-column Android ``imuK.csv``. The scene's ``Train.txt`` / ``Test.txt`` give each
     sequence its ``official_part``.
     """
+    if store.is_url(root):
+        return _discover_objects(str(root))
     root = Path(root)
     if not root.is_dir():
         raise InputError(root, None, "not a folder: expected the root of an OxIOD tree")
+    folders, files = [], []
+    for d in root.rglob("*"):
+        if d.is_dir() and d.name in (fmt.SYN_DIR, fmt.RAW_DIR):
+            folders.append(d.relative_to(root).as_posix())
+            if d.name == fmt.SYN_DIR:
+                files += [f.relative_to(root).as_posix() for f in d.iterdir() if f.is_file()]
+
+    def read_text(key: str) -> str | None:
+        try:
+            return (root / key).read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return None
+
+    return walk(files, read_text, lambda key: root / key, folders, root_name=root.name)
+
+
+def _discover_objects(url: str) -> Discovery:
+    """:func:`discover` of the tree whose files are the objects under ``url``: one listing,
+    and a GET for each small text file the walk reads (a ``Readme.txt``, the part lists)."""
+    s = store.Store(url)
+    listed = s.list()
+    if not listed:
+        raise RiotlogError(f"{s.url}: no objects under this prefix: expected the root of an "
+                           "OxIOD tree")
+
+    def read_text(key: str) -> str | None:
+        if key not in listed:
+            return None
+        return s.get(key)[0].decode("utf-8", errors="replace")
+
+    return walk(sorted(listed), read_text, lambda key: ObjectFile(s.url, key),
+                root_name=s.url.rpartition("/")[2])
+
+
+def walk(files: Iterable[str], read_text: Callable[[str], str | None],
+         path_of: Callable[[str], Source], folders: Iterable[str] = (), *,
+         root_name: str = "") -> Discovery:
+    """The sequences of a tree given as the keys of its files relative to the root
+    (``/``-separated: a listing), as :func:`discover` describes. ``folders``: folders with
+    no file listed (an empty ``raw/``); ``read_text(key)`` is a small text file's content
+    (a ``Readme.txt``, a scene's part list), None where there is none; ``path_of(key)`` names
+    a file in what the walk returns and in its errors; ``root_name`` the root's own name (a
+    ``syn/`` right under the root takes its id from it)."""
+    in_folder: dict[str, list[str]] = {}
+    for key in files:
+        folder, _, name = key.rpartition("/")
+        in_folder.setdefault(folder, []).append(name)
+    every = set(folders)
+    for folder in in_folder:
+        parts = folder.split("/")
+        every.update("/".join(parts[:i]) for i in range(1, len(parts) + 1))
+    leaves = [d for d in every if d.rpartition("/")[2] in (fmt.SYN_DIR, fmt.RAW_DIR)]
     found = Discovery()
-    for syn in sorted(p for p in root.rglob("*") if p.is_dir() and p.name in (fmt.SYN_DIR, fmt.RAW_DIR)):
-        if "__MACOSX" in syn.parts:
+    for syn in sorted(leaves, key=lambda d: d.split("/")):
+        syn_parts = tuple(syn.split("/"))
+        if "__MACOSX" in syn_parts:
             continue
-        leaf = syn.parent
-        rel_parts = _dataset_parts(leaf.relative_to(root).parts) or (leaf.name,)
+        leaf_parts = syn_parts[:-1]
+        rel_parts = _dataset_parts(leaf_parts) or (root_name,)
         rel_dir = "/".join(rel_parts)
         lowered = [p.lower() for p in rel_parts]
-        if syn.name == fmt.RAW_DIR:
-            found.skipped.append(Skipped(syn, "raw/ files are not synchronised (IMU and Vicon "
-                                              "on separate clocks); riotlog ingests syn/"))
+        if syn_parts[-1] == fmt.RAW_DIR:
+            found.skipped.append(Skipped(path_of(syn), "raw/ files are not synchronised (IMU "
+                                         "and Vicon on separate clocks); riotlog ingests syn/"))
             continue
         tango = fmt.TANGO_SCENE in lowered
         gt_kind = "tango" if tango else "vi"
         layout = LAYOUT_ANDROID if fmt.ANDROID_DEVICE in lowered else LAYOUT_IPHONE
-        pairs: dict[int, dict[str, Path]] = {}
-        for f in syn.iterdir():
-            m = fmt.PAIR.match(f.name)
-            if m and f.is_file() and m.group(1) in ("imu", gt_kind):
-                pairs.setdefault(int(m.group(2)), {})[m.group(1)] = f
-        readme = _attachments_from_readme(syn / fmt.README_FILE)
-        leaf_parts = leaf.relative_to(root).parts
-        scene_dir = root.joinpath(*leaf_parts[:len(leaf_parts) - len(rel_parts) + 1])
-        lists = _part_lists(scene_dir) if len(rel_parts) > 1 else {}
+        pairs: dict[int, dict[str, Source]] = {}
+        for name in in_folder.get(syn, ()):
+            m = fmt.PAIR.match(name)
+            if m and m.group(1) in ("imu", gt_kind):
+                pairs.setdefault(int(m.group(2)), {})[m.group(1)] = path_of(_join(syn, name))
+        readme = fmt.parse_readme(read_text(_join(syn, fmt.README_FILE)) or "")
+        scene_key = "/".join(leaf_parts[:len(leaf_parts) - len(rel_parts) + 1])
+        lists = _part_lists(scene_key, read_text, path_of) if len(rel_parts) > 1 else {}
         sub_dir = "/".join(rel_parts[1:])
         for k in sorted(pairs):
             # a missing partner keeps its expected path: reading it says what is missing
-            imu = pairs[k].get("imu", syn / fmt.imu_name(k))
-            gt = pairs[k].get(gt_kind, syn / (fmt.tango_name(k) if tango else fmt.vicon_name(k)))
+            imu = pairs[k].get("imu") or path_of(_join(syn, fmt.imu_name(k)))
+            gt = pairs[k].get(gt_kind) or path_of(
+                _join(syn, fmt.tango_name(k) if tango else fmt.vicon_name(k)))
             found.sequences.append(SequenceSource(
                 sequence_id(rel_dir, k), imu, gt, rel_dir, k, **_describe(rel_parts, k, readme),
                 gt_source=names.GT_TANGO if tango else names.GT_VICON, layout=layout,
@@ -198,9 +277,10 @@ def discover(root: Path) -> Discovery:
 
 
 # --- reading ------------------------------------------------------------------------------
-def read_bytes(path: Path) -> bytes:
+def read_bytes(path: Source) -> bytes:
+    """A source file's bytes: a local file's, or an object's (one GET)."""
     try:
-        return Path(path).read_bytes()
+        return path.read_bytes() if isinstance(path, ObjectFile) else Path(path).read_bytes()
     except FileNotFoundError:
         raise InputError(path, None, "missing file: each imuK.csv needs its viK.csv partner "
                          "(tangoK.csv in large scale/) and each of those its imuK.csv") from None
@@ -210,7 +290,7 @@ def read_bytes(path: Path) -> bytes:
         raise InputError(path, None, f"cannot read: {e.strerror}") from e
 
 
-def read_csv(path: Path, n_columns: int, raw: bytes | None = None) -> np.ndarray:
+def read_csv(path: Source, n_columns: int, raw: bytes | None = None) -> np.ndarray:
     """A header-less numeric CSV file as an (rows, n_columns) float64 array.
 
     Every line must hold ``n_columns`` finite numbers and the file must end with a newline
@@ -250,7 +330,7 @@ def _line_of(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def _locate_problem(path: Path, data: bytes, n_columns: int) -> None:
+def _locate_problem(path: Source, data: bytes, n_columns: int) -> None:
     """Raise an InputError for the first line that is not ``n_columns`` finite numbers."""
     lines = data.split(b"\n")[:-1]  # the text after the last newline is empty
     for number, line in enumerate(lines, start=1):

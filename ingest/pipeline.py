@@ -10,25 +10,30 @@ skipped unless ``force``.
 With ``jobs=1`` the work overlaps in one process: the next sequence is read and converted
 on a thread while one is written, a sequence's tables are written on a thread beside its
 log, and the log encodes and compresses on two (the compiled code, polars, Parquet, zstd
-and the hashes work without the GIL).
+and the hashes work without the GIL). With ``jobs`` > 1 or ``ray``, each sequence is one
+call of :func:`ingest_task` through :func:`riotlog.engine.run` (a process pool, or one Ray
+task a sequence); the driver writes the sequences table from the rows they send back.
+
+Where the lake is on object storage (``lake_url``), each such task works in a stage of its
+own (:func:`riotlog.stage.task_stage`: its three outputs looked up, published as it commits
+them) and sends back its object-store counters with its row. An ``s3://`` ROOT is
+discovered from its listing (:func:`oxiod.discover`); its CSV objects are read by the task
+that ingests them, never through the driver.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import multiprocessing
 import os
-import signal
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import (FIRST_COMPLETED, Future, ProcessPoolExecutor,
-                                ThreadPoolExecutor, wait)
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from riotlog import atomic, stage
+from riotlog import atomic, engine, stage, store
 from riotlog.lake import lock, logs
 from riotlog.lake import tables
 from riotlog.lake.recording import Recording
@@ -162,27 +167,55 @@ def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> Sequence
     return SequenceResult(src.seq_id, STATUS_INGESTED, row, seconds=time.perf_counter() - started)
 
 
-def ingest(root: Path, lake: Path, *, jobs: int = 1, window: int = names.DEFAULT_WINDOW,
+def ingest_task(src: oxiod.SequenceSource, lake: str | None, lake_url: str | None, window: int,
+                stride: int, old: dict | None, force: bool) -> tuple[SequenceResult, dict]:
+    """One sequence as a worker ingests it (a process of the pool, a Ray task): into the
+    lake folder ``lake``, or, where ``lake_url`` is set, into a stage of its own of that
+    object-store lake. Its result and the object-store requests and bytes it made."""
+    before = store.stats()
+    if lake_url is None:
+        result = ingest_sequence(src, Path(lake or "."), window, stride, old, force)
+    else:
+        with stage.task_stage(lake_url, know=output_keys(src.seq_id)) as local:
+            result = ingest_sequence(src, local, window, stride, old, force)
+    after = store.stats()
+    return result, {k: after[k] - before.get(k, 0) for k in after}
+
+
+def output_keys(seq_id: str) -> list[str]:
+    """The lake keys a sequence's ingest writes: its log, its samples and windows tables."""
+    return [p.as_posix() for p in (logs.log_path(Path(), seq_id), tables.samples_path(Path(), seq_id),
+                                   tables.windows_path(Path(), seq_id))]
+
+
+def ingest(root: Path | str, lake: Path, *, jobs: int = 1, ray: str | None = None,
+           lake_url: str | None = None, window: int = names.DEFAULT_WINDOW,
            stride: int = names.DEFAULT_STRIDE, force: bool = False, wait: bool = True,
            on_progress: Callable[[SequenceResult, int, int], None] | None = None) -> IngestReport:
-    """Ingest every sequence under ``root`` into ``lake``; see the module docstring.
-    Holds the lake's lock while it writes (``wait=False``: fail at once if another writer
-    has it)."""
+    """Ingest every sequence under ``root`` (a folder, or an ``s3://`` prefix) into ``lake``;
+    see the module docstring. ``ray``: one Ray task a sequence (:func:`riotlog.engine.run`);
+    ``lake_url``: the object-store lake ``lake`` is the stage of, which tasks write to
+    directly. Holds the lake's lock while it writes (``wait=False``: fail at once if another
+    writer has it)."""
     if window < 1 or stride < 1:
         raise RiotlogError(f"--window and --stride must be positive (got {window}, {stride})")
     if jobs < 1:
         raise RiotlogError(f"--jobs must be at least 1 (got {jobs})")
-    root, lake = Path(root), Path(lake)
-    found = oxiod.discover(root)
+    remote = store.is_url(root)
+    if not remote and ray is not None:
+        root = os.path.abspath(root)  # a Ray worker's folder is not this process's
+    found = oxiod.discover(str(root) if remote else Path(root))
     if not found.sequences:
         raise RiotlogError(f"{root}: no syn/imuK.csv + viK.csv (or tangoK.csv) pairs found "
-                           "under this folder")
+                           f"under this {'prefix' if remote else 'folder'}")
+    lake = Path(lake)
     lake.mkdir(parents=True, exist_ok=True)
     with lock.lake_locked(lake, "riotlog ingest", wait=wait):
-        return _ingest(found, lake, jobs, window, stride, force, on_progress)
+        return _ingest(found, lake, jobs, ray, lake_url, window, stride, force, on_progress)
 
 
-def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: int, force: bool,
+def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, ray: str | None, lake_url: str | None,
+            window: int, stride: int, force: bool,
             on_progress: Callable[[SequenceResult, int, int], None] | None) -> IngestReport:
     atomic.remove_stale(lake)
     rows = {r["seq_id"]: r for r in tables.read_sequences(lake).to_pylist()}
@@ -197,15 +230,29 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, window: int, stride: 
         if on_progress:
             on_progress(result, len(report.results), total)
 
-    args = [(s, lake, window, stride, rows.get(s.seq_id), force) for s in found.sequences]
+    def task_done(i: int, got: tuple[SequenceResult, dict] | None,
+                  error: BaseException | None) -> None:
+        if got is None:  # the task itself failed: its stage could not be opened, a worker died
+            if not isinstance(error, RiotlogError | OSError):
+                raise error  # type: ignore[misc]  # a bug: its traceback
+            done(SequenceResult(found.sequences[i].seq_id, STATUS_FAILED, error=str(error)))
+            return
+        result, stats = got
+        store.add_stats(stats)
+        done(result)
+
     # the log encoder's compiled kernel loads while the first CSV files are read
     warm = threading.Thread(target=_warm_up, daemon=True)
     try:
-        if jobs == 1:
+        if jobs == 1 and ray is None:
+            args = [(s, lake, window, stride, rows.get(s.seq_id), force) for s in found.sequences]
             warm.start()
             _run_serial(args, lake, window, stride, done)
         else:
-            _run_parallel(args, jobs, done)
+            where = None if lake_url else os.path.abspath(lake)  # workers' folders differ
+            calls = [(s, where, lake_url, window, stride, rows.get(s.seq_id), force)
+                     for s in found.sequences]
+            engine.run(ingest_task, calls, task_done, jobs=jobs, ray=ray)
     except KeyboardInterrupt:
         report.interrupted = True
     finally:
@@ -247,25 +294,3 @@ def prepare() -> None:
 def _warm_up() -> None:
     with contextlib.suppress(Exception):  # the first log written meets it again, in one line
         protobulk.warm_up()
-
-
-def _ignore_interrupts() -> None:
-    """A worker's start: a terminal's Ctrl-C reaches the whole process group, and the
-    interrupt is the parent's to handle (it cancels what has not started and says so in one
-    line); a worker that took it too printed its traceback, dozens of lines."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_parallel(args: list[tuple], jobs: int, done: Callable[[SequenceResult], None]) -> None:
-    # spawn, not fork: a fork of a process running polars' or zstd's threads can deadlock
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(args), os.cpu_count() or 1),
-                               mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_interrupts)
-    try:
-        pending: set[Future] = {pool.submit(ingest_sequence, *a) for a in args}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
-                done(f.result())
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)

@@ -6,6 +6,7 @@ The CLI turns a :class:`RiotlogError` into one line on stderr and exit status
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 # exit statuses of every command (the README's "Exit status")
@@ -22,8 +23,9 @@ class RiotlogError(Exception):
 class InputError(RiotlogError):
     """Bad content in an input file: names the file, the line and what was expected."""
 
-    def __init__(self, path: Path | str, line: int | None, message: str) -> None:
-        self.path = Path(path)
+    def __init__(self, path: Path | str | object, line: int | None, message: str) -> None:
+        # a file that is no path names itself: an object of an s3:// ingest root, by its URL
+        self.path = Path(path) if isinstance(path, str | os.PathLike) else path
         self.line = line
         self.detail = message
         where = f"{self.path}:{line}" if line is not None else f"{self.path}"

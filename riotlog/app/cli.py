@@ -30,6 +30,15 @@ def _lake(s: argparse.ArgumentParser) -> None:
     s.add_argument("--lake", required=True, help="the lake folder")
 
 
+def _ray(s: argparse.ArgumentParser) -> None:
+    from riotlog import engine
+
+    s.add_argument("--ray", nargs="?", const=engine.RAY_LOCAL, metavar="ADDRESS",
+                   help="one task a sequence on a Ray cluster: without ADDRESS a local "
+                        "one (--jobs CPUs, else all), 'auto' the running one, or its "
+                        "address")
+
+
 def _no_wait(s: argparse.ArgumentParser) -> None:
     s.add_argument("--no-wait", action="store_true",
                    help="fail at once (exit status 2) if another riotlog process is writing "
@@ -134,12 +143,15 @@ def _cmd_synth(a: argparse.Namespace) -> int:
 
 
 def _cmd_ingest(a: argparse.Namespace) -> int:
+    from riotlog import store
     from riotlog.app import console
     from riotlog.ingest import pipeline
 
     with console.progress("ingest", "sequences") as bar:
-        report = pipeline.ingest(Path(a.root), Path(a.lake), jobs=a.jobs, window=a.window,
-                                 stride=a.stride, force=a.force, wait=not a.no_wait,
+        report = pipeline.ingest(a.root if store.is_url(a.root) else Path(a.root), Path(a.lake),
+                                 jobs=a.jobs, ray=a.ray, lake_url=getattr(a, "lake_url", None),
+                                 window=a.window, stride=a.stride, force=a.force,
+                                 wait=not a.no_wait,
                                  on_progress=lambda r, done, total: bar.update(done, total))
     console.print_ingest_report(report)
     if report.interrupted:
@@ -446,13 +458,20 @@ def _add_ingest(sub) -> None:
                        description="Find every syn/ pair under ROOT and write LAKE/logs/<id>.mcap "
                                    "and the tables under LAKE/tables/. Unchanged sequences are "
                                    "skipped; exit status 1 if any sequence's input was "
-                                   "refused (the others are ingested).")
-    s.add_argument("root", metavar="ROOT", help="the dataset root (any name, any depth)")
-    s.add_argument("--lake", required=True, help="the lake folder to write into")
-    s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
+                                   "refused (the others are ingested). ROOT and LAKE may be "
+                                   "s3://bucket/prefix; with --jobs N or --ray, each sequence's "
+                                   "worker reads its CSV objects and writes its log and tables "
+                                   "there itself, and only its row comes back.")
+    s.add_argument("root", metavar="ROOT",
+                   help="the dataset root (any name, any depth): a folder or s3://bucket/prefix")
+    s.add_argument("--lake", required=True,
+                   help="the lake to write into: a folder or s3://bucket/prefix")
+    s.add_argument("--jobs", type=int, default=1,
+                   help="sequences in parallel (default 1); with --ray, a local cluster's CPUs")
     s.add_argument("--window", type=int, default=100, help="window length in samples (100)")
     s.add_argument("--stride", type=int, default=50, help="window stride in samples (50)")
     s.add_argument("--force", action="store_true", help="rebuild unchanged sequences too")
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_ingest)
 
