@@ -51,13 +51,19 @@ def reference(tree, tmp_path_factory) -> dict[str, str]:
     return folder_hashes(lake)
 
 
-def test_ray_ingest_into_a_folder_equals_a_serial_ingest(ray_cluster, tree, reference, tmp_path):
+def test_ray_ingest_into_a_folder_equals_a_serial_ingest(ray_cluster, tree, reference, tmp_path,
+                                                         monkeypatch):
     lake = tmp_path / "lake"
+    engines: list[str | None] = []
+    run = engine.run
+    monkeypatch.setattr(engine, "run", lambda *a, **kw: (engines.append(kw.get("ray")),
+                                                         run(*a, **kw))[1])
     seen: list[tuple[int, int]] = []
     report = pipeline.ingest(tree, lake, jobs=2, ray=engine.RAY_LOCAL,
                              on_progress=lambda r, done, total: seen.append((done, total)))
     assert report.count(pipeline.STATUS_INGESTED) == N_SEQUENCES and not report.failed
     assert seen == [(k, N_SEQUENCES) for k in range(1, N_SEQUENCES + 1)]
+    assert engines == [engine.RAY_LOCAL]  # on the cluster, not in a pool
     assert folder_hashes(lake) == reference
 
 
@@ -105,7 +111,10 @@ def test_ctrl_c_cancels_the_tasks_and_the_next_run_completes(ray_cluster, tree, 
     def interrupt(result, done, total):
         raise KeyboardInterrupt
 
-    report = pipeline.ingest(tree, lake, jobs=2, ray=engine.RAY_LOCAL, on_progress=interrupt)
+    try:
+        report = pipeline.ingest(tree, lake, jobs=2, ray=engine.RAY_LOCAL, on_progress=interrupt)
+    except KeyboardInterrupt:
+        pytest.fail("the interrupt went through ingest: expected a report saying it stopped")
     assert report.interrupted and len(report.results) == 1
     again = pipeline.ingest(tree, lake, jobs=1)
     assert (again.count(pipeline.STATUS_UNCHANGED), again.count(pipeline.STATUS_INGESTED)) == (
