@@ -154,7 +154,8 @@ def _join(folder: str, name: str) -> str:
     return f"{folder}/{name}" if folder else name
 
 
-def _official_part(lists: dict[str, tuple[Source, set[str]]], sub_dir: str, index: int) -> str | None:
+def _official_part(lists: dict[str, tuple[Source, set[str]]], sub_dir: str,
+                   index: int) -> str | None:
     hits = fmt.part_of(sub_dir, index, {p: entries for p, (_, entries) in lists.items()})
     if len(hits) > 1:
         raise InputError(lists[hits[1]][0], None, f"{sub_dir}/{fmt.imu_name(index)} is also in "

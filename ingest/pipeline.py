@@ -184,8 +184,9 @@ def ingest_task(src: oxiod.SequenceSource, lake: str | None, lake_url: str | Non
 
 def output_keys(seq_id: str) -> list[str]:
     """The lake keys a sequence's ingest writes: its log, its samples and windows tables."""
-    return [p.as_posix() for p in (logs.log_path(Path(), seq_id), tables.samples_path(Path(), seq_id),
-                                   tables.windows_path(Path(), seq_id))]
+    here = Path()
+    return [p.as_posix() for p in (logs.log_path(here, seq_id), tables.samples_path(here, seq_id),
+                                   tables.windows_path(here, seq_id))]
 
 
 def ingest(root: Path | str, lake: Path, *, jobs: int = 1, ray: str | None = None,
@@ -235,7 +236,8 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, ray: str | None, lake
         if got is None:  # the task itself failed: its stage could not be opened, a worker died
             if not isinstance(error, RiotlogError | OSError):
                 raise error  # type: ignore[misc]  # a bug: its traceback
-            done(SequenceResult(found.sequences[i].seq_id, STATUS_FAILED, error=str(error)))
+            seq_id = found.sequences[i].seq_id
+            done(SequenceResult(seq_id, STATUS_FAILED, error=f"{seq_id}: {error}"))
             return
         result, stats = got
         store.add_stats(stats)

@@ -80,7 +80,8 @@ def test_ingest_into_an_s3_lake_equals_a_serial_ingest_into_a_folder(
     assert f"{N_SEQUENCES} ingested, 0 unchanged, 0 failed" in capsys.readouterr().out
     assert store_hashes(s3_lake) == reference
     listed = store.Store(s3_lake).list()
-    by_tasks = sum(o.size for k, o in listed.items() if k != tables.sequences_path(Path()).as_posix())
+    table = tables.sequences_path(Path()).as_posix()  # the driver's own
+    by_tasks = sum(o.size for k, o in listed.items() if k != table)
     assert store.stats()["bytes_up"] >= by_tasks  # the tasks' uploads, counted here
 
 
