@@ -13,22 +13,30 @@ import pytest
 from riotlog import store
 from riotlog.ingest import oxiod, pipeline, synth
 from riotlog.lake import tables
-from tests.helpers.lake_hashes import folder_hashes, upload
+from tests.helpers.lake_hashes import folder_hashes, store_hashes, upload
 
 SCENES = ["handheld/data1"] * 3 + ["multi users/user2", "trolley/data1"]
 
 
-@pytest.fixture
-def tree(tmp_path: Path) -> Path:
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory) -> Path:
     """A synthetic OxIOD tree: official train and test parts, a multi users Readme.txt, a
     nexus 5 and a large-scale sequence, a raw/ folder."""
-    out = tmp_path / "tree"
+    out = tmp_path_factory.mktemp("tree")
     synth.synthesize(out, seed=4, sequences=len(SCENES), minutes=0.2, nexus5=1, large_scale=1,
                      scenes=SCENES)
     raw = out / synth.OXIOD_ROOT / "handheld/data1/raw"
     raw.mkdir()
     (raw / "imu1.csv").write_text("1,2\n")
     return out
+
+
+@pytest.fixture(scope="module")
+def reference(tree, tmp_path_factory) -> Path:
+    """The lake an ingest of the local tree makes."""
+    lake = tmp_path_factory.mktemp("reference") / "lake"
+    assert not pipeline.ingest(tree, lake).failed
+    return lake
 
 
 @pytest.fixture
@@ -65,18 +73,20 @@ def test_discovery_over_the_listing_is_the_local_walk_and_reads_no_csv(tree, s3_
     assert store.stats()["bytes_down"] < csv
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_ingest_of_an_s3_root_equals_that_of_the_local_tree(jobs, tree, s3_root, tmp_path):
-    local = tmp_path / "from-folder"
-    report = pipeline.ingest(tree, local)
-    assert not report.failed
-    remote = tmp_path / "from-bucket"
-    r = _riotlog("ingest", s3_root, "--lake", str(remote), "--jobs", str(jobs))
+@pytest.mark.parametrize("lake_kind,jobs", [("folder", 1), ("s3", 2)])
+def test_ingest_of_an_s3_root_equals_that_of_the_local_tree(lake_kind, jobs, reference,
+                                                            s3_root, s3_lake, tmp_path):
+    local = reference
+    remote = str(tmp_path / "from-bucket") if lake_kind == "folder" else s3_lake
+    r = _riotlog("ingest", s3_root, "--lake", remote, "--jobs", str(jobs))
     assert r.returncode == 0, r.stderr
     assert "7 ingested, 0 unchanged, 0 failed" in r.stdout, r.stdout
     assert f"skipped {s3_root}/{synth.OXIOD_ROOT}/handheld/data1/raw: raw/" in r.stdout
-    assert folder_hashes(remote) == folder_hashes(local)
-    rows = tables.read_sequences(remote).to_pylist()
+    if lake_kind == "s3":
+        assert store_hashes(s3_lake) == folder_hashes(local)
+        return
+    assert folder_hashes(Path(remote)) == folder_hashes(local)
+    rows = tables.read_sequences(Path(remote)).to_pylist()
     assert [(w["seq_id"], w["official_part"], w["source_dir"], w["attachment"]) for w in rows] == [
         (w["seq_id"], w["official_part"], w["source_dir"], w["attachment"])
         for w in tables.read_sequences(local).to_pylist()]
