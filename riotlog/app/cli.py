@@ -375,9 +375,9 @@ def _cmd_catalog(a: argparse.Namespace) -> int:
     from riotlog.lake import catalog
 
     c = catalog.write_catalog(Path(a.lake))
-    console.out(f"wrote {c.path}: views {', '.join(c.views)}"
+    console.out(f"wrote {c.url or c.path}: views {', '.join(c.views)}"
                 + (f" (empty so far: {', '.join(c.empty)})" if c.empty else ""))
-    console.out(f"open it from the lake folder: cd {Path(a.lake)} && duckdb {c.path.name}")
+    console.out(c.how_to_open())
     return 0
 
 

@@ -22,10 +22,24 @@ def _only(*keys: str) -> Callable[[str], bool]:
     return lambda key: key in keys
 
 
+def _under(*folders: str, keys: tuple[str, ...] = ()) -> Callable[[str], bool]:
+    """The objects directly in ``folders`` (not in their subfolders), and ``keys``."""
+    return lambda key: key in keys or key.rpartition("/")[0] in folders
+
+
+_SEQUENCES = f"{names.LAKE_TABLES}/{names.TABLE_SEQUENCES}.parquet"
+
 #: what a command pulls of the lake before it starts (None: everything)
 PULLS: dict[str, Callable[[str], bool] | None] = {
     # ingest reads the sequences table; it knows the logs and tables it may skip by listing
-    "ingest": _only(f"{names.LAKE_TABLES}/{names.TABLE_SEQUENCES}.parquet"),
+    "ingest": _only(_SEQUENCES),
+    # the views read the objects where they are (riotlog.lake.catalog): the listing is enough
+    "sql": _only(),
+    "catalog": _only(),
+    # a split hashes every byte of the three tables it reads, and its query reads the copies
+    "split": _under(f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}",
+                    f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}", keys=(_SEQUENCES,)),
+    "splits": _under(names.LAKE_SPLITS, keys=(_SEQUENCES,)),
 }
 
 

@@ -40,22 +40,37 @@ columns.
 ``lake.duckdb`` resolves its relative paths against the working directory (DuckDB's rule):
 open it from the lake folder, or ``SET file_search_path = '/path/to/LAKE'`` first. The catalog
 is a snapshot of which views are empty: make it again after a first ``train`` or ``eval``.
+
+A lake on object storage (``--lake s3://bucket/prefix``, worked on through a stage,
+:mod:`riotlog.stage`) is read where it is: a view's files are the objects the stage's listing
+has under its glob, each read from the stage's local copy where the stage holds it in step
+with its object (pulled by this command or an earlier one), else from its ``s3://`` URL,
+through :func:`s3_filesystem` (obstore's fsspec filesystem, the store's endpoint and
+credentials: DuckDB's own httpfs extension is not needed). DuckDB reads a remote Parquet
+file by ranges: its footer, then the column chunks a query uses. ``sql`` and ``catalog``
+pull nothing into the stage (:data:`riotlog.app.remote.PULLS`). The ``lake.duckdb`` of such a
+lake is an object of the lake whose views name ``s3://`` globs: any DuckDB client with the
+httpfs extension and an S3 secret for the endpoint opens it (README, "SQL over the lake").
 """
 
 from __future__ import annotations
 
 import csv
+import fnmatch
+import functools
 import io
 import json
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from riotlog import atomic, geometry
+from riotlog import atomic, geometry, stage, store
 from riotlog.errors import QueryError, RiotlogError
 from riotlog.lake import tables
 from riotlog.schemas import names, runinfo
@@ -157,13 +172,68 @@ VIEW_NAMES = tuple(_views(names.DEFAULT_WINDOW))
 
 def _check_lake(lake: Path) -> Path:
     lake = Path(lake)
-    if not tables.sequences_path(lake).is_file():
+    if not stage.exists(tables.sequences_path(lake)):
         raise RiotlogError(f"{lake}: not a lake (no {tables.sequences_path(lake).relative_to(lake)}; "
                            "run riotlog ingest first)")
     return lake.resolve()
 
 
-def _window(lake: Path) -> int:
+# --- a lake on object storage -----------------------------------------------------------------
+
+@functools.cache
+def _fsspec_class() -> type:
+    from obstore.fsspec import FsspecStore
+
+    class S3Files(FsspecStore):  # type: ignore[misc]
+        """obstore's fsspec filesystem, whose ``glob`` also takes the ``s3://`` URLs DuckDB
+        passes it (obstore 0.12 finds nothing for a pattern with its protocol)."""
+
+        def glob(self, path: str, **kwargs: Any) -> Any:
+            found = super().glob(str(path).removeprefix(store.SCHEME), **kwargs)
+            return found if isinstance(found, dict) else [store.SCHEME + p for p in found]
+
+    return S3Files
+
+
+def s3_filesystem() -> Any:
+    """An fsspec filesystem of ``s3://`` URLs for DuckDB (``con.register_filesystem``), with the
+    endpoint and credentials of :class:`riotlog.store.Store`: the environment's
+    (``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID``, ...; an ``http://`` endpoint allowed)."""
+    config: dict[str, Any] = {}
+    region = os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
+    if region:
+        config["region"] = region
+    ep = store.endpoint()
+    if ep:
+        config["endpoint"] = ep
+    options = {"allow_http": True} if ep and ep.startswith("http://") else {}
+    return _fsspec_class()("s3", config=config, client_options=options)
+
+
+def _glob_keys(s: stage.Stage, glob: str) -> list[str]:
+    """The keys of the stage's listing that ``glob`` (a view's, relative to the lake, ``*``
+    within one path part as in DuckDB) matches, sorted."""
+    parts = glob.split("/")
+    return sorted(k for k in s.remote if not stage.private(k)
+                  and len(k.split("/")) == len(parts)
+                  and all(fnmatch.fnmatchcase(a, b) for a, b in zip(k.split("/"), parts)))
+
+
+def _where(s: stage.Stage, key: str) -> str:
+    """Where DuckDB reads an object of a staged lake: the stage's copy where it is the object's
+    copy, else the object's URL."""
+    return str(s.path(key)) if s._in_step(key) else s.store.key_url(key)
+
+
+def _window(lake: Path, con) -> int:
+    s = stage.active(lake)
+    if s is not None:
+        keys = _glob_keys(s, f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}/*.parquet")
+        if not keys:
+            return names.DEFAULT_WINDOW
+        row = con.execute("SELECT decode(value) FROM parquet_kv_metadata(?) WHERE key = 'window'",
+                          [_where(s, keys[0])]).fetchall()
+        return int(row[0][0]) if row else names.DEFAULT_WINDOW
     try:
         meta = pq.read_schema(next((tables.tables_dir(lake) / names.TABLE_WINDOWS).glob("*.parquet")))
         return int((meta.metadata or {}).get(b"window", names.DEFAULT_WINDOW))
@@ -172,21 +242,38 @@ def _window(lake: Path) -> int:
 
 
 def _has_files(lake: Path, glob: str | None) -> bool:
-    return glob is None or next(iter(lake.glob(glob)), None) is not None
+    if glob is None:
+        return True
+    s = stage.active(lake)
+    if s is not None:
+        return bool(_glob_keys(s, glob))
+    return next(iter(lake.glob(glob)), None) is not None
 
 
-def _source(lake: Path, view: View, files: dict[str, list[Path]]) -> str | None:
+def _list(paths: list[str]) -> str:
+    return "[" + ", ".join(f"'{_quote(p)}'" for p in paths) + "]"
+
+
+def _source(lake: Path, view: View, files: dict[str, list[Path]], *,
+            catalog: bool = False) -> str | None:
     """What the view's :data:`FILES` stands for: the files ``files`` names for it, or its
-    glob; None where it has none (it is made empty)."""
+    glob; None where it has none (it is made empty). On a staged lake, the glob's objects
+    (:func:`_where` each is read), or for ``catalog`` the glob as an ``s3://`` URL."""
     if view.name in files:
         listed = files[view.name]
-        return ("[" + ", ".join(f"'{_quote(str(Path(p).resolve()))}'" for p in listed) + "]"
-                if listed else None)
-    return f"'{view.glob}'" if _has_files(lake, view.glob) else None
+        return _list([str(Path(p).resolve()) for p in listed]) if listed else None
+    if not _has_files(lake, view.glob):
+        return None
+    s = stage.active(lake)
+    if s is None:
+        return f"'{view.glob}'"
+    if catalog:
+        return f"'{_quote(s.store.key_url(str(view.glob)))}'"
+    return _list([_where(s, k) for k in _glob_keys(s, str(view.glob))])
 
 
 def _create(con, lake: Path, views: dict[str, View], wanted: list[str],
-            files: dict[str, list[Path]]) -> list[str]:
+            files: dict[str, list[Path]], *, catalog: bool = False) -> list[str]:
     """Create the ``wanted`` views and those they need; returns the ones made empty."""
     import duckdb
 
@@ -199,12 +286,12 @@ def _create(con, lake: Path, views: dict[str, View], wanted: list[str],
         view = views[name]
         for dep in view.needs:
             make(dep)
-        source = _source(lake, view, files)
+        source = _source(lake, view, files, catalog=catalog)
         if source is not None:
             try:
                 con.execute(f"CREATE VIEW {name} AS {view.sql.replace(FILES, source)}")
             except duckdb.Error as e:
-                raise RiotlogError(f"{lake / (view.glob or '')}: view {name}: "
+                raise RiotlogError(f"{_shown(lake, view.glob)}: view {name}: "
                                    f"{_one_line(e)}") from e
         else:
             holder = f"_empty_{name}"
@@ -218,6 +305,22 @@ def _create(con, lake: Path, views: dict[str, View], wanted: list[str],
     for name in wanted:
         make(name)
     return empty
+
+
+def _shown(lake: Path, glob: str | None) -> str:
+    """The lake (or a glob of it) as the user named it: a staged lake's URL."""
+    s = stage.active(lake)
+    if s is not None:
+        return s.store.key_url(glob) if glob else s.url
+    return str(lake / (glob or ""))
+
+
+def _session(con, lake: Path) -> None:
+    """Resolve the connection's relative paths against the lake; a staged lake's ``s3://``
+    URLs through :func:`s3_filesystem`."""
+    con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
+    if stage.active(lake) is not None:
+        con.register_filesystem(s3_filesystem())
 
 
 def views_named(sql: str) -> list[str]:
@@ -246,9 +349,9 @@ def connect(lake: Path, wanted: list[str] | None = None, *,
 
     lake = _check_lake(lake)
     con = duckdb.connect()
-    con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-    _create(con, lake, _views(_window(lake)), list(VIEW_NAMES if wanted is None else wanted),
-            files or {})
+    _session(con, lake)
+    _create(con, lake, _views(_window(lake, con)),
+            list(VIEW_NAMES if wanted is None else wanted), files or {})
     return con
 
 
@@ -368,10 +471,20 @@ class Catalog:
     path: Path
     views: list[str]
     empty: list[str]  #: views with no files yet: empty, with their columns
+    url: str | None = None  #: on a lake on object storage: the catalog's object
+
+    def how_to_open(self) -> str:
+        """One line: how a DuckDB client opens this catalog."""
+        if self.url is None:
+            return f"open it from the lake folder: cd {self.path.parent} && duckdb {self.path.name}"
+        return (f"open it in a DuckDB client with the httpfs extension and an S3 secret for "
+                f"the bucket's endpoint: ATTACH '{self.url}' AS lake (READ_ONLY); USE lake")
 
 
 def write_catalog(lake: Path) -> Catalog:
-    """Write ``LAKE/lake.duckdb`` (atomically) holding every view, paths relative to the lake."""
+    """Write ``LAKE/lake.duckdb`` (atomically) holding every view, paths relative to the lake;
+    on a staged lake (object storage), the object ``lake.duckdb`` whose views name the
+    ``s3://`` globs of the lake's objects."""
     import duckdb
 
     lake = _check_lake(lake)
@@ -382,15 +495,19 @@ def write_catalog(lake: Path) -> Catalog:
     try:
         con = duckdb.connect(str(tmp))
         try:
-            con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
-            empty = _create(con, lake, _views(_window(lake)), list(VIEW_NAMES), {})
+            _session(con, lake)
+            empty = _create(con, lake, _views(_window(lake, con)), list(VIEW_NAMES), {},
+                            catalog=True)
             con.execute("CHECKPOINT")
         finally:
             con.close()
         atomic.commit(tmp, path)
     except duckdb.Error as e:
-        raise RiotlogError(f"{path}: cannot write the catalog ({_one_line(e)})") from e
+        raise RiotlogError(f"{_shown(lake, names.CATALOG_FILE)}: cannot write the catalog "
+                           f"({_one_line(e)})") from e
     finally:
         for p in (tmp, Path(f"{tmp}.wal")):
             p.unlink(missing_ok=True)
-    return Catalog(path, list(VIEW_NAMES), empty)
+    s = stage.active(lake)
+    return Catalog(path, list(VIEW_NAMES), empty,
+                   s.store.key_url(names.CATALOG_FILE) if s is not None else None)
