@@ -173,8 +173,9 @@ VIEW_NAMES = tuple(_views(names.DEFAULT_WINDOW))
 def _check_lake(lake: Path) -> Path:
     lake = Path(lake)
     if not stage.exists(tables.sequences_path(lake)):
-        raise RiotlogError(f"{lake}: not a lake (no {tables.sequences_path(lake).relative_to(lake)}; "
-                           "run riotlog ingest first)")
+        raise RiotlogError(f"{_shown(lake, None)}: not a lake (no "
+                           f"{tables.sequences_path(lake).relative_to(lake)}; run riotlog ingest "
+                           "first)")
     return lake.resolve()
 
 
