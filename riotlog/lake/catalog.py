@@ -47,10 +47,12 @@ has under its glob, each read from the stage's local copy where the stage holds 
 with its object (pulled by this command or an earlier one), else from its ``s3://`` URL,
 through :func:`s3_filesystem` (obstore's fsspec filesystem, the store's endpoint and
 credentials: DuckDB's own httpfs extension is not needed). DuckDB reads a remote Parquet
-file by ranges: its footer, then the column chunks a query uses. ``sql`` and ``catalog``
+file by ranges (1 MiB or more a request, obstore's reader): its footer, then the column
+chunks a query uses. ``sql`` and ``catalog``
 pull nothing into the stage (:data:`riotlog.app.remote.PULLS`). The ``lake.duckdb`` of such a
 lake is an object of the lake whose views name ``s3://`` globs: any DuckDB client with the
-httpfs extension and an S3 secret for the endpoint opens it (README, "SQL over the lake").
+httpfs extension and an S3 secret for the endpoint opens it (README, "SQL over the whole
+lake").
 """
 
 from __future__ import annotations
