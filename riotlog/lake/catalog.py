@@ -347,7 +347,8 @@ def connect(lake: Path, wanted: list[str] | None = None, *,
 
     ``files``: for the views it names, the very files to read (a split reads the sequences
     sequences.parquet lists, no stray file a glob would find); an empty list makes the view
-    empty, with its columns."""
+    empty, with its columns. On a staged lake (``s3://``) the other views read the objects of
+    the stage's listing, where they are (the module's docstring)."""
     import duckdb
 
     lake = _check_lake(lake)
