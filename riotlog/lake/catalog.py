@@ -65,6 +65,7 @@ import json
 import math
 import os
 import re
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -183,17 +184,61 @@ def _check_lake(lake: Path) -> Path:
 
 # --- a lake on object storage -----------------------------------------------------------------
 
+class _Ranges:
+    """An object read by ranges, one GET a read, each thread at a position of its own. DuckDB's
+    Python filesystem reads one handle from several threads at once, each a ``seek`` then a
+    ``read``; obstore's buffered file has one position, so a thread read where another had
+    just sought (bytes of the wrong offset: "TProtocolException: Invalid data")."""
+
+    def __init__(self, fs: Any, path: str, size: int) -> None:
+        self.fs, self.path, self.size = fs, path, size
+        self._at = threading.local()
+        self.closed = False
+
+    def tell(self) -> int:
+        return getattr(self._at, "pos", 0)
+
+    def seek(self, loc: int, whence: int = 0) -> int:
+        base = {0: 0, 1: self.tell(), 2: self.size}[whence]
+        self._at.pos = max(0, base + loc)
+        return self._at.pos
+
+    def read(self, length: int = -1) -> bytes:
+        start = self.tell()
+        end = self.size if length is None or length < 0 else min(self.size, start + length)
+        if end <= start:
+            return b""
+        data = self.fs.cat_file(self.path, start=start, end=end)
+        self._at.pos = start + len(data)
+        return data
+
+    def close(self) -> None:
+        self.closed = True
+
+    def __enter__(self) -> _Ranges:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 @functools.cache
 def _fsspec_class() -> type:
     from obstore.fsspec import FsspecStore
 
     class S3Files(FsspecStore):  # type: ignore[misc]
-        """obstore's fsspec filesystem, whose ``glob`` also takes the ``s3://`` URLs DuckDB
-        passes it (obstore 0.12 finds nothing for a pattern with its protocol)."""
+        """obstore's fsspec filesystem for DuckDB: its ``glob`` also takes the ``s3://`` URLs
+        DuckDB passes it (obstore 0.12 finds nothing for a pattern with its protocol), and a
+        file opened to read is read by ranges from any thread (:class:`_Ranges`)."""
 
         def glob(self, path: str, **kwargs: Any) -> Any:
             found = super().glob(str(path).removeprefix(store.SCHEME), **kwargs)
             return found if isinstance(found, dict) else [store.SCHEME + p for p in found]
+
+        def _open(self, path: str, mode: str = "rb", **kwargs: Any) -> Any:
+            if mode != "rb":
+                return super()._open(path, mode, **kwargs)
+            return _Ranges(self, path, int(self.size(path)))
 
     return S3Files
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import threading
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -206,3 +207,31 @@ def test_pulls_of_the_sql_commands():
     pulled = {c: [k for k in keys if remote.PULLS[c](k)] for c in ("sql", "catalog", "split", "splits")}
     assert pulled == {"sql": [], "catalog": [], "split": keys[:3],
                       "splits": [seqs, f"{names.LAKE_SPLITS}/s.parquet"]}
+
+
+def test_an_object_read_from_two_threads_at_once_gives_each_its_own_bytes(s3_lake):
+    """DuckDB reads one handle from several threads, each a seek then a read: a thread's read
+    must give the bytes where it sought, whatever another thread sought meanwhile (obstore's
+    buffered file has one position: the real lake's errors view read bytes of the wrong
+    offset)."""
+    data = bytes(range(256)) * 8192  # 2 MiB: more than obstore's read buffer
+    store.Store(s3_lake).put("blob", data)
+    handle = catalog.s3_filesystem().open(f"{s3_lake}/blob", "rb")
+    sought = [threading.Event(), threading.Event()]
+    got: dict[int, bytes] = {}
+
+    def reader(i: int, at: int) -> None:
+        if i == 1:
+            sought[0].wait(10)
+        handle.seek(at)
+        sought[i].set()
+        sought[1 - i].wait(10)  # the other thread seeks between this seek and this read
+        got[i] = handle.read(1000)
+
+    threads = [threading.Thread(target=reader, args=(i, at))
+               for i, at in enumerate((5, 1_500_001))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(20)
+    assert got == {0: data[5:1005], 1: data[1_500_001:1_501_001]}
