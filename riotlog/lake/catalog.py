@@ -47,8 +47,8 @@ has under its glob, each read from the stage's local copy where the stage holds 
 with its object (pulled by this command or an earlier one), else from its ``s3://`` URL,
 through :func:`s3_filesystem` (obstore's fsspec filesystem, the store's endpoint and
 credentials: DuckDB's own httpfs extension is not needed). DuckDB reads a remote Parquet
-file by ranges (1 MiB or more a request, obstore's reader): its footer, then the column
-chunks a query uses. ``sql`` and ``catalog``
+file by ranges, one GET each (:class:`_Ranges`, counted in :func:`riotlog.store.stats`):
+its footer, then the column chunks a query uses. ``sql`` and ``catalog``
 pull nothing into the stage (:data:`riotlog.app.remote.PULLS`). The ``lake.duckdb`` of such a
 lake is an object of the lake whose views name ``s3://`` globs: any DuckDB client with the
 httpfs extension and an S3 secret for the endpoint opens it (README, "SQL over the whole
@@ -185,7 +185,8 @@ def _check_lake(lake: Path) -> Path:
 # --- a lake on object storage -----------------------------------------------------------------
 
 class _Ranges:
-    """An object read by ranges, one GET a read, each thread at a position of its own. DuckDB's
+    """An object read by ranges, one GET a read (counted in :func:`riotlog.store.stats`), each
+    thread at a position of its own. DuckDB's
     Python filesystem reads one handle from several threads at once, each a ``seek`` then a
     ``read``; obstore's buffered file has one position, so a thread read where another had
     just sought (bytes of the wrong offset: "TProtocolException: Invalid data")."""
@@ -209,6 +210,7 @@ class _Ranges:
         if end <= start:
             return b""
         data = self.fs.cat_file(self.path, start=start, end=end)
+        store.add_stats({"requests": 1, "bytes_down": len(data)})
         self._at.pos = start + len(data)
         return data
 
@@ -232,12 +234,14 @@ def _fsspec_class() -> type:
         file opened to read is read by ranges from any thread (:class:`_Ranges`)."""
 
         def glob(self, path: str, **kwargs: Any) -> Any:
+            store.add_stats({"requests": 1})  # a listing (more past 1000 objects)
             found = super().glob(str(path).removeprefix(store.SCHEME), **kwargs)
             return found if isinstance(found, dict) else [store.SCHEME + p for p in found]
 
         def _open(self, path: str, mode: str = "rb", **kwargs: Any) -> Any:
             if mode != "rb":
                 return super()._open(path, mode, **kwargs)
+            store.add_stats({"requests": 1})  # its size: a HEAD
             return _Ranges(self, path, int(self.size(path)))
 
     return S3Files
@@ -365,10 +369,13 @@ def _shown(lake: Path, glob: str | None) -> str:
 
 def _session(con, lake: Path) -> None:
     """Resolve the connection's relative paths against the lake; a staged lake's ``s3://``
-    URLs through :func:`s3_filesystem`."""
+    URLs through :func:`s3_filesystem`, without DuckDB's external file cache: it reads a
+    remote file in blocks of up to 2 MiB around each read, so a query on one column of the
+    real lake's samples downloaded 62 of their 75 MB (0.5 MB without it)."""
     con.execute(f"SET file_search_path = '{_quote(str(lake))}'")
     if stage.active(lake) is not None:
         con.register_filesystem(s3_filesystem())
+        con.execute("SET enable_external_file_cache = false")
 
 
 def views_named(sql: str) -> list[str]:

@@ -103,6 +103,12 @@ def test_sql_on_an_s3_lake_gives_the_local_lakes_rows_and_pulls_nothing(
     for q, w in zip(QUERIES, want):
         assert _cli(capsys, "sql", "--lake", s3_lake, q, "--format", "json") == w, q
     assert _stage_files(cache) == [], "sql pulled objects into its stage"
+    # and of the objects, the ranges it needs: a column and the footers
+    samples = store.Store(s3_lake).list(f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}/")
+    store.reset_stats()
+    _cli(capsys, "sql", "--lake", s3_lake, "select sum(acc_x) from samples")
+    read = store.stats()["bytes_down"]
+    assert 0 < read < sum(o.size for o in samples.values()) / 2, (read, samples)
 
     # an object changed behind the warm stage: its copy there is no longer read, the object is
     monkeypatch.setenv(stage.CACHE_ENV, str(tmp_path / "stage-cache"))
