@@ -48,8 +48,8 @@ with its object (pulled by this command or an earlier one), else from its ``s3:/
 through :func:`s3_filesystem` (obstore's fsspec filesystem, the store's endpoint and
 credentials: DuckDB's own httpfs extension is not needed). DuckDB reads a remote Parquet
 file by ranges, one GET each (:class:`_Ranges`, counted in :func:`riotlog.store.stats`):
-its footer, then the column chunks a query uses. ``sql`` and ``catalog``
-pull nothing into the stage (:data:`riotlog.app.remote.PULLS`). The ``lake.duckdb`` of such a
+its footer, then the column chunks a query uses. ``sql`` and ``catalog`` pull nothing into
+the stage (:data:`riotlog.app.remote.PULLS`). The ``lake.duckdb`` of such a
 lake is an object of the lake whose views name ``s3://`` globs: any DuckDB client with the
 httpfs extension and an S3 secret for the endpoint opens it (README, "SQL over the whole
 lake").
@@ -186,10 +186,10 @@ def _check_lake(lake: Path) -> Path:
 
 class _Ranges:
     """An object read by ranges, one GET a read (counted in :func:`riotlog.store.stats`), each
-    thread at a position of its own. DuckDB's
-    Python filesystem reads one handle from several threads at once, each a ``seek`` then a
-    ``read``; obstore's buffered file has one position, so a thread read where another had
-    just sought (bytes of the wrong offset: "TProtocolException: Invalid data")."""
+    thread at a position of its own. DuckDB's Python filesystem reads one handle from several
+    threads at once, each a ``seek`` then a ``read``; obstore's buffered file has one
+    position, so a thread read where another had just sought (bytes of the wrong offset:
+    "TProtocolException: Invalid data")."""
 
     def __init__(self, fs: Any, path: str, size: int) -> None:
         self.fs, self.path, self.size = fs, path, size
