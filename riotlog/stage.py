@@ -75,6 +75,11 @@ class Stage:
         self.held: dict[str, list] = {}
         self._lock = threading.RLock()
         self.lease_lost: str | None = None
+        #: the leases held (their keys): the time after which each may be another writer's
+        #: (its last renewal's expiry less a margin); publishing stops at the first
+        self.leases: dict[str, float] = {}
+        #: what the command pulls (:meth:`pull`'s ``include``), for :meth:`refresh`
+        self.include: Callable[[str], bool] | None = None
         self._load()
 
     # --- the manifest: what the local files are copies of
@@ -83,16 +88,49 @@ class Stage:
     def _manifest(self) -> Path:
         return self.local / STAGE_DIR / "manifest.json"
 
+    @property
+    def _journal(self) -> Path:
+        return self.local / STAGE_DIR / "held.jsonl"
+
     def _load(self) -> None:
         try:
             self.held = json.loads(self._manifest.read_text())["held"]
-        except (OSError, ValueError, KeyError):
+        except (OSError, ValueError, KeyError, TypeError):
             self.held = {}
+        try:
+            lines = self._journal.read_text().splitlines()
+        except OSError:
+            lines = []
+        for line in lines:  # each publish or download since the manifest; a torn last line
+            try:  # (a kill while it was written) is dropped: that file is pulled again
+                key, entry = json.loads(line)
+            except (ValueError, TypeError):
+                continue
+            if entry is None:
+                self.held.pop(key, None)
+            else:
+                self.held[key] = entry
+
+    def _note(self, key: str) -> None:
+        """Append one change of ``held`` to the journal (a killed command's publishes stay
+        known to the next, which need not download them again)."""
+        self._journal.parent.mkdir(parents=True, exist_ok=True)
+        with open(self._journal, "a") as f:
+            f.write(json.dumps([key, self.held.get(key)]) + "\n")
 
     def save(self) -> None:
+        """The manifest rewritten whole (atomically; not one of the lake's commits, so not
+        counted by the kill hook), the journal emptied."""
         with self._lock:
-            with atomic.AtomicFile(self._manifest, observed=False) as f:
-                f.write(json.dumps({"url": self.url, "held": self.held}).encode())
+            path = self._manifest
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = atomic.temp_path(path)
+            try:
+                tmp.write_text(json.dumps({"url": self.url, "held": self.held}))
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+            self._journal.unlink(missing_ok=True)
 
     def key(self, path: Path | str) -> str | None:
         """The key of a local path under the stage (None outside it)."""
@@ -117,10 +155,27 @@ class Stage:
             return False
         return [st.st_size, st.st_mtime_ns] == h[1:]
 
+    def _unmodified(self, key: str) -> bool:
+        """Whether the local file is still what the stage downloaded or published (whatever
+        the remote object is now)."""
+        h = self.held.get(key)
+        try:
+            st = self.path(key).stat()
+        except OSError:
+            return False
+        return h is not None and [st.st_size, st.st_mtime_ns] == h[1:]
+
     def _hold(self, key: str, etag: str) -> None:
         st = self.path(key).stat()
         self.held[key] = [etag, st.st_size, st.st_mtime_ns]
         self.remote[key] = store.Obj(st.st_size, etag)
+        self._note(key)
+
+    def _drop(self, key: str) -> None:
+        """The local file of ``key`` gone, and the stage's record of it."""
+        self.path(key).unlink(missing_ok=True)
+        if self.held.pop(key, None) is not None:
+            self._note(key)
 
     # --- pulling
 
@@ -134,17 +189,42 @@ class Stage:
     def pull(self, include: Callable[[str], bool] | None = None) -> int:
         """Make the local files of the keys ``include`` accepts (all by default) copies of
         the remote objects: download those that changed, delete those that are gone. Lists
-        the prefix first. Returns how many objects were downloaded."""
+        the prefix first. Every other local file that is no copy of its object (an older
+        version, the copy of an object since deleted, or a file a killed command committed
+        but did not publish) is deleted: the stage then holds only copies of the lake, and
+        what the command leaves unpublished at its end is its own work. Returns how many
+        objects were downloaded."""
         self.list()
+        for key in list(self._local_keys()):
+            if not self._in_step(key) and not (key in self.remote and _wants(include, key)):
+                self._drop(key)
+        for key in [k for k in self.held if not self.path(k).is_file()]:
+            self.held.pop(key)
         n = 0
         for key in sorted(self.remote):
-            if include is None or include(key):
+            if _wants(include, key):
                 n += self._fetch(key)
-        for key in list(self._local_keys()):
-            if key not in self.remote and (include is None or include(key)):
-                self.path(key).unlink(missing_ok=True)
-                self.held.pop(key, None)
         self.save()
+        return n
+
+    def refresh(self, include: Callable[[str], bool] | None = None) -> int:
+        """List again and bring the local copies up to date where others changed the lake
+        since the pull (a writer that waited for the lease works on what the one before it
+        wrote); files this command wrote are left alone. Returns how many were downloaded."""
+        before = dict(self.remote)
+        self.list()
+        n = 0
+        for key in list(self.held):
+            if not self._unmodified(key):
+                continue  # this command's own write, not yet published: publish decides
+            if key not in self.remote:
+                self._drop(key)
+            elif self.held[key][0] != self.remote[key].etag:
+                n += self._fetch(key)
+        for key in sorted(self.remote):
+            if key not in before and key not in self.held and _wants(include, key) \
+                    and not self.path(key).exists():
+                n += self._fetch(key)
         return n
 
     def fetch(self, key: str) -> Path:
@@ -165,8 +245,7 @@ class Stage:
             obj = self.store.head(key)
             if obj is None:
                 self.remote.pop(key, None)
-                self.path(key).unlink(missing_ok=True)
-                self.held.pop(key, None)
+                self._drop(key)
             else:
                 self.remote[key] = obj
                 self._fetch(key)
@@ -224,8 +303,7 @@ class Stage:
         """PUT the local file of ``key``: if the stage knows the object, only while it is still
         that version; if not, only while there is none."""
         with self._lock:
-            if self.lease_lost:
-                raise RiotlogError(self.lease_lost)
+            self._check_lease()
             known = self.remote.get(key)
             etag = self.store.put(key, self.path(key), if_absent=known is None,
                                   if_etag=known.etag if known else None)
@@ -233,12 +311,23 @@ class Stage:
 
     def unpublish(self, key: str) -> None:
         with self._lock:
-            if self.lease_lost:
-                raise RiotlogError(self.lease_lost)
+            self._check_lease()
             if key in self.remote:
                 self.store.delete(key)
             self.remote.pop(key, None)
-            self.held.pop(key, None)
+            if self.held.pop(key, None) is not None:
+                self._note(key)
+
+    def _check_lease(self) -> None:
+        """No write once the lake's lease is lost or may have run out (its renewals failed
+        for so long that another writer may have taken it over)."""
+        if self.lease_lost:
+            raise RiotlogError(self.lease_lost)
+        if self.leases and time.time() > min(self.leases.values()):
+            self.lease_lost = (f"{self.url}: this command's lease ran out before it could be "
+                               "renewed (the object store did not answer); nothing more of "
+                               "its work is written")
+            raise RiotlogError(self.lease_lost)
 
     def push_changes(self) -> int:
         """Publish every local file that is no copy of its object (written without an atomic
@@ -255,6 +344,10 @@ class Stage:
             self.unpublish(key)
         self.save()
         return len(changed) + len(gone)
+
+
+def _wants(include: Callable[[str], bool] | None, key: str) -> bool:
+    return include is None or include(key)
 
 
 # --- which stage a path is under
@@ -286,24 +379,54 @@ def local(path: Path | str) -> Path:
     return Path(path)
 
 
+_shown: dict[str, str] = {}  #: the folders of the stages this process opened -> their URLs
+
+
+def shown(text: str) -> str:
+    """``text`` (a message, a path) with the folder of every stage this process opened
+    replaced by its lake's URL: what commands print names the lake, not its local cache."""
+    for folder, url in sorted(_shown.items(), key=lambda kv: -len(kv[0])):
+        if folder in text:
+            text = text.replace(folder + os.sep, url + "/").replace(folder, url)
+    return text
+
+
+def _shown_error(e: BaseException) -> None:
+    """A one-line error leaving a stage names the lake's objects, not the stage's files."""
+    if isinstance(e, OSError):
+        for attr in ("filename", "filename2"):
+            if isinstance(getattr(e, attr, None), str):
+                setattr(e, attr, shown(getattr(e, attr)))
+    elif isinstance(e, RiotlogError) and e.args and isinstance(e.args[0], str):
+        e.args = (shown(e.args[0]), *e.args[1:])
+
+
 @contextmanager
 def opened(s: Stage) -> Iterator[Stage]:
-    """Publish what this process commits under ``s`` while the block runs; at its end (an
-    error included: what was committed stays committed), publish what was written
-    otherwise."""
+    """Publish what this process commits under ``s`` while the block runs; at its end,
+    publish what was written otherwise (after an error only the commits stay published:
+    the next command's pull drops the rest from the stage)."""
     with _active_lock:
         _active.append(s)
+        _shown[str(s.local)] = s.url
     atomic.observe(s.committed)
     ok = False
     try:
         yield s
         ok = True
+    except BaseException as e:
+        _shown_error(e)
+        raise
     finally:
         atomic.unobserve(s.committed)
         with _active_lock:
             _active.remove(s)
         if ok:
-            s.push_changes()
+            try:
+                s.push_changes()
+            except BaseException as e:
+                _shown_error(e)
+                raise
         else:
             with contextlib.suppress(Exception):
                 s.save()
@@ -338,6 +461,7 @@ def lake_stage(url: str, *, include: Callable[[str], bool] | None = None) -> Ite
             tmp = tempfile.mkdtemp(prefix="riotlog-stage-")
             folder = Path(tmp)
         s = Stage(url, folder)
+        s.include = include
         atomic.remove_stale(folder)
         s.pull(include)
         with opened(s):
@@ -384,19 +508,40 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _lease_body(holder: str, token: str, life: float) -> tuple[bytes, float]:
+    expires = time.time() + life
+    return json.dumps({"holder": holder, "token": token, "expires": expires}).encode(), expires
+
+
+def _lease_info(data: bytes) -> tuple[str, str, float]:
+    """A lease object's holder, token and expiry (an unreadable one: expired)."""
+    try:
+        info = json.loads(data)
+        return str(info["holder"]), str(info.get("token", "")), float(info["expires"])
+    except (ValueError, KeyError, TypeError):
+        return "an unreadable lease", "", 0.0
+
+
 @contextmanager
 def lease(s: Stage, key: str, what: str, *, wait: bool = True,
           on_wait: Callable[[str], None] | None = _stderr) -> Iterator[None]:
     """Hold the lease object ``key`` of the stage's lake while the block runs: created only
     where there is none (``If-None-Match``), renewed by a thread every third of its life
     (``If-Match``), taken over only once expired, deleted at the end. A holder killed
-    leaves a lease that expires after ``RIOTLOG_LEASE_S`` seconds (default 30)."""
+    leaves a lease that expires after ``RIOTLOG_LEASE_S`` seconds (default 30).
+
+    Once held, the stage is brought up to date (:meth:`Stage.refresh`: a writer that waited
+    works on what the one before it wrote). The stage publishes nothing once the lease is
+    lost, or once its renewals failed until it may have run out (:meth:`Stage.publish`).
+    What the block wrote without an atomic commit is published before the lease goes."""
     life = _lease_s()
+    margin = life / 6  # publish only while the lease surely holds on the other writers' clocks
     holder = f"pid {os.getpid()} on {socket.gethostname()} ({what})"
+    token = os.urandom(8).hex()
     url = s.store.key_url(key)
     told = False
     while True:
-        body = json.dumps({"holder": holder, "expires": time.time() + life}).encode()
+        body, expires = _lease_body(holder, token, life)
         try:
             etag = s.store.put(key, body, if_absent=True)
             break
@@ -406,12 +551,9 @@ def lease(s: Stage, key: str, what: str, *, wait: bool = True,
             data, old = s.store.get(key)
         except FileNotFoundError:
             continue  # released meanwhile: try again
-        try:
-            info = json.loads(data)
-            other, expires = str(info["holder"]), float(info["expires"])
-        except (ValueError, KeyError, TypeError):
-            other, expires = "an unreadable lease", 0.0
-        if expires < time.time():
+        other, _, other_expires = _lease_info(data)
+        if other_expires < time.time():
+            body, expires = _lease_body(holder, token, life)
             try:
                 etag = s.store.put(key, body, if_etag=old)
                 break
@@ -423,30 +565,49 @@ def lease(s: Stage, key: str, what: str, *, wait: bool = True,
             on_wait(f"riotlog: waiting for {other} to release {url}")
             told = True
         time.sleep(min(1.0, life / 10))
+    s.leases[key] = expires - margin
     stop = threading.Event()
     state = {"etag": etag}
 
     def renew() -> None:
         while not stop.wait(life / 3):
-            body = json.dumps({"holder": holder, "expires": time.time() + life}).encode()
+            body, expires = _lease_body(holder, token, life)
             try:
                 state["etag"] = s.store.put(key, body, if_etag=state["etag"])
             except store.Conflict:
+                # a renewal that landed though its answer was lost changed the ETag too
+                try:
+                    data, etag = s.store.get(key)
+                except (FileNotFoundError, RiotlogError):
+                    data, etag = b"", ""
+                if _lease_info(data)[1] == token:
+                    state["etag"] = etag
+                    continue
                 s.lease_lost = (f"{url}: this command's lease was taken over by another "
                                 "writer; nothing more of its work is written")
                 return
             except RiotlogError:
                 continue  # the store did not answer: try again before the lease runs out
+            s.leases[key] = expires - margin
 
     t = threading.Thread(target=renew, daemon=True, name="riotlog-lease")
-    t.start()
+    ok = False
     try:
+        t.start()
+        s.refresh(s.include)
         yield
+        ok = True
     finally:
         stop.set()
-        t.join()
-        if not s.lease_lost:
-            with contextlib.suppress(RiotlogError):
-                now = s.store.head(key)
-                if now is not None and now.etag == state["etag"]:
-                    s.store.delete(key)
+        if t.is_alive():
+            t.join()
+        try:
+            if ok and not s.lease_lost:
+                s.push_changes()
+        finally:
+            s.leases.pop(key, None)
+            if not s.lease_lost:
+                with contextlib.suppress(RiotlogError):
+                    now = s.store.head(key)
+                    if now is not None and now.etag == state["etag"]:
+                        s.store.delete(key)

@@ -18,12 +18,19 @@ _err = Console(stderr=True, highlight=False)
 
 
 def out(text: str = "") -> None:
-    _out.print(text, markup=False, soft_wrap=True)
+    _out.print(shown(text), markup=False, soft_wrap=True)
 
 
 def err(text: str) -> None:
     """One line on stderr, never wrapped (tools and people grep these)."""
-    print(text, file=sys.stderr, flush=True)
+    print(shown(text), file=sys.stderr, flush=True)
+
+
+def shown(text: str) -> str:
+    """A message as printed: an object-store lake named by its URL, not its local stage."""
+    from riotlog import stage
+
+    return stage.shown(str(text))
 
 
 class _Bar:
@@ -49,18 +56,18 @@ def progress(label: str, unit: str) -> Iterator[_Bar]:
 
 def print_rows(columns, rows, title: str = "") -> None:
     """A table of strings: ``columns`` is the header, ``rows`` tuples of cells."""
-    t = Table(title=title or None, title_justify="left")
+    t = Table(title=shown(title) or None, title_justify="left")
     for c in columns:
         t.add_column(c)
     for r in rows:
-        t.add_row(*[str(x) for x in r])
+        t.add_row(*[shown(str(x)) for x in r])
     _out.print(t)
 
 
 def print_ingest_report(report) -> None:
     from riotlog.ingest.pipeline import STATUS_FAILED, STATUS_INGESTED, STATUS_UNCHANGED
 
-    t = Table(title=f"ingest into {report.lake}", title_justify="left")
+    t = Table(title=shown(f"ingest into {report.lake}"), title_justify="left")
     for col, just in (("sequence", "left"), ("status", "left"), ("samples", "right"),
                       ("min", "right"), ("dist m", "right"), ("dup imu", "right"),
                       ("rep vicon", "right"), ("jumps", "right"), ("q flips", "right"),

@@ -29,14 +29,33 @@ PULLS: dict[str, Callable[[str], bool] | None] = {
 }
 
 
+def _inside(value: object, url: str, local: str) -> object:
+    """An argument naming an object of the lake (``s3://bucket/lake/logs/x.mcap``) as the
+    path of its file in the stage; anything else as it is."""
+    if isinstance(value, list):
+        return [_inside(v, url, local) for v in value]
+    if isinstance(value, str) and store.is_url(value):
+        if value.rstrip("/") == url:
+            return local
+        if value.startswith(url + "/"):
+            return local + "/" + value[len(url) + 1:]
+    return value
+
+
 @contextmanager
 def lake_args(args: argparse.Namespace) -> Iterator[None]:
     """Where ``args.lake`` is an ``s3://`` URL, the block runs with ``args.lake`` the local
-    folder of its stage (and ``args.lake_url`` the URL)."""
+    folder of its stage (and ``args.lake_url`` the URL); other arguments naming objects of
+    the lake (``--log s3://bucket/lake/logs/x.mcap``, ``--out s3://bucket/lake/reports/r``)
+    name their files in the stage."""
     url = getattr(args, "lake", None)
     if not store.is_url(url):
         yield
         return
+    url = store.Store(url).url  # one spelling: no trailing slash
     with stage.lake_stage(url, include=PULLS.get(args.command)) as local:
+        for name, value in vars(args).items():
+            if name != "lake":
+                setattr(args, name, _inside(value, url, str(local)))
         args.lake, args.lake_url = str(local), url
         yield

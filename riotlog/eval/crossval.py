@@ -335,7 +335,7 @@ def crossval_markdown(result: CrossvalResult) -> str:
     n = len(result.sequences)
     k = len(result.folds)
     out = [f"# Cross-validation {esc(result.name)}: {k} folds, {n} sequences", "",
-           f"Lake `{result.lake}`. Written {result.created} by riotlog {__version__}.", "",
+           f"Lake `{stage.shown(str(result.lake))}`. Written {result.created} by riotlog {__version__}.", "",
            (f"Every sequence is estimated once, by the model of the fold that held it out "
             f"(split `{esc(result.name)}{names.CROSSVAL_FOLD_INFIX}I`: built-in `kfold`, whole "
             "sequences stratified by placement group, val taken from the training folds "

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from riotlog import __version__, atomic
+from riotlog import __version__, atomic, stage
 from riotlog.eval import metrics
 from riotlog.eval.results import (COVERAGE_METRICS, DIFF_METRICS, HEADING_METRICS,
                                   TABLE_METRICS, DiffResult, EvalResult, SequenceEval, Trajectory,
@@ -559,7 +559,7 @@ def evaluation_markdown(result: EvalResult) -> str:
     where = (f"the sequences with windows labelled `{result.part}` in split `{result.split}`"
              if result.split else "every sequence of the lake")
     out = [f"# Evaluation: {len(vs)} versions on {len(result.sequences)} sequences", "",
-           f"Lake `{result.lake}`, {where}. Written {result.created} by riotlog {__version__}.",
+           f"Lake `{stage.shown(str(result.lake))}`, {where}. Written {result.created} by riotlog {__version__}.",
            "",
            (f"Metrics in the x-y plane (as the RIOT paper's Table 1), against the ground truth "
            f"after `riotlog.eval.metrics.repair_jumps` (Vicon outliers interpolated: {repaired} rows "
@@ -675,7 +675,7 @@ def diff_markdown(result: DiffResult) -> str:
     a, b = result.version_a, result.version_b
     verdict = "FAILED" if result.failed else "passed"
     out = [f"# Diff: `{b}` against `{a}`", "",
-           f"Lake `{result.lake}`, {len(result.sequences)} sequences"
+           f"Lake `{stage.shown(str(result.lake))}`, {len(result.sequences)} sequences"
            + (f" (windows labelled `{result.part}` in split `{result.split}`)" if result.split
               else "") + f". Written {result.created} by riotlog {__version__}.", "",
            f"**Gate {verdict}**: {result.reason}", "",

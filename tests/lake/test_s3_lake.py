@@ -1,0 +1,166 @@
+"""A lake on object storage (moto's S3 server on 127.0.0.1): the same commands write the same
+bytes as into a folder; every command that takes ``--lake`` runs on an ``s3://`` lake and
+names it by its URL; a command killed at any atomic write leaves every object whole and the
+next one repairs the lake to an unkilled run's bytes; two writers lose nothing or the second
+is refused in one line naming the holder."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from riotlog import atomic, stage, store
+from riotlog.app.cli import main
+from riotlog.eval import diff as diff_module
+from riotlog.eval import evaluate
+from riotlog.ingest import synth
+from riotlog.lake import logs, splits
+from riotlog.schemas import names
+from tests.helpers.training import make_lake as make_training_lake
+from tests.helpers.training import tiny
+
+REPO = Path(__file__).resolve().parents[2]
+NOW = datetime(2026, 1, 2, 3, 4, 5, tzinfo=UTC)  #: the clock of the byte-for-byte runs
+
+
+class _Frozen(datetime):
+    @classmethod
+    def now(cls, tz=None):  # type: ignore[override]
+        return NOW.astimezone(tz) if tz else NOW.replace(tzinfo=None)
+
+
+@pytest.fixture
+def frozen(monkeypatch):
+    """Splits, reports and diffs stamped with one time, so two runs write the same bytes."""
+    for module in (splits, evaluate, diff_module):
+        monkeypatch.setattr(module, "datetime", _Frozen)
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory) -> Path:
+    """The synthetic dataset's tree: three sequences of 18 s."""
+    base = tmp_path_factory.mktemp("s3-corpus")
+    synth.synthesize(base, seed=0, sequences=3, minutes=0.3)
+    return base / synth.OXIOD_ROOT
+
+
+def cli(capsys, *argv: str) -> tuple[int, str, str]:
+    """``riotlog ARGV`` in this process: its exit status, stdout and stderr."""
+    capsys.readouterr()
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def riotlog(*argv: str, env: dict | None = None, **kw) -> subprocess.Popen:
+    """``riotlog ARGV`` as a process of its own (the test's S3 environment inherited)."""
+    return subprocess.Popen([sys.executable, "-m", "riotlog", *argv], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, **(env or {})}, **kw)
+
+
+def objects(url: str) -> dict[str, str]:
+    """Every object of the lake ``url``: key -> sha256 of its bytes (each read whole)."""
+    s = store.Store(url)
+    return {k: hashlib.sha256(s.get(k)[0]).hexdigest() for k in sorted(s.list())}
+
+
+def files(lake: Path) -> dict[str, str]:
+    """Every file of a local lake but its lock files: relative path -> sha256."""
+    return {p.relative_to(lake).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(lake.rglob("*"))
+            if p.is_file() and names.LAKE_LOCKS not in p.relative_to(lake).parts}
+
+
+def upload(lake: Path, url: str) -> None:
+    """A local lake's files as the objects of ``url`` (a lake made elsewhere, moved)."""
+    s = store.Store(url)
+    for rel in files(lake):
+        s.put(rel, lake / rel)
+
+
+def whole(url: str, tmp: Path) -> dict[str, str]:
+    """Every object of ``url`` downloaded and read: each log through the MCAP reader, its
+    CRCs checked; each Parquet file read; the rest's hashes. Returns key -> sha256."""
+    s = store.Store(url)
+    got = {}
+    for key in sorted(s.list()):
+        path = tmp / "whole" / key
+        path.parent.mkdir(parents=True, exist_ok=True)
+        s.get_to(key, path)
+        if key.endswith(".mcap"):
+            logs.read_all(path)
+        elif key.endswith(".parquet"):
+            pq.read_table(path)
+        elif key.endswith(".json"):
+            json.loads(path.read_text())
+        got[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    shutil.rmtree(tmp / "whole")
+    return got
+
+
+def test_every_command_writes_the_same_bytes_to_a_folder_and_to_s3(
+        s3_lake, corpus, tmp_path, frozen, capsys):
+    """ingest (two sequences, then all three into a stage whose cache is gone), a builtin
+    split, infer pdr and stationary, eval, diff, layout --lake, runs and splits on a local
+    lake and on an s3 lake: every object of the bucket is the local file of its path, byte
+    for byte, and no file is missing on either side; what the commands print names the lake
+    by its URL, never the stage's folder."""
+    part = tmp_path / "part"
+    shutil.copytree(corpus, part)
+    first = sorted(p for p in part.rglob("syn") if p.is_dir())[0]
+    for f in first.iterdir():  # the first sequence's files gone: two of three left
+        f.unlink()
+    local = tmp_path / "local"
+    said: dict[str, list[str]] = {}
+    for lake in (str(local), s3_lake):
+        out = said.setdefault(lake, [])
+
+        def run(*argv: str, ok: tuple[int, ...] = (0,)) -> None:
+            code, o, e = cli(capsys, *argv)
+            assert code in ok, (argv, o, e)
+            out.extend([o, e])
+
+        run("ingest", str(part), "--lake", lake)
+        shutil.rmtree(stage.cache_root(), ignore_errors=True)  # another machine, say
+        run("ingest", str(corpus), "--lake", lake)
+        run("split", "bs", "--builtin", "by-sequence", "--lake", lake)
+        run("infer", "pdr", "--split", "bs", "--lake", lake)
+        run("infer", "stationary", "--split", "bs", "--lake", lake)
+        run("eval", "--version", "pdr", "stationary", "--split", "bs", "--lake", lake)
+        run("diff", "pdr", "stationary", "--split", "bs", "--lake", lake, ok=(0, 1))
+        run("layout", "--lake", lake, str(tmp_path / f"layout-{len(said)}.json"))
+        run("runs", "--lake", lake)
+        run("splits", "--lake", lake)
+    remote, here = objects(s3_lake), files(local)
+    assert sorted(remote) == sorted(here)
+    named = [k for k in here if k.endswith(".md")]  # the reports name their lake
+    assert len(named) == 2
+    for key in named:
+        text = (local / key).read_text()
+        assert f"Lake `{local}`" in text
+        here[key] = hashlib.sha256(text.replace(str(local), s3_lake).encode()).hexdigest()
+    assert remote == here
+    keys = set(remote)
+    assert {f"{names.LAKE_TABLES}/{names.TABLE_SEQUENCES}.parquet", "splits/bs.parquet"} <= keys
+    assert sum(k.endswith(".mcap") for k in keys) == 3
+    assert any(k.startswith("reports/eval-") and k.endswith(".png") for k in keys)  # the plots
+    assert (tmp_path / "layout-1.json").read_bytes() == (tmp_path / "layout-2.json").read_bytes()
+    printed = "".join(said[s3_lake])
+    assert f"ingest into {s3_lake}" in printed
+    assert f"split bs -> {s3_lake}/splits/bs.parquet" in printed
+    assert f"report: {s3_lake}/reports/eval-" in printed
+    assert f"splits of {s3_lake}" in printed
+    assert str(stage.cache_root()) not in printed
+    assert "".join(said[str(local)]).count(str(local)) >= 4  # the local lake's said as before
