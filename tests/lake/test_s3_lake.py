@@ -164,3 +164,58 @@ def test_every_command_writes_the_same_bytes_to_a_folder_and_to_s3(
     assert f"splits of {s3_lake}" in printed
     assert str(stage.cache_root()) not in printed
     assert "".join(said[str(local)]).count(str(local)) >= 4  # the local lake's said as before
+
+
+#: every command that takes --lake (test_every_lake_command_is_run_here checks the list)
+LAKE_COMMANDS = ("ingest", "split", "splits", "train", "runs", "infer", "eval", "diff",
+                 "crossval", "layout", "attention", "sql", "catalog")
+
+
+def test_every_lake_command_is_run_here():
+    """The commands the tests run on an s3 lake are all those that take --lake."""
+    from riotlog.app.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    taking = {n for n, p in sub.choices.items()
+              if any("--lake" in a.option_strings for a in p._actions)}
+    assert taking == set(LAKE_COMMANDS)
+
+
+def test_train_publishes_its_run_and_every_lake_command_runs_on_s3(
+        s3_lake, tmp_path, capsys, one_torch_thread):
+    """A tiny train on an s3 lake publishes its run folder (the objects are the stage's files,
+    and a fresh stage reads the run back); runs, infer with the run, attention (its log named
+    by URL), crossval --dry-run, layout, sql and catalog run on the s3 lake and name it."""
+    built = make_training_lake(tmp_path / "made", n_seq=4)
+    upload(built, s3_lake)
+    config = tmp_path / "tiny.json"
+    config.write_text(json.dumps(tiny("riot", epochs_cycle2=0).to_dict()))
+    code, out, err = cli(capsys, "train", "--lake", s3_lake, "--split", "seq", "--model", "riot",
+                         "--config", str(config), "--name", "t1")
+    assert code == 0, (out, err)
+    run_keys = {k for k in store.Store(s3_lake).list() if k.startswith("runs/t1/")}
+    assert "runs/t1/" + names.RUN_INFO in run_keys and len(run_keys) >= 3, run_keys
+    staged = next(p for p in stage.cache_root().iterdir() if p.is_dir())
+    for key in run_keys:
+        assert (staged / key).read_bytes() == store.Store(s3_lake).get(key)[0], key
+    assert str(stage.cache_root()) not in out + err
+    shutil.rmtree(stage.cache_root())  # read back by a stage that never saw it written
+
+    code, out, err = cli(capsys, "runs", "--lake", s3_lake)
+    assert code == 0 and "t1" in out, (out, err)
+    log = sorted(k for k in store.Store(s3_lake).list() if k.endswith(".mcap"))[0]
+    steps = [("infer", "t1", "--split", "seq", "--part", "test"),
+             ("attention", "t1", "--log", f"{s3_lake}/{log}", "--at", "0.5"),
+             ("crossval", "--folds", "2", "--model", "riot", "--config", str(config), "--dry-run"),
+             ("layout", str(tmp_path / "layout.json")),
+             ("sql", "select count(*) as n from sequences"),
+             ("catalog",)]
+    for argv in steps:
+        code, out, err = cli(capsys, *argv, "--lake", s3_lake)
+        assert code == 0, (argv, out, err)
+        assert str(stage.cache_root()) not in out + err, (argv, out, err)
+    keys = set(store.Store(s3_lake).list())
+    assert any(k.startswith("reports/attention-t1/") for k in keys), keys
+    assert "lake.duckdb" in keys
+    staged = next(p for p in stage.cache_root().iterdir() if p.is_dir())
+    assert sum("t1" in logs.log_versions(p) for p in (staged / "logs").glob("*.mcap")) == 1
