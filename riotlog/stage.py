@@ -508,18 +508,49 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _machine() -> str:
+    """This machine and pid namespace: two leases of equal ``_machine()`` name process ids
+    of one process table (a container of the same host name elsewhere does not). Empty
+    where that cannot be told."""
+    try:
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+        pidns = os.stat("/proc/self/ns/pid").st_ino
+    except OSError:
+        return ""
+    return f"{socket.gethostname()}/{boot}/{pidns}"
+
+
 def _lease_body(holder: str, token: str, life: float) -> tuple[bytes, float]:
     expires = time.time() + life
-    return json.dumps({"holder": holder, "token": token, "expires": expires}).encode(), expires
+    return json.dumps({"holder": holder, "token": token, "expires": expires,
+                       "machine": _machine(), "pid": os.getpid()}).encode(), expires
 
 
 def _lease_info(data: bytes) -> tuple[str, str, float]:
-    """A lease object's holder, token and expiry (an unreadable one: expired)."""
+    """A lease object's holder, token and expiry: an unreadable one has expired, and so has
+    one of a process of this machine that is no more (killed: no need to wait it out)."""
     try:
         info = json.loads(data)
-        return str(info["holder"]), str(info.get("token", "")), float(info["expires"])
-    except (ValueError, KeyError, TypeError):
+        holder, token, expires = str(info["holder"]), str(info.get("token", "")), \
+            float(info["expires"])
+    except (ValueError, KeyError, TypeError, AttributeError):
         return "an unreadable lease", "", 0.0
+    here = _machine()
+    pid = info.get("pid")
+    if here and info.get("machine") == here and isinstance(pid, int) and pid != os.getpid() \
+            and not _alive(pid):
+        expires = 0.0
+    return holder, token, expires
 
 
 @contextmanager

@@ -31,6 +31,7 @@ from tests.helpers.training import make_lake as make_training_lake
 from tests.helpers.training import tiny
 
 REPO = Path(__file__).resolve().parents[2]
+LEASE = f"{names.LAKE_LOCKS}/lake.lock"  #: the lake lock's lease object
 NOW = datetime(2026, 1, 2, 3, 4, 5, tzinfo=UTC)  #: the clock of the byte-for-byte runs
 
 
@@ -219,3 +220,105 @@ def test_train_publishes_its_run_and_every_lake_command_runs_on_s3(
     assert "lake.duckdb" in keys
     staged = next(p for p in stage.cache_root().iterdir() if p.is_dir())
     assert sum("t1" in logs.log_versions(p) for p in (staged / "logs").glob("*.mcap")) == 1
+
+
+# --- kills
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory) -> Path:
+    """The kill tests' tree: two sequences of 6 s."""
+    base = tmp_path_factory.mktemp("s3-pair")
+    synth.synthesize(base, seed=1, sequences=2, minutes=0.1)
+    return base / synth.OXIOD_ROOT
+
+
+@pytest.fixture(scope="module")
+def base(pair, tmp_path_factory) -> Path:
+    """The pair ingested into a local lake (uploaded where a test wants it on S3)."""
+    from riotlog.ingest import pipeline
+
+    lake = tmp_path_factory.mktemp("s3-base") / "lake"
+    pipeline.ingest(pair, lake)
+    return lake
+
+
+def reset(url: str, lake: Path | None = None, cache: Path | None = None) -> None:
+    """The bucket's lake emptied (then ``lake``'s files uploaded), the stages' cache
+    emptied (then ``cache`` copied in: a stage as an earlier command left it)."""
+    s = store.Store(url)
+    for key in s.list():
+        s.delete(key)
+    if lake is not None:
+        upload(lake, url)
+    shutil.rmtree(stage.cache_root(), ignore_errors=True)
+    if cache is not None:
+        shutil.copytree(cache, stage.cache_root())
+
+
+def snapshot(tmp_path: Path, name: str) -> Path:
+    """A copy of the stages' cache as it is now."""
+    return Path(shutil.copytree(stage.cache_root(), tmp_path / name))
+
+
+def killed_at_every_write(url: str, tmp_path: Path, n_writes: int, argv: tuple[str, ...],
+                          reset_to, reference: dict[str, str], capsys) -> None:
+    """For each write 1..n_writes and once past the last: the lake reset (``reset_to()``),
+    ``riotlog ARGV`` killed at that write (SIGKILL, a process of its own; past the last it
+    completes); then every object is whole (logs read with their CRCs, Parquet files read),
+    no temporary file is an object, and ``riotlog ARGV`` run again leaves the bucket equal to
+    an unkilled run's, byte for byte."""
+    for at in range(1, n_writes + 2):
+        reset_to()
+        p = riotlog(*argv, env={atomic.KILL_AT_ENV: str(at)})
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == (0 if at > n_writes else -9), (at, err)
+        left = whole(url, tmp_path)
+        if at <= n_writes:  # the killed writer's lease stays: the next one takes it over
+            assert LEASE in left, at
+            del left[LEASE]
+        assert not [k for k in left if stage.private(k)], at  # no lock, no temporary file
+        beyond = set(left) - set(reference)  # only the journal of what a repair must check
+        assert all(k.startswith(names.LAKE_JOURNAL + "/") for k in beyond), (at, beyond)
+        code, out, err = cli(capsys, *argv)
+        assert code == 0, (at, out, err)
+        assert objects(url) == reference, at
+
+
+def test_ingest_killed_at_every_write_leaves_whole_objects_and_is_repaired(
+        s3_lake, pair, tmp_path, monkeypatch, capsys):
+    """ingest into an empty s3 lake, killed at each of its atomic writes: every object in the
+    bucket is whole, and the next ingest completes the lake to an unkilled ingest's bytes."""
+    from tests.helpers.kills import count_writes
+
+    argv = ("ingest", str(pair), "--lake", s3_lake)
+    assert cli(capsys, *argv)[0] == 0
+    reference = objects(s3_lake)
+    assert sum(k.endswith(".mcap") for k in reference) == 2
+    reset(s3_lake)
+    n = count_writes(monkeypatch, lambda: main(list(argv)))
+    assert n == 4 * 2  # nothing to download: a log, two tables and the sequences table each
+    killed_at_every_write(s3_lake, tmp_path, n, argv, lambda: reset(s3_lake), reference, capsys)
+
+
+def test_infer_killed_at_every_write_leaves_whole_objects_and_is_repaired(
+        s3_lake, base, tmp_path, monkeypatch, capsys):
+    """infer pdr on an s3 lake whose stage is in step (nothing to download), killed at each
+    of its atomic writes (a journal entry, a log, a table a sequence): every object whole,
+    and the next infer pdr repairs the lake to an unkilled run's bytes."""
+    from tests.helpers.kills import count_writes
+
+    logs_ = [f"{s3_lake}/{names.LAKE_LOGS}/{p.name}"
+             for p in sorted((base / names.LAKE_LOGS).glob("*.mcap"))]
+    argv = ("infer", "pdr", "--lake", s3_lake, "--log", *logs_)
+    reset(s3_lake, base)
+    assert cli(capsys, "runs", "--lake", s3_lake)[0] == 0  # the stage pulled, in step
+    warm = snapshot(tmp_path, "warm")
+    assert cli(capsys, *argv)[0] == 0
+    reference = objects(s3_lake)
+    assert set(reference) > set(files(base))
+    reset(s3_lake, base, warm)
+    n = count_writes(monkeypatch, lambda: main(list(argv)))
+    assert n == 3 * 2
+    killed_at_every_write(s3_lake, tmp_path, n, argv, lambda: reset(s3_lake, base, warm),
+                          reference, capsys)
