@@ -322,3 +322,194 @@ def test_infer_killed_at_every_write_leaves_whole_objects_and_is_repaired(
     assert n == 3 * 2
     killed_at_every_write(s3_lake, tmp_path, n, argv, lambda: reset(s3_lake, base, warm),
                           reference, capsys)
+
+
+def staged_folder() -> Path:
+    """The one stage folder of the cache."""
+    (folder,) = [p for p in stage.cache_root().iterdir() if p.is_dir()]
+    return folder
+
+
+def staged(folder: Path) -> dict[str, str]:
+    """A stage's copies of the lake: relative path -> sha256 (its own files left out)."""
+    return {k: v for k, v in files(folder).items() if not stage.private(k)}
+
+
+def log_urls(url: str, lake: Path) -> list[str]:
+    return [f"{url}/{names.LAKE_LOGS}/{p.name}"
+            for p in sorted((lake / names.LAKE_LOGS).glob("*.mcap"))]
+
+
+def test_killed_while_pulling_a_stale_stage_the_next_command_downloads_what_differs(
+        s3_lake, base, tmp_path, monkeypatch, capsys):
+    """A stage in step with the lake, then the lake changed from another machine (infer pdr:
+    two logs rewritten, two tables new); a command pulling the stale stage killed at its first
+    download, or at its second: the next command downloads exactly the objects the stage
+    still lacks (the one downloaded before the kill not again), and its copies are the
+    lake's objects."""
+    reset(s3_lake, base)
+    assert cli(capsys, "runs", "--lake", s3_lake)[0] == 0
+    stale = snapshot(tmp_path, "stale")
+    with monkeypatch.context() as m:
+        m.setenv(stage.CACHE_ENV, str(tmp_path / "elsewhere"))
+        assert cli(capsys, "infer", "pdr", "--lake", s3_lake, "--log",
+                   *log_urls(s3_lake, base))[0] == 0
+    now = objects(s3_lake)
+    before = staged(next(p for p in stale.iterdir() if p.is_dir()))
+    changed = sorted(k for k in now if before.get(k) != now[k])
+    assert len(changed) == 4, changed
+    downloads: list[str] = []
+    get_to = store.Store.get_to
+
+    def spied(self, key, path):
+        downloads.append(key)
+        return get_to(self, key, path)
+
+    monkeypatch.setattr(store.Store, "get_to", spied)
+    for at in (1, 2):
+        shutil.rmtree(stage.cache_root())
+        shutil.copytree(stale, stage.cache_root())
+        p = riotlog("splits", "--lake", s3_lake, env={atomic.KILL_AT_ENV: str(at)})
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == -9, err
+        downloads.clear()
+        code, out, err = cli(capsys, "splits", "--lake", s3_lake)
+        assert code == 0, (out, err)
+        assert downloads == changed[at - 1:], at
+        assert staged(staged_folder()) == now
+
+
+# --- two writers
+
+#: a writer holding the lake's lock (its lease) until a line on stdin; then, if asked,
+#: ``infer stationary`` into every log before letting go. ``elsewhere``: as if on another
+#: machine (its pid then says nothing here; a lease left behind must expire)
+HOLDER = """
+import sys
+from riotlog import stage
+from riotlog.app import estimators
+from riotlog.lake import lock
+from riotlog.schemas import names
+url, then, where = sys.argv[1:4]
+if where == "elsewhere":
+    stage._machine = lambda: "another-machine"
+with stage.lake_stage(url) as local:
+    with lock.lake_locked(local, "riotlog test-holder"):
+        print("held", flush=True)
+        sys.stdin.readline()
+        if then == "infer":
+            estimators.infer("stationary", local, log_paths=sorted(
+                (local / names.LAKE_LOGS).glob("*.mcap")), log=None)
+"""
+
+
+def holder(url: str, then: str = "", where: str = "here", env: dict | None = None):
+    p = subprocess.Popen([sys.executable, "-c", HOLDER, url, then, where], cwd=REPO,
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env={**os.environ, **(env or {})})
+    assert p.stdout.readline() == "held\n", p.stderr.read()
+    return p
+
+
+def test_a_second_writer_is_refused_with_no_wait_or_waits_and_loses_nothing(
+        s3_lake, base, tmp_path, monkeypatch, capsys):
+    """While a writer holds an s3 lake (its cache folder too): a second infer --no-wait is
+    refused in one line naming the holder (pid, host, command), exit status 2, nothing
+    written, and it ran in a temporary stage of its own, since removed; without --no-wait
+    it waits, says for whom, and once the first has written its estimates and let go runs
+    on what the first wrote: every log then holds both versions."""
+    import socket
+
+    reset(s3_lake, base)
+    before = objects(s3_lake)
+    folders: list[Path] = []
+    init = stage.Stage.__init__
+
+    def spied(self, url, local):
+        init(self, url, local)
+        folders.append(self.local)
+
+    monkeypatch.setattr(stage.Stage, "__init__", spied)
+    first = holder(s3_lake, "infer")
+    try:
+        argv = ("infer", "pdr", "--lake", s3_lake, "--log", *log_urls(s3_lake, base))
+        code, out, err = cli(capsys, *argv, "--no-wait")
+        assert code == 2, (out, err)
+        assert err.count("\n") == 1, err
+        assert (f"riotlog: error: {s3_lake}/{LEASE}: held by pid {first.pid} on "
+                f"{socket.gethostname()} (riotlog test-holder); not waiting (--no-wait)") in err
+        assert {k: v for k, v in objects(s3_lake).items() if k != LEASE} == before
+        (used,) = folders
+        assert stage.cache_root() not in used.parents and not used.exists()
+
+        second = riotlog(*argv)
+        line = second.stderr.readline()
+        assert line.startswith(f"riotlog: waiting for pid {first.pid} on "), line
+        assert line.rstrip().endswith(f"to release {s3_lake}/{LEASE}"), line
+        first.stdin.write("\n")
+        first.stdin.flush()
+        assert first.wait(timeout=60) == 0, first.stderr.read()
+        out, err = second.communicate(timeout=120)
+        assert second.returncode == 0, err
+    finally:
+        first.kill()
+    for path in base.joinpath(names.LAKE_LOGS).glob("*.mcap"):
+        got = tmp_path / path.name
+        store.Store(s3_lake).get_to(f"{names.LAKE_LOGS}/{path.name}", got)
+        assert set(logs.log_versions(got)) == {"stationary", "pdr"}, path.name
+    assert LEASE not in store.Store(s3_lake).list()
+    folders.clear()
+    assert cli(capsys, "runs", "--lake", s3_lake)[0] == 0  # the cache, whole: in step
+    assert folders == [staged_folder()]
+    assert staged(staged_folder()) == objects(s3_lake)
+
+
+def test_a_killed_holders_lease_is_taken_over(s3_lake, base, monkeypatch, capsys):
+    """A holder killed (SIGKILL) leaves its lease: on this machine the next writer takes it
+    over at once (its pid is no more); a holder's from another machine is waited out
+    (RIOTLOG_LEASE_S) and then taken over; --no-wait is refused meanwhile."""
+    reset(s3_lake, base)
+    argv = ("infer", "pdr", "--lake", s3_lake, "--log", *log_urls(s3_lake, base))
+    monkeypatch.setenv(stage.LEASE_ENV, "3")
+    first = holder(s3_lake)
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    assert LEASE in store.Store(s3_lake).list()
+    start = time.monotonic()
+    code, out, err = cli(capsys, *argv, "--no-wait")
+    assert code == 0, (out, err)
+    assert "waiting" not in err and time.monotonic() - start < 3
+
+    first = holder(s3_lake, where="elsewhere")
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    left = json.loads(store.Store(s3_lake).get(LEASE)[0])
+    code, out, err = cli(capsys, *argv, "--no-wait")
+    assert code == 2 and f"held by pid {first.pid} on " in err, err
+    code, out, err = cli(capsys, *argv)
+    assert code == 0, (out, err)
+    assert time.time() >= left["expires"]  # waited it out
+    assert err.startswith(f"riotlog: waiting for pid {first.pid} on "), err
+    assert LEASE not in store.Store(s3_lake).list()
+
+
+def test_an_object_changed_behind_the_stage_fails_the_publish_in_one_line(
+        s3_lake, base, monkeypatch, capsys):
+    """Another client PUTs a log while infer works on its stage's copy: infer's publish of
+    that log fails in one line (Conflict), exit status 2; the other client's object stays."""
+    reset(s3_lake, base)
+    key = f"{names.LAKE_LOGS}/{sorted(p.name for p in (base / names.LAKE_LOGS).glob('*'))[0]}"
+    refresh = stage.Stage.refresh
+
+    def behind(self, include=None):
+        n = refresh(self, include)
+        store.Store(s3_lake).put(key, b"another client's bytes")
+        return n
+
+    monkeypatch.setattr(stage.Stage, "refresh", behind)
+    code, out, err = cli(capsys, "infer", "pdr", "--lake", s3_lake,
+                         "--log", *log_urls(s3_lake, base))
+    assert code == 2, (out, err)
+    assert err == (f"riotlog: error: {s3_lake}/{key}: another writer changed it since it was "
+                   "read\n"), err
+    assert store.Store(s3_lake).get(key)[0] == b"another client's bytes"
