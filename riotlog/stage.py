@@ -601,25 +601,30 @@ def lease(s: Stage, key: str, what: str, *, wait: bool = True,
     state = {"etag": etag}
 
     def renew() -> None:
-        while not stop.wait(life / 3):
+        pause = life / 3
+        while not stop.wait(pause):
+            pause = life / 10  # until a renewal lands, try again sooner
             body, expires = _lease_body(holder, token, life)
             try:
                 state["etag"] = s.store.put(key, body, if_etag=state["etag"])
             except store.Conflict:
-                # a renewal that landed though its answer was lost changed the ETag too
+                # another writer's now, or this one's own renewal whose answer was lost
                 try:
                     data, etag = s.store.get(key)
-                except (FileNotFoundError, RiotlogError):
+                except FileNotFoundError:
                     data, etag = b"", ""
-                if _lease_info(data)[1] == token:
-                    state["etag"] = etag
+                except RiotlogError:
                     continue
-                s.lease_lost = (f"{url}: this command's lease was taken over by another "
-                                "writer; nothing more of its work is written")
-                return
+                _, theirs, expires = _lease_info(data)
+                if theirs != token:
+                    s.lease_lost = (f"{url}: this command's lease was taken over by another "
+                                    "writer; nothing more of its work is written")
+                    return
+                state["etag"] = etag
             except RiotlogError:
                 continue  # the store did not answer: try again before the lease runs out
             s.leases[key] = expires - margin
+            pause = life / 3
 
     t = threading.Thread(target=renew, daemon=True, name="riotlog-lease")
     ok = False
@@ -637,8 +642,7 @@ def lease(s: Stage, key: str, what: str, *, wait: bool = True,
                 s.push_changes()
         finally:
             s.leases.pop(key, None)
-            if not s.lease_lost:
-                with contextlib.suppress(RiotlogError):
-                    now = s.store.head(key)
-                    if now is not None and now.etag == state["etag"]:
-                        s.store.delete(key)
+            with contextlib.suppress(RiotlogError):  # deleted while still this writer's
+                now = s.store.head(key)
+                if now is not None and now.etag == state["etag"]:
+                    s.store.delete(key)

@@ -513,3 +513,87 @@ def test_an_object_changed_behind_the_stage_fails_the_publish_in_one_line(
     assert err == (f"riotlog: error: {s3_lake}/{key}: another writer changed it since it was "
                    "read\n"), err
     assert store.Store(s3_lake).get(key)[0] == b"another client's bytes"
+
+
+# --- the stage's own bookkeeping
+
+
+def test_a_stale_copy_or_an_unpublished_leftover_in_the_cache_is_never_published(
+        s3_lake, base, pair, capsys):
+    """ingest pulls only the sequences table: a log the cache holds an older copy of (the lake
+    changed elsewhere since), and a file a killed command committed to the cache but never
+    published, are not pushed at its end; the stage drops both."""
+    reset(s3_lake, base)
+    assert cli(capsys, "runs", "--lake", s3_lake)[0] == 0
+    folder = staged_folder()
+    key = f"{names.LAKE_LOGS}/{sorted(p.name for p in (base / names.LAKE_LOGS).glob('*'))[0]}"
+    store.Store(s3_lake).put(key, b"a newer log, from elsewhere")
+    ghost = folder / names.LAKE_LOGS / "ghost.mcap"
+    ghost.write_bytes(b"committed here, then killed before its PUT")
+    code, out, err = cli(capsys, "ingest", str(pair), "--lake", s3_lake)
+    assert code == 0 and "0 ingested, 2 unchanged" in out, (out, err)
+    assert store.Store(s3_lake).get(key)[0] == b"a newer log, from elsewhere"
+    assert f"{names.LAKE_LOGS}/ghost.mcap" not in store.Store(s3_lake).list()
+    assert not ghost.exists() and not (folder / key).exists()
+
+
+def test_what_a_command_writes_without_an_atomic_commit_is_published_when_it_succeeds(
+        s3_lake, base):
+    """A file written directly (not through riotlog.atomic) is published at the block's end,
+    and a file deleted directly has its object deleted; after an error neither happens, and
+    the next stage drops the unpublished file. A folder committed whole (write_folder) is
+    published file by file at once."""
+    reset(s3_lake, base)
+    s = store.Store(s3_lake)
+    log = f"{names.LAKE_LOGS}/{sorted(p.name for p in (base / names.LAKE_LOGS).glob('*'))[0]}"
+    with pytest.raises(RuntimeError):
+        with stage.lake_stage(s3_lake) as local:
+            (local / "notes.txt").write_text("direct")
+            (local / log).unlink()
+            raise RuntimeError("the command failed")
+    assert "notes.txt" not in s.list() and log in s.list()
+    with stage.lake_stage(s3_lake) as local:
+        assert not (local / "notes.txt").exists() and (local / log).exists()
+        atomic.write_folder(local / "runs" / "r1", {"run.json": b"{}", "b.bin": b"x"})
+        assert {"runs/r1/run.json", "runs/r1/b.bin"} <= set(s.list())
+        (local / "notes.txt").write_text("direct")
+        (local / log).unlink()
+    keys = set(s.list())
+    assert "notes.txt" in keys and log not in keys and LEASE not in keys
+
+
+def test_a_lease_whose_renewals_fail_stops_the_publishing_before_it_runs_out(
+        s3_lake, monkeypatch):
+    """The store refusing every renewal: once the lease may have expired (less a margin)
+    nothing more is published, in one line; a renewal that landed though its answer was
+    lost is recognised as this writer's own, and the lease goes on."""
+    monkeypatch.setenv(stage.LEASE_ENV, "1.5")  # renewed every 0.5 s
+    ran_out = "lease ran out before it could be renewed"
+    with pytest.raises(stage.RiotlogError, match=ran_out), \
+            stage.lake_stage(s3_lake) as local:  # b.txt left to push: refused too
+        s = stage.active(local)
+        put = s.store.put
+        failing = {"lost": 0, "refused": False}
+
+        def flaky(key, data, **kw):
+            if key == LEASE and kw.get("if_etag"):
+                if failing["refused"]:
+                    raise store.StoreError(f"{key}: the store did not answer")
+                if failing["lost"]:
+                    failing["lost"] -= 1
+                    put(key, data, **kw)  # landed, but its answer was lost
+                    raise store.StoreError(f"{key}: the answer was lost")
+            return put(key, data, **kw)
+
+        monkeypatch.setattr(s.store, "put", flaky)
+        with stage.lease(s, LEASE, "riotlog test"):
+            failing["lost"] = 1
+            time.sleep(1.2)  # the lost answer, then a renewal refused and the owner checked
+            assert not failing["lost"] and s.lease_lost is None
+            atomic.write_bytes(local / "a.txt", b"a")
+            failing["refused"] = True
+            time.sleep(1.7)
+            with pytest.raises(stage.RiotlogError, match=ran_out):
+                atomic.write_bytes(local / "b.txt", b"b")
+            failing["refused"] = False
+    assert set(store.Store(s3_lake).list()) == {"a.txt"}  # and the lease, still its own, gone
