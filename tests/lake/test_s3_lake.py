@@ -266,8 +266,9 @@ def killed_at_every_write(url: str, tmp_path: Path, n_writes: int, argv: tuple[s
     """For each write 1..n_writes and once past the last: the lake reset (``reset_to()``),
     ``riotlog ARGV`` killed at that write (SIGKILL, a process of its own; past the last it
     completes); then every object is whole (logs read with their CRCs, Parquet files read),
-    no temporary file is an object, and ``riotlog ARGV`` run again leaves the bucket equal to
-    an unkilled run's, byte for byte."""
+    no temporary file is an object, and ``riotlog ARGV --no-wait`` run again (at once: the
+    killed writer's lease is taken over; every other time from a fresh stage, as another
+    machine would) leaves the bucket equal to an unkilled run's, byte for byte."""
     for at in range(1, n_writes + 2):
         reset_to()
         p = riotlog(*argv, env={atomic.KILL_AT_ENV: str(at)})
@@ -280,7 +281,9 @@ def killed_at_every_write(url: str, tmp_path: Path, n_writes: int, argv: tuple[s
         assert not [k for k in left if stage.private(k)], at  # no lock, no temporary file
         beyond = set(left) - set(reference)  # only the journal of what a repair must check
         assert all(k.startswith(names.LAKE_JOURNAL + "/") for k in beyond), (at, beyond)
-        code, out, err = cli(capsys, *argv)
+        if at % 2 == 0:  # repaired from another machine: the bucket says all there is
+            shutil.rmtree(stage.cache_root(), ignore_errors=True)
+        code, out, err = cli(capsys, *argv, "--no-wait")  # the killed one's lease: taken over
         assert code == 0, (at, out, err)
         assert objects(url) == reference, at
 
