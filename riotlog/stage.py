@@ -18,8 +18,13 @@ on the version it last saw (``If-Match``) or on its absence (``If-None-Match``).
 
 The files of the stage itself (``.riotlog-stage/``), the lake's local lock files and the
 atomic writes' temporary files are never published. Removals (:func:`riotlog.atomic.remove`)
-delete their objects. When a command ends, anything written without an atomic commit is
-published too (:meth:`Stage.push_changes`).
+delete their objects. When a command ends (and before it lets go of the lake's lease),
+anything written without an atomic commit is published too (:meth:`Stage.push_changes`).
+For that to be the command's own work only, a stage opening drops every local file that is
+no copy of its object (an older version, a copy of a deleted object, a file a killed
+command committed but never published). The stage's manifest (what each local file is a
+copy of: ETag, size, mtime) is journalled as each object is downloaded or published, so a
+killed command's work is not downloaded again.
 
 A worker that processes one sequence (``--jobs``, ``--ray``) opens a stage of its own on the
 keys it needs (:func:`task_stage`): nothing passes through the driver but the small
