@@ -238,7 +238,8 @@ class Store:
             raise self._error(key, "cannot delete", e) from e
 
     def _error(self, key: str, doing: str, e: BaseException) -> StoreError:
-        return StoreError(f"{self.key_url(key)}: {doing} it through {_where()} ({_first(e)})")
+        where = self.key_url(key) if key else self.url
+        return StoreError(f"{where}: {doing} it through {_where()} ({_first(e)})")
 
 
 def _first(e: BaseException) -> str:
