@@ -27,7 +27,7 @@ MODELS = names.MODEL_KINDS  #: --model's choices: the model kinds riotlog.train 
 
 
 def _lake(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--lake", required=True, help="the lake folder")
+    s.add_argument("--lake", required=True, help="the lake folder, or s3://bucket/prefix")
 
 
 def _no_wait(s: argparse.ArgumentParser) -> None:
