@@ -140,7 +140,8 @@ def test_every_command_writes_the_same_bytes_to_a_folder_and_to_s3(
         run("infer", "pdr", "--split", "bs", "--lake", lake)
         run("infer", "stationary", "--split", "bs", "--lake", lake)
         run("eval", "--version", "pdr", "stationary", "--split", "bs", "--lake", lake)
-        run("diff", "pdr", "stationary", "--split", "bs", "--lake", lake, ok=(0, 1))
+        run("diff", "pdr", "stationary", "--split", "bs", "--lake", lake,
+            "--out", f"{lake}/reports/the-diff", ok=(0, 1))  # on S3: named by its URL
         run("layout", "--lake", lake, str(tmp_path / f"layout-{len(said)}.json"))
         run("runs", "--lake", lake)
         run("splits", "--lake", lake)
@@ -157,6 +158,7 @@ def test_every_command_writes_the_same_bytes_to_a_folder_and_to_s3(
     assert {f"{names.LAKE_TABLES}/{names.TABLE_SEQUENCES}.parquet", "splits/bs.parquet"} <= keys
     assert sum(k.endswith(".mcap") for k in keys) == 3
     assert any(k.startswith("reports/eval-") and k.endswith(".png") for k in keys)  # the plots
+    assert "reports/the-diff/diff.md" in keys
     assert (tmp_path / "layout-1.json").read_bytes() == (tmp_path / "layout-2.json").read_bytes()
     printed = "".join(said[s3_lake])
     assert f"ingest into {s3_lake}" in printed
