@@ -327,6 +327,13 @@ def test_infer_killed_at_every_write_leaves_whole_objects_and_is_repaired(
     assert n == 3 * 2
     killed_at_every_write(s3_lake, tmp_path, n, argv, lambda: reset(s3_lake, base, warm),
                           reference, capsys)
+    reset(s3_lake, base, warm)  # interrupted (Ctrl-C) instead: the lease let go at once
+    p = riotlog(*argv, env={atomic.KILL_AT_ENV: "2:INT"})
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and err.endswith("riotlog: interrupted\n"), err
+    assert LEASE not in whole(s3_lake, tmp_path)
+    assert cli(capsys, *argv, "--no-wait")[0] == 0
+    assert objects(s3_lake) == reference
 
 
 def staged_folder() -> Path:
