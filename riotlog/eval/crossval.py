@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from riotlog import __version__, atomic
+from riotlog import __version__, atomic, stage
 from riotlog.errors import RiotlogError
 from riotlog.eval import evaluate, metrics, report, results
 from riotlog.eval.metrics import SequenceMetrics
