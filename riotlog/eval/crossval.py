@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from riotlog import __version__, atomic
+from riotlog import __version__, atomic, stage
 from riotlog.errors import RiotlogError
 from riotlog.eval import evaluate, metrics, report, results
 from riotlog.eval.metrics import SequenceMetrics
@@ -335,7 +335,7 @@ def crossval_markdown(result: CrossvalResult) -> str:
     n = len(result.sequences)
     k = len(result.folds)
     out = [f"# Cross-validation {esc(result.name)}: {k} folds, {n} sequences", "",
-           f"Lake `{result.lake}`. Written {result.created} by riotlog {__version__}.", "",
+           f"Lake `{stage.shown(str(result.lake))}`. Written {result.created} by riotlog {__version__}.", "",
            (f"Every sequence is estimated once, by the model of the fold that held it out "
             f"(split `{esc(result.name)}{names.CROSSVAL_FOLD_INFIX}I`: built-in `kfold`, whole "
             "sequences stratified by placement group, val taken from the training folds "
