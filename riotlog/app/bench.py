@@ -17,7 +17,8 @@ spreads and the ratio of the medians are reported. The floor takes half a second
 ingest's several, so one read of it swings with whatever else the machine does in that half
 second: each round's floor is the median of :data:`FLOOR_READS` reads.
 
-``logs`` and ``replay``: see :mod:`riotlog.app.benchlogs`.
+``logs`` and ``replay``: see :mod:`riotlog.app.benchlogs`; ``scale`` (Ray and the object
+store): :mod:`riotlog.app.benchscale`.
 """
 
 from __future__ import annotations
@@ -206,6 +207,12 @@ def run(what: str, rows: int = 1_000_000, model: str = "riot", steps: int = 10,
             result = benchlogs.bench_replay(root, repeats)
             lines = benchlogs.format_replay(result)
         console.out(json.dumps(result) if as_json else "\n".join(lines))
+        return 0
+    if what == "scale":
+        from riotlog.app import benchscale
+
+        result = benchscale.bench_scale(root, repeats)
+        console.out(json.dumps(result) if as_json else "\n".join(benchscale.format_scale(result)))
         return 0
 
     if what == "infer":

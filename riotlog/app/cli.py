@@ -787,9 +787,10 @@ def _add_bench(sub) -> None:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
-    s.add_argument("what", choices=["ingest", "train", "infer", "logs", "replay"],
+    s.add_argument("what", choices=["ingest", "train", "infer", "logs", "replay", "scale"],
                    help="which stage (logs: the bulk reader and version writes; replay: "
-                        "WebSocket replay, unpaced)")
+                        "WebSocket replay, unpaced; scale: ingest and infer on Ray and a "
+                        "local S3 lake against --jobs 2 on a folder)")
     s.add_argument("--rows", type=int, default=1_000_000,
                    help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
     s.add_argument("--model", default="riot", choices=MODELS,
@@ -799,11 +800,12 @@ def _add_bench(sub) -> None:
     s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
     s.add_argument("--root", metavar="OXIOD",
                    help="logs, replay: take the sequences from this OxIOD tree (default: "
-                        "synthetic sequences of real size)")
+                        "synthetic sequences of real size); scale: its sequences (default "
+                        "$RIOTLOG_OXIOD_ROOT, else ../shared/oxiod)")
     s.add_argument("--sequences", type=int, default=8,
                    help="logs: how many sequences (default 8)")
     s.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
-                   help="ingest, infer, logs, replay: interleaved repeats of each side "
+                   help="ingest, infer, logs, replay, scale: interleaved repeats of each side "
                         f"(default {DEFAULT_REPEATS}: three runs in a row then agree within "
                         "10%%; train interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
