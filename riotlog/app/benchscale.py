@@ -164,13 +164,14 @@ def _infer(lake: str, ray: str | None) -> None:
 
 
 def _clear(url: str) -> None:
-    """Every object under ``url`` deleted, and this machine's stage of it."""
+    """Every object under ``url`` deleted, and the stages of this process's cache (the
+    bench's own: ``RIOTLOG_CACHE`` is its temporary folder's)."""
     from riotlog import stage, store
 
     s = store.Store(url)
     for key in s.list():
         s.delete(key)
-    shutil.rmtree(stage._cache_dir(url), ignore_errors=True)
+    shutil.rmtree(stage.cache_root(), ignore_errors=True)
 
 
 def _bytes(folder: Path) -> int:
