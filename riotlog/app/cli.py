@@ -30,10 +30,23 @@ def _lake(s: argparse.ArgumentParser) -> None:
     s.add_argument("--lake", required=True, help="the lake folder")
 
 
+def _jobs(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
+
+
 def _no_wait(s: argparse.ArgumentParser) -> None:
     s.add_argument("--no-wait", action="store_true",
                    help="fail at once (exit status 2) if another riotlog process is writing "
                         "the lake, instead of waiting for it")
+
+
+def _ray(s: argparse.ArgumentParser) -> None:
+    from riotlog import engine
+
+    s.add_argument("--ray", nargs="?", const=engine.RAY_LOCAL, metavar="ADDRESS",
+                   help="one task a sequence on a Ray cluster: without ADDRESS a local "
+                        "one (--jobs CPUs, else all), 'auto' the running one, or its "
+                        "address")
 
 
 def _selection(s: argparse.ArgumentParser, what: str) -> None:
@@ -253,10 +266,15 @@ def _cmd_infer(a: argparse.Namespace) -> int:
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
                          passes=a.passes, device=a.device, priors=a.priors,
-                         alignment=a.alignment, wait=not a.no_wait, log=console.out)
+                         alignment=a.alignment, wait=not a.no_wait, ray=a.ray, jobs=a.jobs,
+                         lake_url=getattr(a, "lake_url", None), log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
-    return 0
+    for line in r.failed:
+        console.err(f"riotlog: error: {line}")
+    if r.failed:
+        console.err(f"riotlog: {len(r.failed)} of {len(r.logs)} sequences failed (see above)")
+    return EXIT_GATE if r.failed else EXIT_OK
 
 
 def _cmd_eval(a: argparse.Namespace) -> int:
@@ -266,7 +284,9 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     with console.progress("eval", "sequences") as bar:
         r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
                               part=a.part, out=Path(a.out) if a.out else None,
-                              plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
+                              plots=not a.no_plots, wait=not a.no_wait, ray=a.ray,
+                              jobs=a.jobs, lake_url=getattr(a, "lake_url", None),
+                              progress=bar.update)
     for line in evaluate.format_summary(r):
         console.out(line)
     return 0
@@ -296,6 +316,7 @@ def _cmd_crossval(a: argparse.Namespace) -> int:
                           seeds=a.seeds, name=a.name, variants=a.variant or [],
                           fold_seed=a.fold_seed, out=Path(a.out) if a.out else None,
                           plots=not a.no_plots, dry_run=a.dry_run, wait=not a.no_wait,
+                          ray=a.ray, lake_url=getattr(a, "lake_url", None),
                           log=console.out, progress_for=progress_for)
     if r is not None:
         for line in pooled.format_summary(r):
@@ -550,6 +571,8 @@ def _add_infer(sub) -> None:
                         "magnetometer with the field the run learned from its training "
                         "sequences, where a sequence agrees with it (else self); self: every "
                         "sequence's own first seconds, written as RUN-self-aligned")
+    _jobs(s)
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_infer)
 
@@ -567,6 +590,8 @@ def _add_eval(sub) -> None:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _jobs(s)
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_eval)
 
@@ -620,6 +645,7 @@ def _add_crossval(sub) -> None:
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     s.add_argument("--dry-run", action="store_true",
                    help="print what each stage would do (done, or to do and why); write nothing")
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_crossval)
 

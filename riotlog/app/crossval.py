@@ -26,7 +26,9 @@ The stages, in order, each skipped where what it makes is there and current:
 
 A killed crossval, run again, continues where it stopped: a killed training run resumes
 from its last checkpoint, a killed infer is repaired by the next (its journal). ``dry_run``
-prints what each stage would do and writes nothing.
+prints what each stage would do and writes nothing. ``ray``: every infer and the pooled
+evaluation run one task a sequence on that Ray cluster (training runs here, or under
+``torchrun``).
 """
 
 from __future__ import annotations
@@ -71,6 +73,8 @@ class Plan:
     fold_seed: int
     seeds: int
     variants: tuple[str, ...]
+    ray: str | None = None  #: the Ray cluster the infers and the evaluation run on (None: here)
+    lake_url: str | None = None  #: the s3:// lake ``lake`` is the stage of
 
     def split(self, fold: int) -> str:
         return f"{self.name}{names.CROSSVAL_FOLD_INFIX}{fold}"
@@ -92,7 +96,7 @@ def default_name(model: str, config: str | None) -> str:
 
 def plan(lake: Path, *, folds: int, model: str, config: str | None = None, seeds: int = 1,
          name: str | None = None, variants: list[str] | tuple[str, ...] = (),
-         fold_seed: int = 0) -> Plan:
+         fold_seed: int = 0, ray: str | None = None, lake_url: str | None = None) -> Plan:
     """The checked plan; a RiotlogError in one line for bad input, before anything is written."""
     from riotlog.train import runs
     from riotlog.train.config import MODEL_KINDS, resolve_config
@@ -134,19 +138,22 @@ def plan(lake: Path, *, folds: int, model: str, config: str | None = None, seeds
     if folds > n:
         raise RiotlogError(f"--folds {folds}: fold {n + 1} would hold out no sequence (the lake "
                            f"has {n}); give at most {n} folds")
-    return Plan(lake, name, model, cfg, folds, fold_seed, seeds, tuple(variants))
+    return Plan(lake, name, model, cfg, folds, fold_seed, seeds, tuple(variants), ray, lake_url)
 
 
 def crossval(lake: Path, *, folds: int, model: str, config: str | None = None, seeds: int = 1,
              name: str | None = None, variants: list[str] | tuple[str, ...] = (),
              fold_seed: int = 0, out: Path | None = None, plots: bool = True,
-             dry_run: bool = False, wait: bool = True, log: Log | None = print,
+             dry_run: bool = False, wait: bool = True, ray: str | None = None,
+             lake_url: str | None = None, log: Log | None = print,
              progress_for: ProgressFor = _no_progress) -> pooled.CrossvalResult | None:
     """Run every stage of the module docstring not done yet; the pooled result (None with
     ``dry_run``: the plan is logged, nothing written). ``log`` gets a line a stage (and
-    train's line an epoch); ``progress_for(label)`` gives a stage's progress callback."""
+    train's line an epoch); ``progress_for(label)`` gives a stage's progress callback.
+    ``ray`` (a Ray address, or ``local``) and ``lake_url`` (the ``s3://`` lake ``lake`` is
+    the stage of): where the infers and the pooled evaluation run their tasks."""
     p = plan(lake, folds=folds, model=model, config=config, seeds=seeds, name=name,
-             variants=variants, fold_seed=fold_seed)
+             variants=variants, fold_seed=fold_seed, ray=ray, lake_url=lake_url)
     say = log or (lambda line: None)
     mode = " (dry run: nothing is written)" if dry_run else ""
     say(f"crossval {p.name}: {p.folds} folds of {p.model} ({_config_label(config, p)}), kfold "
@@ -171,7 +178,8 @@ def crossval(lake: Path, *, folds: int, model: str, config: str | None = None, s
     say(f"pooled evaluation of {sum(len(f.seq_ids) for f in done)} sequences")
     with progress_for("crossval eval") as bar:
         return pooled.evaluate_folds(p.lake, p.name, done, list(BASELINES), out=out,
-                                     plots=plots, wait=wait, progress=bar)
+                                     plots=plots, wait=wait, ray=p.ray, lake_url=p.lake_url,
+                                     progress=bar)
 
 
 def _config_label(config: str | None, p: Plan) -> str:
@@ -223,11 +231,30 @@ def _stale(paths: list[Path], version: str, stamp: str) -> list[Path]:
     return [p for p in paths if made_from(p, version) != stamp]
 
 
-def _infer(name: str, lake: Path, paths: list[Path], stamp: str, wait: bool) -> None:
-    from riotlog.app import estimators
+@dataclass(frozen=True)
+class _StampedSpec:
+    """The recipe of a :class:`_Stamped` estimator, for the workers of ``--ray``."""
 
-    est = _Stamped(estimators.estimator_for(name, lake), stamp)
-    odometry_infer.infer(est, lake, log_paths=paths, wait=wait, log=None)
+    name: str
+    made_from: str
+
+    def build(self, lake: Path) -> Estimator:
+        from riotlog.app import estimators
+
+        return _Stamped(estimators.NamedEstimator(self.name).build(lake), self.made_from)
+
+    def lake_prefixes(self, lake: Path) -> list[str]:
+        from riotlog.app import estimators
+
+        return estimators.NamedEstimator(self.name).lake_prefixes(lake)
+
+
+def _infer(p: Plan, name: str, paths: list[Path], stamp: str, wait: bool) -> None:
+    r = odometry_infer.infer(_StampedSpec(name, stamp), p.lake, log_paths=paths, wait=wait,
+                             log=None, ray=p.ray, lake_url=p.lake_url)
+    if r.failed:
+        raise RiotlogError(f"infer {r.version}: {len(r.failed)} of {len(paths)} sequences "
+                           f"failed; the first: {r.failed[0]}")
 
 
 def _baselines_stage(p: Plan, stamp: str, dry_run: bool, wait: bool, say: Log,
@@ -400,5 +427,5 @@ def _infer_stale(p: Plan, version: str, paths: list[Path], stamp: str, dry_run: 
     say(f"{label}: {'to do' if dry_run else 'estimating'} {len(stale)} of {seqs_said}")
     if not dry_run:
         with progress_for(f"infer {version}"):
-            _infer(version, p.lake, stale, stamp, wait)
+            _infer(p, version, stale, stamp, wait)
 

@@ -29,6 +29,23 @@ PULLS: dict[str, Callable[[str], bool] | None] = {
 }
 
 
+def _without_logs(args: argparse.Namespace) -> Callable[[str], bool] | None:
+    """infer and eval in tasks (``--ray``, ``--jobs``): each task pulls its own log; the
+    command itself reads the small tables only."""
+    if getattr(args, "ray", None) is None and getattr(args, "jobs", 1) == 1:
+        return None
+    left_out = (f"{names.LAKE_LOGS}/", f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}/",
+                f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}/")
+    return lambda key: not key.startswith(left_out)
+
+
+#: what a command pulls where that depends on its arguments (before :data:`PULLS`)
+PULLS_OF_ARGS: dict[str, Callable[[argparse.Namespace], Callable[[str], bool] | None]] = {
+    "infer": _without_logs,
+    "eval": _without_logs,
+}
+
+
 @contextmanager
 def lake_args(args: argparse.Namespace) -> Iterator[None]:
     """Where ``args.lake`` is an ``s3://`` URL, the block runs with ``args.lake`` the local
@@ -37,6 +54,8 @@ def lake_args(args: argparse.Namespace) -> Iterator[None]:
     if not store.is_url(url):
         yield
         return
-    with stage.lake_stage(url, include=PULLS.get(args.command)) as local:
+    of_args = PULLS_OF_ARGS.get(args.command)
+    include = of_args(args) if of_args else PULLS.get(args.command)
+    with stage.lake_stage(url, include=include) as local:
         args.lake, args.lake_url = str(local), url
         yield

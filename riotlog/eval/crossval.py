@@ -169,17 +169,23 @@ def default_out(lake: Path, name: str) -> Path:
 
 def evaluate_folds(lake: Path, name: str, folds: list[Fold], baselines: list[str], *,
                    out: Path | None = None, plots: bool = True, wait: bool = True,
+                   ray: str | None = None, jobs: int = 1, lake_url: str | None = None,
                    progress: Callable[[int, int], None] | None = None) -> CrossvalResult:
     """Evaluate every fold's test sequences with the baselines and that fold's versions, pool
     them (:func:`pool`) and write the report to ``out`` (default
-    ``LAKE/reports/crossval-NAME/``). Holds the lake's lock, as ``riotlog eval`` does."""
+    ``LAKE/reports/crossval-NAME/``). Holds the lake's lock, as ``riotlog eval`` does.
+    ``ray``, ``jobs``, ``lake_url``: one task a sequence, as
+    :func:`riotlog.eval.evaluate.evaluate` spreads them."""
+    spread = None if ray is None and jobs == 1 else {"ray": ray, "jobs": jobs,
+                                                     "lake_url": lake_url}
     with lock.lake_locked(lake, "riotlog crossval (eval)", wait=wait):
-        return _evaluate_folds(Path(lake), name, folds, baselines, out, plots, progress)
+        return _evaluate_folds(Path(lake), name, folds, baselines, out, plots, progress, spread)
 
 
 def _evaluate_folds(lake: Path, name: str, folds: list[Fold], baselines: list[str],
                     out: Path | None, plots: bool,
-                    progress: Callable[[int, int], None] | None) -> CrossvalResult:
+                    progress: Callable[[int, int], None] | None,
+                    spread: dict | None = None) -> CrossvalResult:
     now = datetime.now(UTC)
     fold_of: dict[str, int] = {}
     for f in folds:
@@ -204,10 +210,12 @@ def _evaluate_folds(lake: Path, name: str, folds: list[Fold], baselines: list[st
     row_notes: dict[tuple[str, str], str] = {}
     notes: dict[str, list[str]] = {}
     evs: list[SequenceEval] = []
+    asked = [[*baselines, *fold[fold_of[s.seq_id]].versions.values()] for s in seqs]
+    done = None if spread is None else [
+        g.ev for g in evaluate.evaluate_logs(seqs, asked, lake=lake, progress=progress, **spread)]
     for i, seq in enumerate(seqs):
         f = fold[fold_of[seq.seq_id]]
-        versions = [*baselines, *f.versions.values()]
-        ev = evaluate.evaluate_log(seq, versions)
+        ev = evaluate.evaluate_log(seq, asked[i]) if done is None else done[i]
         raw.extend(ev.metrics)
         row_notes.update({(seq.seq_id, v): n for v, n in ev.row_notes.items()})
         ev = relabel(ev, f.versions)
@@ -217,7 +225,7 @@ def _evaluate_folds(lake: Path, name: str, folds: list[Fold], baselines: list[st
             estimated_by[(seq.seq_id, label)] = f.versions.get(label, label)
         if ev.notes:
             notes[seq.seq_id] = ev.notes
-        if progress:
+        if progress and done is None:
             progress(i + 1, len(seqs))
     weighted, ratios = pool(folds, seqs, labels, pooled)
     result = CrossvalResult(lake, out, name, labels, list(baselines), list(folds), seqs, fold_of,

@@ -22,18 +22,28 @@ left as they are.
 
 The stationary baseline (version ``names.VERSION_STATIONARY``) is shown whenever a log
 has it, asked for or not: in a 3 x 5.5 m room it is the floor every model must beat.
+
+Spread (``jobs`` > 1, or ``ray``): one task a sequence through :func:`riotlog.engine.run`
+(:func:`evaluate_logs`), each reading its log (on an ``s3://`` lake, in a stage of its own
+that pulls that log only) and sending back the versions the log holds and its
+:class:`SequenceEval`; the driver resolves the versions from those, evaluates again the rare
+log whose own versions were not the ones chosen, and writes the tables, plots and report
+as above. The first log in table order that fails fails the evaluation, as here.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 from collections.abc import Callable
+from contextlib import nullcontext
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
-from riotlog import atomic
+from riotlog import atomic, engine, stage, store
 from riotlog.lake import logs
 from riotlog.eval import metrics, report
 from riotlog.lake import lock, splits, tables
@@ -71,14 +81,17 @@ def select_sequences(lake: Path, split: str | None = None,
 
 
 def resolve_versions(seqs: list[SequenceInfo], versions: list[str] | None, *,
-                     add_stationary: bool = True) -> tuple[list[str], dict[str, list[str]]]:
+                     add_stationary: bool = True, present: dict[str, list[str]] | None = None
+                     ) -> tuple[list[str], dict[str, list[str]]]:
     """(versions in report order, seq_id -> the versions its log has).
 
     ``versions`` None: every version any log has. Asked-for versions must be in every log:
     one missing is a RiotlogError naming the log and the versions it has. The stationary
-    baseline is put first wherever any log has it (``add_stationary``).
+    baseline is put first wherever any log has it (``add_stationary``). ``present``: the
+    versions of each log where they are known already (read by the tasks that hold them).
     """
-    present = {s.seq_id: logs.log_versions(s.log) for s in seqs}
+    if present is None:
+        present = {s.seq_id: logs.log_versions(s.log) for s in seqs}
     found = sorted({v for vs in present.values() for v in vs})
     if versions is None:
         chosen = found
@@ -224,6 +237,91 @@ def evaluate_log(seq: SequenceInfo, versions: list[str]) -> SequenceEval:
     return result
 
 
+# --- one log a task ------------------------------------------------------------------------------
+@dataclasses.dataclass
+class LogEval:
+    """What a task sends back of one log: the versions it holds, the versions it evaluated
+    (None: it could not choose them alone) and their :class:`SequenceEval`."""
+
+    present: list[str]
+    versions: list[str] | None
+    ev: SequenceEval | None
+    stats: dict[str, int]  #: the task's object-store requests and bytes (riotlog.store)
+    pid: int  #: the process it ran in
+
+
+def _own_versions(seq: SequenceInfo, present: list[str],
+                  versions: list[str] | None) -> list[str] | None:
+    """The versions :func:`resolve_versions` would choose were this log the lake's only one
+    (None where it would refuse): the lake's choice wherever the logs agree."""
+    try:
+        return resolve_versions([seq], versions, present={seq.seq_id: present})[0]
+    except RiotlogError:
+        return None
+
+
+def _eval_task(seq: SequenceInfo, key: str, versions: list[str] | None, resolve: bool,
+               lake_url: str | None) -> LogEval:
+    """``evaluate_log`` of one sequence in a worker: of ``versions``, or (``resolve``) of
+    those its own log makes :func:`resolve_versions` choose."""
+    before = store.stats()
+    where = stage.task_stage(lake_url, keys=[key]) if lake_url else nullcontext(None)
+    with where as here:
+        mine = seq if here is None else dataclasses.replace(seq, log=Path(here) / key)
+        try:
+            present = logs.log_versions(mine.log)
+            chosen = _own_versions(mine, present, versions) if resolve else versions
+            ev = None if chosen is None else evaluate_log(mine, chosen)
+        except (RiotlogError, OSError) as err:
+            if here is None:
+                raise
+            text = (str(err) if isinstance(err, RiotlogError) else
+                    f"{err.filename + ': ' if err.filename else ''}{err.strerror or err}")
+            raise RiotlogError(text.replace(str(here), lake_url.rstrip("/"))) from None
+    if ev is not None:
+        ev.seq = seq  # the driver's path, not the task's folder
+    now = store.stats()
+    return LogEval(present, chosen, ev, {k: now[k] - before.get(k, 0) for k in now},
+                   os.getpid())
+
+
+def evaluate_logs(seqs: list[SequenceInfo], versions: list[list[str] | None], *,
+                  lake: Path, resolve: bool = False, ray: str | None = None, jobs: int = 1,
+                  lake_url: str | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> list[LogEval]:
+    """:func:`evaluate_log` of each ``seqs[i]`` with ``versions[i]``, one task a sequence
+    (see the module docstring); ``resolve``: see :func:`_eval_task`. In order; the first
+    sequence that failed raises its error once all are done."""
+    base = os.path.abspath(lake)
+    calls = []
+    for seq, vs in zip(seqs, versions):
+        log = os.path.abspath(seq.log)
+        try:
+            key = Path(log).relative_to(base).as_posix() if lake_url else log
+        except ValueError:
+            raise RiotlogError(f"{seq.log}: not a log of the lake {lake_url}") from None
+        calls.append((seq, key, vs, resolve, lake_url))
+    got: dict[int, LogEval] = {}
+    errors: dict[int, BaseException] = {}
+
+    def finished(i: int, result: LogEval | None, error: BaseException | None) -> None:
+        if error is not None:
+            errors[i] = error
+        else:
+            assert result is not None
+            if result.pid != os.getpid():  # counted in another process
+                store.add_stats(result.stats)
+            got[i] = result
+        if progress:
+            progress(len(got) + len(errors), len(calls))
+
+    engine.run(_eval_task, calls, finished, jobs=jobs, ray=ray)
+    if errors:
+        first = errors[min(errors)]
+        raise first if isinstance(first, RiotlogError) else RiotlogError(str(first))
+    return [got[i] for i in range(len(calls))]
+
+
 # --- the whole evaluation -----------------------------------------------------------------------
 def weighted(ms: list[metrics.SequenceMetrics], versions: list[str]) -> dict[str, dict[str, float]]:
     return {v: {f: metrics.weighted_mean([m for m in ms if m.version == v], f)
@@ -264,23 +362,50 @@ PER_SEQUENCE_INFO = ("heading", "alignment")
 
 def evaluate(lake: Path, *, versions: list[str] | None = None, split: str | None = None,
              part: str = names.SPLIT_TEST, out: Path | None = None, name: str | None = None,
-             plots: bool = True, wait: bool = True,
+             plots: bool = True, wait: bool = True, ray: str | None = None, jobs: int = 1,
+             lake_url: str | None = None,
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``versions`` (None: every version in the logs) over the lake's sequences, or
     those with windows labelled ``part`` in ``split``; write the report to ``out`` (default
     ``LAKE/reports/eval-<name or UTC time>/``). ``plots=False`` writes no PNGs. Calls
     ``progress(done, total)`` after each sequence. Holds the lake's lock, so that the logs
-    do not change under it (``wait=False``: fail at once if another writer has it)."""
+    do not change under it (``wait=False``: fail at once if another writer has it).
+    ``ray`` or ``jobs`` > 1: one task a sequence (the module docstring); ``lake_url``: the
+    ``s3://`` lake ``lake`` is the stage of."""
+    spread = None if ray is None and jobs == 1 else {"ray": ray, "jobs": jobs,
+                                                     "lake_url": lake_url}
     with lock.lake_locked(lake, "riotlog eval", wait=wait):
-        return _evaluate(Path(lake), versions, split, part, out, name, plots, progress)
+        return _evaluate(Path(lake), versions, split, part, out, name, plots, progress, spread)
+
+
+def _evaluate_spread(lake: Path, seqs: list[SequenceInfo], versions: list[str] | None,
+                     spread: dict, progress: Callable[[int, int], None] | None
+                     ) -> tuple[list[str], list[SequenceEval]]:
+    """The versions chosen and each sequence's evaluation, one task a sequence."""
+    got = evaluate_logs(seqs, [versions] * len(seqs), lake=lake, resolve=True,
+                        progress=progress, **spread)
+    chosen, _ = resolve_versions(seqs, versions,
+                                 present={s.seq_id: g.present for s, g in zip(seqs, got)})
+    again = [i for i, g in enumerate(got) if g.versions != chosen]  # logs that disagree
+    if again:
+        redone = evaluate_logs([seqs[i] for i in again], [chosen] * len(again), lake=lake,
+                               **spread)
+        for i, g in zip(again, redone):
+            got[i] = g
+    return chosen, [g.ev for g in got]
 
 
 def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: str,
               out: Path | None, name: str | None, plots: bool,
-              progress: Callable[[int, int], None] | None) -> EvalResult:
+              progress: Callable[[int, int], None] | None,
+              spread: dict | None = None) -> EvalResult:
     now = datetime.now(UTC)
     seqs = select_sequences(lake, split, part)
-    chosen, _ = resolve_versions(seqs, versions)
+    if spread is None:
+        chosen, _ = resolve_versions(seqs, versions)
+        done = None
+    else:
+        chosen, done = _evaluate_spread(lake, seqs, versions, spread, progress)
     out = Path(out) if out is not None else default_out(lake, name, now)
     styles = report.version_styles(chosen)
     all_metrics: list[metrics.SequenceMetrics] = []
@@ -293,7 +418,7 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
     no_gt: list[str] = []
     evs = []  # every log is read (CRCs checked) before anything is written
     for i, seq in enumerate(seqs):
-        ev = evaluate_log(seq, chosen)
+        ev = evaluate_log(seq, chosen) if done is None else done[i]
         evs.append(ev)
         all_metrics.extend(ev.metrics)
         if ev.gt is None:
@@ -312,7 +437,7 @@ def _evaluate(lake: Path, versions: list[str] | None, split: str | None, part: s
                     seen.setdefault((v, key), {}).setdefault(d[key], []).append(seq.seq_id)
         for v, e in ev.errors.items():
             errors[v].append(e)
-        if progress:
+        if progress and done is None:
             progress(i + 1, len(seqs))
     for (v, key), values in seen.items():
         if len(values) > 1:  # the record of one sequence would not say it of the others

@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from riotlog import atomic
+from riotlog import atomic, stage
 from riotlog.errors import RiotlogError
 from riotlog.lake import logs, tables
 from riotlog.schemas import names
@@ -100,6 +100,13 @@ def _in_lake(lake: Path, path: Path) -> str:
         return str(path)
 
 
+def written_keys(version: str, seq_id: str) -> list[str]:
+    """The lake-relative keys :func:`write` writes besides the log: the table and the
+    journal entry (a worker's stage of an object-store lake looks them up first)."""
+    return [estimates_path(Path(), version, seq_id).as_posix(),
+            _journal_entry(Path(), version, seq_id).as_posix()]
+
+
 def _journal_entry(lake: Path, version: str, seq_id: str) -> Path:
     key = hashlib.sha256(f"{version}\n{seq_id}".encode()).hexdigest()[:20]
     return Path(lake) / names.LAKE_JOURNAL / f"estimates-{key}.json"
@@ -120,6 +127,7 @@ def repair(lake: Path) -> list[str]:
             e = json.loads(entry.read_text())
             version, seq_id = e["version"], e["seq_id"]
             log, table = Path(lake) / e["log"], Path(lake) / e["table"]  # relative, or absolute
+            log = stage.local(log)  # an object-store lake's, pulled where the command had not
         except (ValueError, KeyError, TypeError, OSError):
             atomic.remove(entry)  # written atomically: only another program makes this
             continue

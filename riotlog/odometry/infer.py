@@ -18,17 +18,30 @@ Devices without CoreMotion (the nexus 5: its /imu messages have no orientation) 
 attitude :func:`riotlog.geometry.derived_attitude` makes from their accelerometer and gyro,
 the same the windows table holds for them; ``SequenceInput.attitude_source`` says so. Where
 the ground truth starts late (a Tango drop-out), the first pose is the first one there is.
+
+Spread (``jobs`` > 1, or ``ray``): one task a log through :func:`riotlog.engine.run`. The
+estimator goes to the workers as an :class:`EstimatorSpec` and is built there; each task
+reads its log, checks it with the estimator, estimates it and writes it (journalled, as
+here), and sends back a small :class:`Estimated`. The driver holds the lake's lock (on an
+object-store lake its lease) while the tasks run, repairs first as here, and reports each
+sequence as it finishes; a sequence that fails is reported as failed (``InferReport.failed``)
+and the others go on. On an ``s3://`` lake (``lake_url``) each task works in a stage of its
+own (:func:`riotlog.stage.task_stage`): its log and the run's folder pulled, what it commits
+published at once. ``truth_priors`` (not honest) runs here only.
 """
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import dataclass
+from contextlib import nullcontext
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from riotlog import geometry
+from riotlog import engine, geometry, stage, store
 from riotlog.errors import RiotlogError
 from riotlog.lake import channels as enc
 from riotlog.lake import estimates, lock, logs, splits, tables
@@ -96,10 +109,34 @@ def _subset(t_gt: np.ndarray, t: np.ndarray) -> np.ndarray | None:
 @dataclass
 class InferReport:
     version: str
-    sequences: list[str]
-    logs: list[Path]
+    sequences: list[str]  #: those estimated and written
+    logs: list[Path]  #: the logs asked for
     windows: int
     seconds: float
+    #: one line a log whose task failed (spread only: here, any error stops before a write)
+    failed: list[str] = field(default_factory=list)
+
+
+@runtime_checkable
+class EstimatorSpec(Protocol):
+    """A picklable recipe of an estimator: what a worker builds its own from."""
+
+    def build(self, lake: Path) -> Estimator:
+        """The estimator, read from the lake folder ``lake`` (a run's files)."""
+
+    def lake_prefixes(self, lake: Path) -> list[str]:
+        """The lake's folders the estimator reads (``runs/<version>/``), as keys' prefixes."""
+
+
+@dataclass(frozen=True)
+class Estimated:
+    """What a task sends back of its log: small, whatever the log's size."""
+
+    seq_id: str
+    samples: int
+    windows: int
+    stats: dict[str, int]  #: the task's object-store requests and bytes (riotlog.store)
+    pid: int  #: the process it ran in (its requests are counted there already if ours)
 
 
 def lake_logs(lake: Path, split: str | None, part: str) -> list[Path]:
@@ -113,9 +150,10 @@ def lake_logs(lake: Path, split: str | None, part: str) -> list[Path]:
     return [lake / r["log_path"] for r in seqs]
 
 
-def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
+def infer(estimator: Estimator | EstimatorSpec, lake: Path, *, split: str | None = None,
           part: str = names.SPLIT_TEST, log_paths: list[Path] | None = None,
-          truth_priors: bool = False, wait: bool = True, log=print) -> InferReport:
+          truth_priors: bool = False, wait: bool = True, log=print, ray: str | None = None,
+          jobs: int = 1, lake_url: str | None = None) -> InferReport:
     """Estimate the sequences of ``split``'s ``part`` (or the given logs) with ``estimator``
     and write its version into each log and the estimates table.
 
@@ -123,8 +161,25 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
     the ground truth after t0 as its position priors; the version written is the
     estimator's with ``names.TRUTH_PRIORS_SUFFIX`` and its record says what it used.
     ``wait=False``: fail at once, writing nothing, if another writer holds the lake's lock.
+    ``ray`` or ``jobs`` > 1: one task a log (the module docstring); ``estimator`` must then
+    be an :class:`EstimatorSpec`; ``lake_url``: the ``s3://`` lake ``lake`` is the stage of.
     """
     lake = Path(lake)
+    if ray is None and jobs == 1:
+        est = estimator.build(lake) if isinstance(estimator, EstimatorSpec) else estimator
+        return _infer_here(est, lake, split, part, log_paths, truth_priors, wait, log)
+    if truth_priors:
+        raise RiotlogError(f"--priors {names.PRIORS_TRUTH} (not honest) runs in one process: "
+                           "not with --ray or --jobs")
+    if not isinstance(estimator, EstimatorSpec):
+        raise RiotlogError(f"{estimator.version}: --ray and --jobs build the estimator in each "
+                           "worker, from a name; this one has none")
+    return _infer_spread(estimator, lake, split, part, log_paths, wait, log, ray, jobs, lake_url)
+
+
+def _infer_here(estimator: Estimator, lake: Path, split: str | None, part: str,
+                log_paths: list[Path] | None, truth_priors: bool, wait: bool,
+                log) -> InferReport:
     t0 = time.perf_counter()
     paths = [Path(p) for p in log_paths] if log_paths else lake_logs(lake, split, part)
     read = [read_sequence(p) for p in paths]
@@ -160,3 +215,89 @@ def infer(estimator: Estimator, lake: Path, *, split: str | None = None,
                 log(f"{s.seq_id}: {s.n:,} samples -> {s.log}")
     return InferReport(version, [s.seq_id for s in inputs], paths,
                        estimator.windows(inputs), time.perf_counter() - t0)
+
+
+def _infer_spread(spec: EstimatorSpec, lake: Path, split: str | None, part: str,
+                  log_paths: list[Path] | None, wait: bool, log, ray: str | None, jobs: int,
+                  lake_url: str | None) -> InferReport:
+    t0 = time.perf_counter()
+    paths = [Path(p) for p in log_paths] if log_paths else lake_logs(lake, split, part)
+    version = spec.build(lake).version  # an unknown run: one error here, not one a task
+    prefixes = spec.lake_prefixes(lake) if lake_url else []
+    known = {(lake / r["log_path"]).resolve(): r["seq_id"]
+             for r in tables.read_sequences(lake).to_pylist()}
+    calls = [(spec, os.path.abspath(lake), _log_key(lake, p, lake_url), version,
+              known.get(p.resolve(), p.stem), lake_url, prefixes) for p in paths]
+    done: dict[int, Estimated] = {}
+    failed: dict[int, str] = {}
+
+    def finished(i: int, result: Estimated | None, error: BaseException | None) -> None:
+        if error is not None:
+            failed[i] = str(error)
+            if log:
+                log(f"{calls[i][4]}: failed (the error at the end)")
+            return
+        assert result is not None
+        if result.pid != os.getpid():  # counted in another process
+            store.add_stats(result.stats)
+        done[i] = result
+        if log:
+            log(f"{result.seq_id}: {result.samples:,} samples -> {paths[i]}")
+
+    with lock.lake_locked(lake, f"riotlog infer {version}", wait=wait):
+        for line in estimates.repair(lake):
+            if log:
+                log(line)
+        engine.run(_infer_task, calls, finished, jobs=jobs, ray=ray)
+    ok = [done[i] for i in sorted(done)]
+    return InferReport(version, [r.seq_id for r in ok], paths, sum(r.windows for r in ok),
+                       time.perf_counter() - t0, [failed[i] for i in sorted(failed)])
+
+
+def _log_key(lake: Path, log: Path, lake_url: str | None) -> str:
+    """Where a task finds the log: its key in the lake (an object-store lake's task stage
+    holds nothing else), else its path."""
+    try:
+        return Path(os.path.abspath(log)).relative_to(os.path.abspath(lake)).as_posix()
+    except ValueError:
+        if lake_url:
+            raise RiotlogError(f"{log}: not a log of the lake {lake_url}") from None
+        return os.path.abspath(log)  # a worker's working folder is not ours
+
+
+def _infer_task(spec: EstimatorSpec, lake: str, key: str, version: str, seq_id: str,
+                lake_url: str | None, prefixes: list[str]) -> Estimated:
+    """One log, in a worker: read, checked, estimated, written (see :func:`_infer_here`)."""
+    before = store.stats()
+    where = (stage.task_stage(lake_url, keys=[key], prefixes=prefixes,
+                              know=estimates.written_keys(version, seq_id))
+             if lake_url else nullcontext(Path(lake)))
+    with where as here:
+        try:
+            est = spec.build(Path(here))
+            s, gt = read_sequence(Path(here) / key)
+            if s.seq_id != seq_id and lake_url:  # the log names another sequence
+                stage_of = stage.active(here)
+                if stage_of is not None:
+                    stage_of.know(estimates.written_keys(version, s.seq_id))
+            est.check([s])
+            (e,) = est.estimate([s])
+            estimates.check_covariance(f"{s.log}: {est.version}", s.n, e.cov)
+            logs.check_log(s.log)
+            estimates.write(Path(here), s.log, s.seq_id, est.version, s.t_ns, e.pos, e.quat,
+                            {**est.info(), **e.info}, gt=gt, cov=e.cov)
+            windows = est.windows([s])
+        except (RiotlogError, OSError) as err:
+            if not lake_url:
+                raise
+            # a task's folder means nothing to the user: the error names the object
+            raise RiotlogError(_message(err).replace(str(here), lake_url.rstrip("/"))) from None
+    now = store.stats()
+    return Estimated(s.seq_id, s.n, windows, {k: now[k] - before.get(k, 0) for k in now},
+                     os.getpid())
+
+
+def _message(err: BaseException) -> str:
+    if isinstance(err, OSError) and not isinstance(err, RiotlogError):
+        return f"{err.filename + ': ' if err.filename else ''}{err.strerror or err}"
+    return str(err)
