@@ -137,12 +137,13 @@ def _environ(env: dict[str, str]) -> Iterator[None]:
 
 # --- the commands, as the CLI runs them ----------------------------------------------------------
 @contextlib.contextmanager
-def _lake(command: str, lake: str) -> Iterator[tuple[Path, str | None]]:
-    """The lake as ``riotlog COMMAND --lake LAKE`` has it: (its local folder, its URL where
-    it is on the object store), through the CLI's own wrapper."""
+def _lake(command: str, lake: str, ray: str | None) -> Iterator[tuple[Path, str | None]]:
+    """The lake as ``riotlog COMMAND --lake LAKE --jobs 2 [--ray]`` has it: (its local
+    folder, its URL where it is on the object store), through the CLI's own wrapper (what
+    the driver pulls depends on ``--ray`` and ``--jobs``)."""
     from riotlog.app import remote
 
-    args = argparse.Namespace(command=command, lake=lake)
+    args = argparse.Namespace(command=command, lake=lake, ray=ray, jobs=JOBS)
     with remote.lake_args(args):
         yield Path(args.lake), getattr(args, "lake_url", None)
 
@@ -150,7 +151,7 @@ def _lake(command: str, lake: str) -> Iterator[tuple[Path, str | None]]:
 def _ingest(root: Path, lake: str, ray: str | None) -> None:
     from riotlog.ingest import pipeline
 
-    with _lake("ingest", lake) as (local, url):
+    with _lake("ingest", lake, ray) as (local, url):
         report = pipeline.ingest(root, local, jobs=JOBS, ray=ray, lake_url=url)
     if report.failed:
         raise RiotlogError(f"bench scale: ingest into {lake} failed: {report.failed[0].error}")
@@ -159,7 +160,7 @@ def _ingest(root: Path, lake: str, ray: str | None) -> None:
 def _infer(lake: str, ray: str | None) -> None:
     from riotlog.app import estimators
 
-    with _lake("infer", lake) as (local, url):
+    with _lake("infer", lake, ray) as (local, url):
         estimators.infer(ESTIMATOR, local, jobs=JOBS, ray=ray, lake_url=url, log=None)
 
 
