@@ -63,6 +63,9 @@ def test_bench_scale_reports_every_figure(scale: dict) -> None:
     # infer: each log read by its task and written again with one more version
     assert r["bytes_down_per_sequence"]["infer"] >= r["log_bytes_per_sequence"]
     assert r["bytes_up_per_sequence"]["infer"] >= r["log_bytes_per_sequence"]
+    # ... by its task: the driver of infer --ray pulls the small tables, not the logs (nor
+    # the samples tables) a second time
+    assert r["bytes_down_per_sequence"]["infer"] < 1.5 * r["log_bytes_per_sequence"]
 
 
 def test_bench_scale_prints_the_figures_and_the_targets(scale: dict) -> None:
