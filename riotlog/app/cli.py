@@ -4,7 +4,8 @@ Heavy modules are imported inside the commands so that ``riotlog --help`` is ins
 
 Exit status (:mod:`riotlog.errors`), the same for every command: ``EXIT_OK`` (0) the work is done;
 ``EXIT_GATE`` (1) a gate failed (``diff`` found a regression, ``ingest`` refused some
-sequences' bad input: the rest is ingested); ``EXIT_ERROR`` (2) the command could not do
+sequences' bad input: the rest is ingested; ``infer --jobs/--ray`` could not estimate some
+logs: the rest is written); ``EXIT_ERROR`` (2) the command could not do
 its work: bad arguments (argparse's own status), a missing version or split, an unreadable
 lake or log, a lock held with ``--no-wait``. A :class:`riotlog.errors.RiotlogError` or an
 ``OSError`` becomes one line on stderr; anything else is a bug and keeps its traceback, also
@@ -551,7 +552,9 @@ def _add_infer(sub) -> None:
                                    "pose at the first sample only; writes /est/RUN/... channels "
                                    "into each sequence's log and rows into "
                                    "LAKE/tables/estimates/RUN/. RUN is a run's version or a "
-                                   "baseline: stationary, strapdown, pdr.")
+                                   "baseline: stationary, strapdown, pdr. With --jobs or --ray, "
+                                   "one log a task: exit status 1 if any log failed (the "
+                                   "others are written).")
     s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
                                               "strapdown, pdr; NAME-ekf: the Kalman filter "
                                               "over run NAME's window steps")

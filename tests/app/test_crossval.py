@@ -365,3 +365,36 @@ def test_no_lake_is_one_line(tmp_path, capsys):
                  "riot"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{tmp_path / 'none'}: no such lake" in err
+
+
+def test_with_ray_the_folds_are_inferred_and_evaluated_on_the_cluster(done, s3_server, tmp_path,
+                                                                      monkeypatch):
+    """``--ray``: every estimate made again (this code's stamp changed) by the workers of a
+    local two-CPU cluster, each stamped as made by this code, and the pooled evaluation
+    through the cluster gives the figures of the straight run."""
+    from tests.helpers.cluster import local_cluster
+
+    lake = _copy(done["lake"].parent, tmp_path, "done-lake")
+    monkeypatch.setattr(crossval, "_code_stamp", lambda: "riotlog under test --ray")
+
+    def not_here(*args, **kw):
+        raise AssertionError("estimated or evaluated in the driver, not on the cluster")
+
+    from riotlog.odometry import infer as odometry_infer
+
+    monkeypatch.setattr(odometry_infer, "_infer_here", not_here)  # the workers' are their own
+    monkeypatch.setattr(evaluate, "evaluate_log", not_here)
+    with local_cluster(s3_server.env):
+        result = crossval.crossval(lake, folds=K, model="riot",
+                                   config=str(done["lake"].parent / f"{NAME}.json"),
+                                   plots=False, ray="local", log=None)
+    for i, test in _fold_tests(lake).items():
+        for s in test:
+            log = lake / names.LAKE_LOGS / f"{s}{names.LOG_SUFFIX}"
+            assert crossval.made_from(log, names.VERSION_PDR) == "riotlog under test --ray"
+            assert crossval.made_from(log, f"{NAME}-fold{i}").endswith("riotlog under test --ray")
+    want = {(m.seq_id, m.version): m for m in done["result"].metrics}
+    got = {(m.seq_id, m.version): m for m in result.metrics}
+    assert got.keys() == want.keys()
+    for k, m in got.items():
+        assert m.ate_m == pytest.approx(want[k].ate_m, rel=1e-9, abs=1e-9), k
