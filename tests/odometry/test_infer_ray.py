@@ -34,10 +34,14 @@ def cluster(s3_server):  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="module")
 def base_lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
     lake = make_lake(tmp_path_factory.mktemp("infer-ray"), sequences=3, minutes=0.3, versions=())
+    split_all(lake)
+    return lake
+
+
+def split_all(lake: Path) -> None:
     splits.make_split(lake, ALL, sql=(  # a window of each sequence to train on, so a split
         "SELECT seq_id, win, CASE WHEN win = 0 THEN 'train' ELSE 'test' END AS split "
         "FROM windows"))
-    return lake
 
 
 def copy(base: Path, to: Path) -> Path:
@@ -142,3 +146,28 @@ def test_truth_priors_are_refused_in_one_line_with_ray(base_lake, tmp_path, caps
     assert err == ("riotlog: error: --priors truth (not honest) runs in one process: not "
                    "with --ray or --jobs")
     assert digests(lake) == before
+
+
+def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(cluster, s3_lake,
+                                                                      tmp_path):
+    """A run (a tiny one of tests/helpers/training.py) inferred by workers that pulled its
+    folder ``runs/<version>/`` into their stages writes what one process writes."""
+    import json
+
+    from riotlog.train import trainer
+    from tests.helpers import training
+
+    lake = training.make_lake(tmp_path / "made", n_seq=3)
+    config = tmp_path / "tiny.json"
+    config.write_text(json.dumps(training.tiny("riot").to_dict()))
+    trainer.train_run(lake, "seq", "riot", config=str(config), name="tiny", log=None)
+    split_all(lake)
+    upload(lake, s3_lake)
+    serial = copy(lake, tmp_path / "serial")
+    args = ["--split", ALL]
+    assert cli.main(["infer", "tiny", "--lake", str(serial), *args]) == 0
+    assert cli.main(["infer", "tiny", "--lake", s3_lake, *args, "--ray", "--jobs", "2"]) == 0
+    want = {k: v for k, v in digests(serial).items() if "tiny" in k or k.startswith("logs/")}
+    got = remote_digests(s3_lake)
+    assert {k: got[k] for k in want} == want
+    assert sum(f"{names.TABLE_ESTIMATES}/tiny/" in k for k in got) == 3
