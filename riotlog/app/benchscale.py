@@ -161,7 +161,9 @@ def _infer(lake: str, ray: str | None) -> None:
     from riotlog.app import estimators
 
     with _lake("infer", lake, ray) as (local, url):
-        estimators.infer(ESTIMATOR, local, jobs=JOBS, ray=ray, lake_url=url, log=None)
+        report = estimators.infer(ESTIMATOR, local, jobs=JOBS, ray=ray, lake_url=url, log=None)
+    if report.failed:
+        raise RiotlogError(f"bench scale: infer {ESTIMATOR} on {lake} failed: {report.failed[0]}")
 
 
 def _clear(url: str) -> None:
