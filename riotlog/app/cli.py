@@ -31,6 +31,15 @@ def _lake(s: argparse.ArgumentParser) -> None:
     s.add_argument("--lake", required=True, help="the lake folder")
 
 
+def _ray(s: argparse.ArgumentParser) -> None:
+    from riotlog import engine
+
+    s.add_argument("--ray", nargs="?", const=engine.RAY_LOCAL, metavar="ADDRESS",
+                   help="one task a sequence on a Ray cluster: without ADDRESS a local "
+                        "one (--jobs CPUs, else all), 'auto' the running one, or its "
+                        "address")
+
+
 def _jobs(s: argparse.ArgumentParser) -> None:
     s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
 
@@ -40,14 +49,6 @@ def _no_wait(s: argparse.ArgumentParser) -> None:
                    help="fail at once (exit status 2) if another riotlog process is writing "
                         "the lake, instead of waiting for it")
 
-
-def _ray(s: argparse.ArgumentParser) -> None:
-    from riotlog import engine
-
-    s.add_argument("--ray", nargs="?", const=engine.RAY_LOCAL, metavar="ADDRESS",
-                   help="one task a sequence on a Ray cluster: without ADDRESS a local "
-                        "one (--jobs CPUs, else all), 'auto' the running one, or its "
-                        "address")
 
 
 def _selection(s: argparse.ArgumentParser, what: str) -> None:
