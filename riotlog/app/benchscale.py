@@ -313,13 +313,14 @@ def format_scale(r: dict) -> list[str]:
         f"(started in {r['ray_start_s']:.1f} s, apart); {r['repeats']} interleaved repeats, "
         "medians (spread = (max - min) / median)",
     ]
+    folder = f"--jobs {r['jobs']} on a local folder"
     for what, title in (("ingest", "ingest"), ("infer", f"infer {ESTIMATOR}")):
         s, ratio = r[what], r[f"{what}_ratio"]
         lines += [
             f"  {title}:",
-            f"    --ray on the S3 lake        {s['ray_s3_s']:8.2f} s  (spread "
+            f"    {'--ray on the S3 lake':28}{s['ray_s3_s']:8.2f} s  (spread "
             f"{s['ray_s3_spread']:.2f})",
-            f"    --jobs {r['jobs']} on a local folder   {s['jobs_folder_s']:8.2f} s  (spread "
+            f"    {folder:28}{s['jobs_folder_s']:8.2f} s  (spread "
             f"{s['jobs_folder_spread']:.2f})",
             f"    {what}_ratio {ratio:.3f}  (per round: median {s['pair_ratio_median']:.3f}, "
             f"spread {s['pair_ratio_spread']:.2f}; {ok(ratio)} the target <= {TARGET_RATIO:g})",
@@ -329,9 +330,9 @@ def format_scale(r: dict) -> list[str]:
     lines.append(f"  ray_task_overhead_ms {r['ray_task_overhead_ms']:.2f} a task "
                  f"({r['overhead_tasks']} empty tasks; spread "
                  f"{r['ray_task_overhead_spread']:.2f})")
-    for what, of in (("ingest", f"the lake's files {r['lake_bytes_per_sequence'] / 2**20:.2f}"),
-                     ("infer", f"the log before it {r['log_bytes_per_sequence'] / 2**20:.2f}")):
+    for what, of in (("ingest", f"the lake's files of a sequence: "
+                                f"{r['lake_bytes_per_sequence'] / 2**20:.2f} MiB"),
+                     ("infer", f"its log before: {r['log_bytes_per_sequence'] / 2**20:.2f} MiB")):
         lines.append(f"  requests_per_sequence {what}: {req[what]:.1f} requests, "
-                     f"{up[what] / 2**20:.2f} MiB up, {down[what] / 2**20:.2f} MiB down "
-                     f"a sequence ({of} MiB a sequence)")
+                     f"{up[what] / 2**20:.2f} MiB up, {down[what] / 2**20:.2f} MiB down ({of})")
     return lines
