@@ -4,7 +4,8 @@ Heavy modules are imported inside the commands so that ``riotlog --help`` is ins
 
 Exit status (:mod:`riotlog.errors`), the same for every command: ``EXIT_OK`` (0) the work is done;
 ``EXIT_GATE`` (1) a gate failed (``diff`` found a regression, ``ingest`` refused some
-sequences' bad input: the rest is ingested); ``EXIT_ERROR`` (2) the command could not do
+sequences' bad input: the rest is ingested; ``infer --jobs/--ray`` could not estimate some
+logs: the rest is written); ``EXIT_ERROR`` (2) the command could not do
 its work: bad arguments (argparse's own status), a missing version or split, an unreadable
 lake or log, a lock held with ``--no-wait``. A :class:`riotlog.errors.RiotlogError` or an
 ``OSError`` becomes one line on stderr; anything else is a bug and keeps its traceback, also
@@ -39,10 +40,15 @@ def _ray(s: argparse.ArgumentParser) -> None:
                         "address")
 
 
+def _jobs(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--jobs", type=int, default=1, help="sequences in parallel (default 1)")
+
+
 def _no_wait(s: argparse.ArgumentParser) -> None:
     s.add_argument("--no-wait", action="store_true",
                    help="fail at once (exit status 2) if another riotlog process is writing "
                         "the lake, instead of waiting for it")
+
 
 
 def _selection(s: argparse.ArgumentParser, what: str) -> None:
@@ -265,10 +271,15 @@ def _cmd_infer(a: argparse.Namespace) -> int:
     r = estimators.infer(a.run, Path(a.lake), split=a.split, part=a.part,
                          log_paths=[Path(p) for p in a.log] if a.log else None,
                          passes=a.passes, device=a.device, priors=a.priors,
-                         alignment=a.alignment, wait=not a.no_wait, log=console.out)
+                         alignment=a.alignment, wait=not a.no_wait, ray=a.ray, jobs=a.jobs,
+                         lake_url=getattr(a, "lake_url", None), log=console.out)
     console.out(f"{r.version}: {len(r.sequences)} sequences estimated in {r.seconds:.1f} s; "
                 f"channels {'/est/' + r.version + '/...'} in their logs")
-    return 0
+    for line in r.failed:
+        console.err(f"riotlog: error: {line}")
+    if r.failed:
+        console.err(f"riotlog: {len(r.failed)} of {len(r.logs)} sequences failed (see above)")
+    return EXIT_GATE if r.failed else EXIT_OK
 
 
 def _cmd_eval(a: argparse.Namespace) -> int:
@@ -278,7 +289,9 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     with console.progress("eval", "sequences") as bar:
         r = evaluate.evaluate(Path(a.lake), versions=a.version or None, split=a.split,
                               part=a.part, out=Path(a.out) if a.out else None,
-                              plots=not a.no_plots, wait=not a.no_wait, progress=bar.update)
+                              plots=not a.no_plots, wait=not a.no_wait, ray=a.ray,
+                              jobs=a.jobs, lake_url=getattr(a, "lake_url", None),
+                              progress=bar.update)
     for line in evaluate.format_summary(r):
         console.out(line)
     return 0
@@ -308,6 +321,7 @@ def _cmd_crossval(a: argparse.Namespace) -> int:
                           seeds=a.seeds, name=a.name, variants=a.variant or [],
                           fold_seed=a.fold_seed, out=Path(a.out) if a.out else None,
                           plots=not a.no_plots, dry_run=a.dry_run, wait=not a.no_wait,
+                          ray=a.ray, lake_url=getattr(a, "lake_url", None),
                           log=console.out, progress_for=progress_for)
     if r is not None:
         for line in pooled.format_summary(r):
@@ -549,7 +563,9 @@ def _add_infer(sub) -> None:
                                    "pose at the first sample only; writes /est/RUN/... channels "
                                    "into each sequence's log and rows into "
                                    "LAKE/tables/estimates/RUN/. RUN is a run's version or a "
-                                   "baseline: stationary, strapdown, pdr.")
+                                   "baseline: stationary, strapdown, pdr. With --jobs or --ray, "
+                                   "one log a task: exit status 1 if any log failed (the "
+                                   "others are written).")
     s.add_argument("run", metavar="RUN", help="a run under LAKE/runs/, or stationary, "
                                               "strapdown, pdr; NAME-ekf: the Kalman filter "
                                               "over run NAME's window steps")
@@ -569,6 +585,8 @@ def _add_infer(sub) -> None:
                         "magnetometer with the field the run learned from its training "
                         "sequences, where a sequence agrees with it (else self); self: every "
                         "sequence's own first seconds, written as RUN-self-aligned")
+    _jobs(s)
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_infer)
 
@@ -586,6 +604,8 @@ def _add_eval(sub) -> None:
     _selection(s, "only the sequences of this split's --part")
     s.add_argument("--out", help="report folder (default LAKE/reports/eval-<time>)")
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
+    _jobs(s)
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_eval)
 
@@ -639,6 +659,7 @@ def _add_crossval(sub) -> None:
     s.add_argument("--no-plots", action="store_true", help="tables only, no PNGs")
     s.add_argument("--dry-run", action="store_true",
                    help="print what each stage would do (done, or to do and why); write nothing")
+    _ray(s)
     _no_wait(s)
     s.set_defaults(func=_cmd_crossval)
 
@@ -806,9 +827,10 @@ def _add_bench(sub) -> None:
     s = sub.add_parser("bench", help="benchmarks against a floor measured in the same run",
                        description="Measure a stage and, in the same run, the floor it is "
                                    "compared with.")
-    s.add_argument("what", choices=["ingest", "train", "infer", "logs", "replay"],
+    s.add_argument("what", choices=["ingest", "train", "infer", "logs", "replay", "scale"],
                    help="which stage (logs: the bulk reader and version writes; replay: "
-                        "WebSocket replay, unpaced)")
+                        "WebSocket replay, unpaced; scale: ingest and infer on Ray and a "
+                        "local S3 lake against --jobs 2 on a folder)")
     s.add_argument("--rows", type=int, default=1_000_000,
                    help="ingest: IMU rows of the synthetic corpus (default 1,000,000)")
     s.add_argument("--model", default="riot", choices=MODELS,
@@ -818,11 +840,12 @@ def _add_bench(sub) -> None:
     s.add_argument("--device", default="auto", help="train: cpu, cuda or auto (default)")
     s.add_argument("--root", metavar="OXIOD",
                    help="logs, replay: take the sequences from this OxIOD tree (default: "
-                        "synthetic sequences of real size)")
+                        "synthetic sequences of real size); scale: its sequences (default "
+                        "$RIOTLOG_OXIOD_ROOT, else ../shared/oxiod)")
     s.add_argument("--sequences", type=int, default=8,
                    help="logs: how many sequences (default 8)")
     s.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
-                   help="ingest, infer, logs, replay: interleaved repeats of each side "
+                   help="ingest, infer, logs, replay, scale: interleaved repeats of each side "
                         f"(default {DEFAULT_REPEATS}: three runs in a row then agree within "
                         "10%%; train interleaves its --steps)")
     s.add_argument("--json", action="store_true", help="print one JSON object")

@@ -55,6 +55,22 @@ def _inside(value: object, url: str, local: str) -> object:
             return local + "/" + value[len(url) + 1:]
     return value
 
+def _without_logs(args: argparse.Namespace) -> Callable[[str], bool] | None:
+    """infer and eval in tasks (``--ray``, ``--jobs``): each task pulls its own log; the
+    command itself reads the small tables only."""
+    if getattr(args, "ray", None) is None and getattr(args, "jobs", 1) == 1:
+        return None
+    left_out = (f"{names.LAKE_LOGS}/", f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}/",
+                f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}/")
+    return lambda key: not key.startswith(left_out)
+
+
+#: what a command pulls where that depends on its arguments (before :data:`PULLS`)
+PULLS_OF_ARGS: dict[str, Callable[[argparse.Namespace], Callable[[str], bool] | None]] = {
+    "infer": _without_logs,
+    "eval": _without_logs,
+}
+
 
 @contextmanager
 def lake_args(args: argparse.Namespace) -> Iterator[None]:
@@ -67,7 +83,9 @@ def lake_args(args: argparse.Namespace) -> Iterator[None]:
         yield
         return
     url = store.Store(url).url  # one spelling: no trailing slash
-    with stage.lake_stage(url, include=PULLS.get(args.command)) as local:
+    of_args = PULLS_OF_ARGS.get(args.command)
+    include = of_args(args) if of_args else PULLS.get(args.command)
+    with stage.lake_stage(url, include=include) as local:
         for name, value in vars(args).items():
             if name != "lake":
                 setattr(args, name, _inside(value, url, str(local)))
