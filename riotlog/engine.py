@@ -16,6 +16,7 @@ The workers get this process's object-store settings (``AWS_*``) and riotlog's o
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -93,16 +94,20 @@ def ray_init(address: str, cpus: int) -> bool:
     if ray.is_initialized():
         return False
     runtime_env = {"env_vars": worker_env()}
+    quiet = logging.getLogger("ray")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # its start-up notes (token auth, ...) are not riotlog's lines
     try:
         if address == RAY_LOCAL:
             ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False,
                      runtime_env=runtime_env, configure_logging=False)
-        else:
-            ray.init(address=None if address == RAY_AUTO and not os.environ.get("RAY_ADDRESS")
-                     else (address if address != RAY_AUTO else os.environ["RAY_ADDRESS"]),
-                     runtime_env=runtime_env, log_to_driver=False, configure_logging=False)
+        else:  # "auto": the cluster `ray start` made here, or RAY_ADDRESS's
+            ray.init(address=address, runtime_env=runtime_env, log_to_driver=False,
+                     configure_logging=False)
     except ConnectionError as e:
-        raise RiotlogError(f"--ray {address}: no Ray cluster there ({e})") from e
+        raise RiotlogError(f"--ray {address}: no Ray cluster there ({_first_line(e)})") from e
+    finally:
+        quiet.setLevel(level)
     return True
 
 
@@ -133,6 +138,11 @@ def _run_ray(fn: Callable[..., Any], calls: Sequence[tuple], done: Done, jobs: i
     finally:
         if started:
             ray.shutdown()
+
+
+def _first_line(e: BaseException) -> str:
+    lines = str(e).strip().splitlines()
+    return lines[0] if lines else type(e).__name__
 
 
 def _cause(e: BaseException) -> BaseException:
