@@ -267,7 +267,8 @@ def _eval_task(seq: SequenceInfo, key: str, versions: list[str] | None, resolve:
     before = store.stats()
     where = stage.task_stage(lake_url, keys=[key]) if lake_url else nullcontext(None)
     with where as here:
-        mine = seq if here is None else dataclasses.replace(seq, log=Path(here) / key)
+        # the log's absolute path here (a worker's working folder is not ours), or in its stage
+        mine = dataclasses.replace(seq, log=Path(key) if here is None else Path(here) / key)
         try:
             present = logs.log_versions(mine.log)
             chosen = _own_versions(mine, present, versions) if resolve else versions
@@ -317,8 +318,7 @@ def evaluate_logs(seqs: list[SequenceInfo], versions: list[list[str] | None], *,
 
     engine.run(_eval_task, calls, finished, jobs=jobs, ray=ray)
     if errors:
-        first = errors[min(errors)]
-        raise first if isinstance(first, RiotlogError) else RiotlogError(str(first))
+        raise errors[min(errors)]
     return [got[i] for i in range(len(calls))]
 
 

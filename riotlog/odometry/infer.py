@@ -6,7 +6,8 @@ ground truth is returned apart and goes to the ``/est/V/error`` channel only, af
 estimation. An estimator (a baseline, or a trained run from :mod:`riotlog.train`) is given
 the inputs and nothing else.
 
-Every input is read and checked before any log is touched: on an error no log changes. An
+Every input is read and checked before any log is touched: on an error no log changes (in
+one process; spread over workers, each log is checked before it is touched: see below). An
 estimate's covariance (``Estimate.cov``) is checked too (shape, finite, no negative variance)
 and written with its poses (:func:`riotlog.lake.estimates.write`).
 The estimates are written under the lake's lock (:mod:`riotlog.lake.lock`): two ``infer``
@@ -233,7 +234,7 @@ def _infer_spread(spec: EstimatorSpec, lake: Path, split: str | None, part: str,
 
     def finished(i: int, result: Estimated | None, error: BaseException | None) -> None:
         if error is not None:
-            failed[i] = str(error)
+            failed[i] = _message(error)
             if log:
                 log(f"{calls[i][4]}: failed (the error at the end)")
             return

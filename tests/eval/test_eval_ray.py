@@ -46,9 +46,11 @@ def metrics_rows(path: Path) -> list[dict]:
     return pq.read_table(path).to_pylist()
 
 
-def test_through_ray_the_metrics_table_is_serial_evals(cluster, base_lake, tmp_path):
+def test_through_ray_the_metrics_table_is_serial_evals(cluster, base_lake, tmp_path,
+                                                       monkeypatch):
     assert evaluate(base_lake, tmp_path / "serial") == 0
-    assert evaluate(base_lake, tmp_path / "ray", "--ray", "--jobs", "2") == 0
+    monkeypatch.chdir(base_lake.parent)  # a lake given relative to a folder the workers are not in
+    assert evaluate(Path(base_lake.name), tmp_path / "ray", "--ray", "--jobs", "2") == 0
     serial = (tmp_path / "serial" / names.REPORT_METRICS).read_bytes()
     spread = (tmp_path / "ray" / names.REPORT_METRICS).read_bytes()
     assert spread == serial

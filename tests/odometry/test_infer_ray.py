@@ -72,10 +72,11 @@ def remote_digests(url: str) -> dict[str, str]:
 
 
 def test_through_ray_the_logs_and_tables_are_serial_infers_byte_for_byte(cluster, base_lake,
-                                                                         tmp_path):
+                                                                         tmp_path, monkeypatch):
     serial, spread = copy(base_lake, tmp_path / "serial"), copy(base_lake, tmp_path / "ray")
     assert infer(serial) == 0
-    assert infer(spread, "--ray", "--jobs", "2") == 0
+    monkeypatch.chdir(tmp_path)  # a lake given relative to a folder the workers are not in
+    assert infer(spread.name, "--ray", "--jobs", "2") == 0
     want = digests(serial)
     assert len(want) == 2 * len(seq_ids(base_lake))  # a log and a table a sequence
     assert digests(spread) == want
