@@ -8,9 +8,12 @@ cluster (tests/helpers/cluster.py) rather than starting one a command."""
 from __future__ import annotations
 
 import hashlib
+import io
+import json
 import shutil
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 
 from riotlog import store
@@ -153,8 +156,6 @@ def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(cluster, s
                                                                       tmp_path):
     """A run (a tiny one of tests/helpers/training.py) inferred by workers that pulled its
     folder ``runs/<version>/`` into their stages writes what one process writes."""
-    import json
-
     from riotlog.train import trainer
     from tests.helpers import training
 
@@ -172,3 +173,30 @@ def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(cluster, s
     got = remote_digests(s3_lake)
     assert {k: got[k] for k in want} == want
     assert sum(f"{names.TABLE_ESTIMATES}/tiny/" in k for k in got) == 3
+
+
+def test_on_an_s3_lake_the_command_repairs_what_a_killed_infer_left_without_its_logs(
+        cluster, base_lake, s3_lake, tmp_path, capsys):
+    """A journal entry whose table is missing (an infer killed between the log and the
+    table): ``infer --ray``, whose command pulls no log, pulls that one log to rebuild it."""
+    lake = copy(base_lake, tmp_path / "lake")
+    assert infer(lake) == 0
+    s = seq_ids(lake)[0]
+    table = estimates.estimates_path(lake, names.VERSION_PDR, s)
+    want = pq.read_table(table)
+    table_key, entry_key = estimates.written_keys(names.VERSION_PDR, s)
+    (lake / entry_key).parent.mkdir(parents=True, exist_ok=True)
+    (lake / entry_key).write_text(json.dumps({
+        "version": names.VERSION_PDR, "seq_id": s,
+        "log": logs.log_path(lake, s).relative_to(lake).as_posix(), "table": table_key}))
+    table.unlink()
+    upload(lake, s3_lake)
+    capsys.readouterr()
+    assert cli.main(["infer", names.VERSION_STATIONARY, "--lake", s3_lake, "--split", ALL,
+                     "--ray", "--jobs", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "repaired " in out and f"{names.VERSION_PDR}/{s}.parquet: rebuilt from" in out
+    bucket = store.Store(s3_lake)
+    got, _ = bucket.get(table_key)
+    assert pq.read_table(io.BytesIO(got)).equals(want)
+    assert bucket.head(entry_key) is None
