@@ -17,6 +17,7 @@ from riotlog.app import cli
 from riotlog.ingest import pipeline, synth
 from riotlog.lake import logs, tables
 from riotlog.schemas import names
+from tests.helpers.cluster import local_cluster
 from tests.helpers.lake_hashes import folder_hashes, store_hashes
 
 N_SEQUENCES = 6
@@ -25,14 +26,8 @@ N_SEQUENCES = 6
 @pytest.fixture(scope="module")
 def ray_cluster(s3_server):  # type: ignore[no-untyped-def]
     """A local Ray cluster of 2 CPUs, its workers given the S3 server's settings."""
-    import ray
-
-    with pytest.MonkeyPatch.context() as mp:
-        for k, v in s3_server.env.items():
-            mp.setenv(k, v)
-        assert engine.ray_init(engine.RAY_LOCAL, 2)
-    yield ray
-    ray.shutdown()
+    with local_cluster(s3_server.env):
+        yield
 
 
 @pytest.fixture(scope="module")

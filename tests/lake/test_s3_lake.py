@@ -381,11 +381,12 @@ def test_killed_while_pulling_a_stale_stage_the_next_command_downloads_what_diff
     for at in (1, 2):
         shutil.rmtree(stage.cache_root())
         shutil.copytree(stale, stage.cache_root())
-        p = riotlog("splits", "--lake", s3_lake, env={atomic.KILL_AT_ENV: str(at)})
+        # runs pulls every object (splits, sql and ingest pull only a few)
+        p = riotlog("runs", "--lake", s3_lake, env={atomic.KILL_AT_ENV: str(at)})
         _, err = p.communicate(timeout=120)
         assert p.returncode == -9, err
         downloads.clear()
-        code, out, err = cli(capsys, "splits", "--lake", s3_lake)
+        code, out, err = cli(capsys, "runs", "--lake", s3_lake)
         assert code == 0, (out, err)
         assert downloads == changed[at - 1:], at
         assert staged(staged_folder()) == now
