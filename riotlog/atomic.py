@@ -187,7 +187,7 @@ def remove_stale_beside(path: Path | str) -> int:
         return 0
     for p in path.parent.glob(f".{glob.escape(path.name)}{TMP_MARK}*"):
         pid = _temp_pid(p.name)
-        if pid is None or (pid != os.getpid() and _alive(pid)):
+        if pid is None or (pid != os.getpid() and alive(pid)):
             continue
         _remove(p)
         n += 1
@@ -201,7 +201,7 @@ def remove_stale(folder: Path) -> int:
         return 0
     for p in folder.rglob(f"*{TMP_MARK}*"):
         pid = _temp_pid(p.name)
-        if pid is not None and pid != os.getpid() and _alive(pid):
+        if pid is not None and pid != os.getpid() and alive(pid):
             continue
         _remove(p)
         n += 1
@@ -216,7 +216,8 @@ def _remove(p: Path) -> None:
         p.unlink(missing_ok=True)
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether a process of this machine's process table has that id."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -513,16 +513,6 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _machine() -> str:
     """This machine and pid namespace: two leases of equal ``_machine()`` name process ids
     of one process table (a container of the same host name elsewhere does not). Empty
@@ -553,7 +543,7 @@ def _lease_info(data: bytes) -> tuple[str, str, float]:
     here = _machine()
     pid = info.get("pid")
     if here and info.get("machine") == here and isinstance(pid, int) and pid != os.getpid() \
-            and not _alive(pid):
+            and not atomic.alive(pid):
         expires = 0.0
     return holder, token, expires
 

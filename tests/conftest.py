@@ -69,3 +69,13 @@ def s3_lake(s3_server, tmp_path: Path, monkeypatch) -> str:  # type: ignore[no-u
         monkeypatch.setenv(k, v)
     monkeypatch.setenv("RIOTLOG_CACHE", str(tmp_path / "stage-cache"))
     return f"s3://{s3_server.bucket()}/lake"
+
+
+@pytest.fixture(scope="module")
+def ray_cluster(s3_server):  # type: ignore[no-untyped-def]
+    """A local Ray cluster of 2 CPUs for a test module (tests/helpers/cluster.py), its workers
+    given the S3 server's settings: ``--ray`` in the module's commands joins it."""
+    from tests.helpers.cluster import local_cluster
+
+    with local_cluster(s3_server.env):
+        yield

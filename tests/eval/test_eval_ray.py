@@ -17,14 +17,7 @@ import pytest
 from riotlog import store
 from riotlog.app import cli
 from riotlog.schemas import names
-from tests.helpers.cluster import local_cluster
 from tests.helpers.lakes import make_lake, samples, seq_ids, write_version
-
-
-@pytest.fixture(scope="module")
-def cluster(s3_server):  # type: ignore[no-untyped-def]
-    with local_cluster(s3_server.env):
-        yield
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +39,7 @@ def metrics_rows(path: Path) -> list[dict]:
     return pq.read_table(path).to_pylist()
 
 
-def test_through_ray_the_metrics_table_is_serial_evals(cluster, base_lake, tmp_path,
+def test_through_ray_the_metrics_table_is_serial_evals(ray_cluster, base_lake, tmp_path,
                                                        monkeypatch):
     assert evaluate(base_lake, tmp_path / "serial") == 0
     monkeypatch.chdir(base_lake.parent)  # a lake given relative to a folder the workers are not in
@@ -61,7 +54,7 @@ def test_through_ray_the_metrics_table_is_serial_evals(cluster, base_lake, tmp_p
     assert sum(r["version"] == "extra" and r["n_samples"] > 0 for r in rows) == 1
 
 
-def test_asked_for_versions_and_an_s3_lake_give_serial_evals_table(cluster, base_lake, s3_lake,
+def test_asked_for_versions_and_an_s3_lake_give_serial_evals_table(ray_cluster, base_lake, s3_lake,
                                                                    tmp_path):
     s = store.Store(s3_lake)
     for p in sorted(base_lake.rglob("*")):

@@ -17,17 +17,9 @@ from riotlog.app import cli
 from riotlog.ingest import pipeline, synth
 from riotlog.lake import logs, tables
 from riotlog.schemas import names
-from tests.helpers.cluster import local_cluster
 from tests.helpers.lake_hashes import folder_hashes, store_hashes
 
 N_SEQUENCES = 6
-
-
-@pytest.fixture(scope="module")
-def ray_cluster(s3_server):  # type: ignore[no-untyped-def]
-    """A local Ray cluster of 2 CPUs, its workers given the S3 server's settings."""
-    with local_cluster(s3_server.env):
-        yield
 
 
 @pytest.fixture(scope="module")

@@ -20,18 +20,11 @@ from riotlog import store
 from riotlog.app import cli
 from riotlog.lake import estimates, logs, splits
 from riotlog.schemas import names
-from tests.helpers.cluster import local_cluster
 from tests.helpers.honesty import corrupt_ground_truth_after_t0, estimated_poses
 from tests.helpers.lakes import make_lake, seq_ids
 
 ALL = "all-test"  #: a split of the test lake whose test part is every sequence
 WRITTEN = (names.LAKE_LOGS, f"{names.LAKE_TABLES}/{names.TABLE_ESTIMATES}")
-
-
-@pytest.fixture(scope="module")
-def cluster(s3_server):  # type: ignore[no-untyped-def]
-    with local_cluster(s3_server.env):
-        yield
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +67,7 @@ def remote_digests(url: str) -> dict[str, str]:
             if k.startswith(WRITTEN)}
 
 
-def test_through_ray_the_logs_and_tables_are_serial_infers_byte_for_byte(cluster, base_lake,
+def test_through_ray_the_logs_and_tables_are_serial_infers_byte_for_byte(ray_cluster, base_lake,
                                                                          tmp_path, monkeypatch):
     serial, spread = copy(base_lake, tmp_path / "serial"), copy(base_lake, tmp_path / "ray")
     assert infer(serial) == 0
@@ -87,7 +80,7 @@ def test_through_ray_the_logs_and_tables_are_serial_infers_byte_for_byte(cluster
 
 
 def test_on_an_s3_lake_workers_write_the_same_objects_and_the_driver_pulls_no_log(
-        cluster, base_lake, s3_lake, tmp_path):
+        ray_cluster, base_lake, s3_lake, tmp_path):
     local = copy(base_lake, tmp_path / "local")
     assert infer(local) == 0
     serial_url, ray_url = f"{s3_lake}-serial", f"{s3_lake}-ray"
@@ -108,7 +101,7 @@ def test_on_an_s3_lake_workers_write_the_same_objects_and_the_driver_pulls_no_lo
     assert requests > 2 * 2 * len(pulled)
 
 
-def test_ground_truth_after_t0_does_not_change_the_estimates_through_ray(cluster, base_lake,
+def test_ground_truth_after_t0_does_not_change_the_estimates_through_ray(ray_cluster, base_lake,
                                                                          tmp_path):
     clean, corrupted = copy(base_lake, tmp_path / "clean"), copy(base_lake, tmp_path / "bad")
     for k, log in enumerate(sorted((corrupted / names.LAKE_LOGS).glob("*.mcap"))):
@@ -122,7 +115,7 @@ def test_ground_truth_after_t0_does_not_change_the_estimates_through_ray(cluster
             assert (x == y).all(), s
 
 
-def test_a_broken_log_fails_alone_and_the_others_are_written(cluster, base_lake, tmp_path,
+def test_a_broken_log_fails_alone_and_the_others_are_written(ray_cluster, base_lake, tmp_path,
                                                              capsys):
     lake = copy(base_lake, tmp_path / "lake")
     ids = seq_ids(lake)
@@ -152,7 +145,7 @@ def test_truth_priors_are_refused_in_one_line_with_ray(base_lake, tmp_path, caps
     assert digests(lake) == before
 
 
-def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(cluster, s3_lake,
+def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(ray_cluster, s3_lake,
                                                                       tmp_path):
     """A run (a tiny one of tests/helpers/training.py) inferred by workers that pulled its
     folder ``runs/<version>/`` into their stages writes what one process writes."""
@@ -176,7 +169,7 @@ def test_a_trained_run_goes_to_the_workers_as_its_files_on_an_s3_lake(cluster, s
 
 
 def test_on_an_s3_lake_the_command_repairs_what_a_killed_infer_left_without_its_logs(
-        cluster, base_lake, s3_lake, tmp_path, capsys):
+        ray_cluster, base_lake, s3_lake, tmp_path, capsys):
     """A journal entry whose table is missing (an infer killed between the log and the
     table): ``infer --ray``, whose command pulls no log, pulls that one log to rebuild it."""
     lake = copy(base_lake, tmp_path / "lake")
