@@ -40,6 +40,9 @@ PULLS: dict[str, Callable[[str], bool] | None] = {
     "split": _under(f"{names.LAKE_TABLES}/{names.TABLE_SAMPLES}",
                     f"{names.LAKE_TABLES}/{names.TABLE_WINDOWS}", keys=(_SEQUENCES,)),
     "splits": _under(names.LAKE_SPLITS, keys=(_SEQUENCES,)),
+    # training reads the tables, its split and its run, never a log or an estimate
+    "train": lambda key: not key.startswith((f"{names.LAKE_LOGS}/",
+                                             f"{names.LAKE_TABLES}/{names.TABLE_ESTIMATES}/")),
 }
 
 
@@ -54,6 +57,7 @@ def _inside(value: object, url: str, local: str) -> object:
         if value.startswith(url + "/"):
             return local + "/" + value[len(url) + 1:]
     return value
+
 
 def _without_logs(args: argparse.Namespace) -> Callable[[str], bool] | None:
     """infer and eval in tasks (``--ray``, ``--jobs``): each task pulls its own log; the

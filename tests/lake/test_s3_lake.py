@@ -201,6 +201,8 @@ def test_train_publishes_its_run_and_every_lake_command_runs_on_s3(
     staged = next(p for p in stage.cache_root().iterdir() if p.is_dir())
     for key in run_keys:
         assert (staged / key).read_bytes() == store.Store(s3_lake).get(key)[0], key
+    assert (staged / names.LAKE_TABLES / names.TABLE_SAMPLES).is_dir()
+    assert not list((staged / names.LAKE_LOGS).glob("*.mcap"))  # training reads no log
     assert str(stage.cache_root()) not in out + err
     shutil.rmtree(stage.cache_root())  # read back by a stage that never saw it written
 
