@@ -3,8 +3,10 @@
 Per sequence: read both CSV files, convert units once, flag quirks, write
 ``tables/samples/<id>.parquet``, ``tables/windows/<id>.parquet`` and ``logs/<id>.mcap``
 (each atomically), then its row of ``tables/sequences.parquet`` (rewritten atomically after
-every sequence, so a killed run loses at most the sequence in progress and the next run
-completes the work). Sequences whose source files and parameters are unchanged are
+every sequence, and once it holds n >= :data:`ROWS_PER_COMMIT` rows after every
+1 + n // ROWS_PER_COMMIT, and at the end: a killed run loses the rows of the few sequences
+since the last commit, whose files the next run writes again, and the next run completes the
+work). Sequences whose source files and parameters are unchanged are
 skipped unless ``force``.
 
 With ``jobs=1`` the work overlaps in one process: the next sequence is read and converted
@@ -45,6 +47,10 @@ from riotlog.schemas import tables as ts
 from . import convert, oxiod
 from . import format as fmt
 
+#: the sequences table is committed after every sequence up to this many rows, then after
+#: every 1 + rows // ROWS_PER_COMMIT: rewriting it costs time in its rows, and at 10,000 rows
+#: a commit a sequence would take the driver longer than 100 workers take to send them
+ROWS_PER_COMMIT = 1000
 STATUS_INGESTED = "ingested"
 STATUS_UNCHANGED = "unchanged"
 STATUS_FAILED = "failed"
@@ -223,11 +229,19 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, ray: str | None, lake
     report = IngestReport(lake, skipped=found.skipped)
     total = len(found.sequences)
 
+    pending = [0]  # rows not yet committed
+
+    def commit() -> None:
+        tables.write_sequences(lake, list(rows.values()))
+        pending[0] = 0
+
     def done(result: SequenceResult) -> None:
         report.results.append(result)
         if result.status == STATUS_INGESTED:
             rows[result.seq_id] = result.row  # type: ignore[assignment]
-            tables.write_sequences(lake, list(rows.values()))
+            pending[0] += 1
+            if pending[0] >= 1 + len(rows) // ROWS_PER_COMMIT:
+                commit()
         if on_progress:
             on_progress(result, len(report.results), total)
 
@@ -260,6 +274,8 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, ray: str | None, lake
     finally:
         if warm.is_alive():
             warm.join()
+        if pending[0]:
+            commit()
     report.results.sort(key=lambda r: r.seq_id)
     return report
 

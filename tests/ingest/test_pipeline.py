@@ -206,6 +206,26 @@ def test_bad_input_fails_its_sequence_only_with_one_line(case, tiny_tree, tmp_pa
     assert not _hidden(lake)
 
 
+@pytest.mark.parametrize("rows_per_commit, commits", [(1000, 6), (2, 3)])
+def test_the_sequences_table_is_committed_less_often_as_it_grows(tmp_path, monkeypatch,
+                                                                   rows_per_commit, commits):
+    """After every sequence while the table is small; past ROWS_PER_COMMIT rows after every
+    1 + rows // ROWS_PER_COMMIT (2: after the 1st, the 3rd, then at the end): its rewrite
+    costs time in its rows. Every row is there at the end."""
+    root = tmp_path / "root"
+    for k in range(1, 7):
+        write_pair(root, "handheld/data1", k, n=400, seed=k)
+    monkeypatch.setattr(pipeline, "ROWS_PER_COMMIT", rows_per_commit)
+    written: list[int] = []
+    write = tables.write_sequences
+    monkeypatch.setattr(tables, "write_sequences",
+                        lambda lake, rows: (written.append(len(rows)), write(lake, rows))[1])
+    report = pipeline.ingest(root, tmp_path / "lake")
+    assert report.count(pipeline.STATUS_INGESTED) == 6
+    assert len(written) == commits and written[-1] == 6, written
+    assert len(tables.read_sequences(tmp_path / "lake")) == 6
+
+
 def test_killed_ingest_leaves_no_partial_file_and_the_next_run_completes(tmp_path):
     """Killed (SIGKILL, or SIGINT) at its k-th atomic write, for writes spread over the
     run: what is visible is complete and readable, and the next run completes the lake."""
