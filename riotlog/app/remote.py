@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from riotlog import stage, store
+from riotlog.errors import RiotlogError
 from riotlog.schemas import names
 
 
@@ -76,6 +77,25 @@ PULLS_OF_ARGS: dict[str, Callable[[argparse.Namespace], Callable[[str], bool] | 
 }
 
 
+#: the arguments that may name objects anywhere (ingest's ROOT: a tree kept as objects)
+URL_ARGUMENTS = ("root",)
+
+
+def _refuse_urls(args: argparse.Namespace, url: str | None) -> None:
+    """An ``s3://`` argument that is no object of the ``s3://`` lake (or given with a local
+    lake) in one line, before anything is written: the command would take it for a folder
+    named ``s3:``."""
+    for name, value in vars(args).items():
+        if name in ("lake", *URL_ARGUMENTS):
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and store.is_url(v) and not (
+                    url is not None and (v.rstrip("/") == url or v.startswith(url + "/"))):
+                where = f"inside the lake {url}" if url else "with an s3:// --lake"
+                raise RiotlogError(f"{v}: an s3:// path here must be an object {where} "
+                                   "(or give a local path)")
+
+
 @contextmanager
 def lake_args(args: argparse.Namespace) -> Iterator[None]:
     """Where ``args.lake`` is an ``s3://`` URL, the block runs with ``args.lake`` the local
@@ -84,9 +104,11 @@ def lake_args(args: argparse.Namespace) -> Iterator[None]:
     name their files in the stage."""
     url = getattr(args, "lake", None)
     if not store.is_url(url):
+        _refuse_urls(args, None)
         yield
         return
     url = store.Store(url).url  # one spelling: no trailing slash
+    _refuse_urls(args, url)
     of_args = PULLS_OF_ARGS.get(args.command)
     include = of_args(args) if of_args else PULLS.get(args.command)
     with stage.lake_stage(url, include=include) as local:
