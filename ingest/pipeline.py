@@ -174,13 +174,18 @@ def write_sequence(got: _Read, lake: Path, window: int, stride: int) -> Sequence
 
 
 def ingest_task(src: oxiod.SequenceSource, lake: str | None, lake_url: str | None, window: int,
-                stride: int, old: dict | None, force: bool) -> tuple[SequenceResult, dict]:
+                stride: int, old: dict | None, force: bool,
+                known: dict[str, store.Obj | None] | None = None) -> tuple[SequenceResult, dict]:
     """One sequence as a worker ingests it (a process of the pool, a Ray task): into the
     lake folder ``lake``, or, where ``lake_url`` is set, into a stage of its own of that
-    object-store lake. Its result and the object-store requests and bytes it made."""
+    object-store lake, whose objects it writes ``known`` gives (the driver's listing: no
+    request), else looked up. Its result and the object-store requests and bytes it made."""
     before = store.stats()
     if lake_url is None:
         result = ingest_sequence(src, Path(lake or "."), window, stride, old, force)
+    elif known is not None:
+        with stage.task_stage(lake_url, known=known) as local:
+            result = ingest_sequence(src, local, window, stride, old, force)
     else:
         with stage.task_stage(lake_url, know=output_keys(src.seq_id)) as local:
             result = ingest_sequence(src, local, window, stride, old, force)
@@ -266,7 +271,10 @@ def _ingest(found: oxiod.Discovery, lake: Path, jobs: int, ray: str | None, lake
             _run_serial(args, lake, window, stride, done)
         else:
             where = None if lake_url else os.path.abspath(lake)  # workers' folders differ
-            calls = [(s, where, lake_url, window, stride, rows.get(s.seq_id), force)
+            listing = stage.active(lake) if lake_url else None  # listed under the lease
+            calls = [(s, where, lake_url, window, stride, rows.get(s.seq_id), force,
+                      None if listing is None else
+                      {k: listing.remote.get(k) for k in output_keys(s.seq_id)})
                      for s in found.sequences]
             engine.run(ingest_task, calls, task_done, jobs=jobs, ray=ray)
     except KeyboardInterrupt:

@@ -44,7 +44,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -479,14 +479,19 @@ def lake_stage(url: str, *, include: Callable[[str], bool] | None = None) -> Ite
 
 @contextmanager
 def task_stage(url: str, keys: Iterable[str] = (), prefixes: Iterable[str] = (),
-               know: Iterable[str] = ()) -> Iterator[Path]:
+               know: Iterable[str] = (),
+               known: Mapping[str, store.Obj | None] | None = None) -> Iterator[Path]:
     """A worker's stage of the lake ``url`` in a temporary folder: the objects ``keys`` (those
     that exist) and every object under ``prefixes`` pulled, those of ``know`` looked up (the
     ones the work may write or skip), what the block commits published, the folder deleted
-    after."""
+    after. ``known``: objects the driver's listing already gave (None: absent), taken as
+    they are, without a request; a PUT on them is still conditional on that version."""
     folder = Path(tempfile.mkdtemp(prefix="riotlog-task-"))
     try:
         s = Stage(url, folder)
+        for key, obj in (known or {}).items():
+            if obj is not None:
+                s.remote[key] = obj
         s.fetch_all(keys)
         s.know(know)
         for prefix in prefixes:

@@ -65,11 +65,15 @@ def test_ingest_into_an_s3_lake_equals_a_serial_ingest_into_a_folder(
                        *(["--ray"] if how == "ray" else [])])
     assert status == 0, capsys.readouterr().err
     assert f"{N_SEQUENCES} ingested, 0 unchanged, 0 failed" in capsys.readouterr().out
+    made = store.stats()
     assert store_hashes(s3_lake) == reference
     listed = store.Store(s3_lake).list()
     table = tables.sequences_path(Path()).as_posix()  # the driver's own
     by_tasks = sum(o.size for k, o in listed.items() if k != table)
-    assert store.stats()["bytes_up"] >= by_tasks  # the tasks' uploads, counted here
+    assert made["bytes_up"] >= by_tasks  # the tasks' uploads, counted here
+    # a sequence: its 3 objects and the sequences table PUT, nothing looked up (the driver's
+    # listing says what exists); the lake's listing and lease a few more, once
+    assert 4 * N_SEQUENCES <= made["requests"] <= 4 * N_SEQUENCES + 8, made
 
 
 def test_a_broken_csv_fails_its_sequence_only(ray_cluster, s3_lake, tree, tmp_path, capsys):
@@ -108,3 +112,36 @@ def test_ctrl_c_cancels_the_tasks_and_the_next_run_completes(ray_cluster, tree, 
     assert (again.count(pipeline.STATUS_UNCHANGED), again.count(pipeline.STATUS_INGESTED)) == (
         1, N_SEQUENCES - 1)
     assert folder_hashes(lake) == reference
+
+
+def test_a_task_given_the_drivers_listing_makes_no_lookups(s3_lake, tree, reference, monkeypatch):
+    """The driver's listing (taken under the lease) tells each task which of its objects exist:
+    the task asks the store nothing before it writes them, and its PUTs stay conditional on
+    those versions. Without it, the task looks each one up (3 HEADs)."""
+    from riotlog.ingest import oxiod
+
+    src = oxiod.discover(tree).sequences[0]
+    keys = pipeline.output_keys(src.seq_id)
+    heads: list[str] = []
+    head = store.Store.head
+    monkeypatch.setattr(store.Store, "head", lambda self, key: (heads.append(key),
+                                                                head(self, key))[1])
+    result, _ = pipeline.ingest_task(src, None, s3_lake, names.DEFAULT_WINDOW,
+                                     names.DEFAULT_STRIDE, None, False,
+                                     {k: None for k in keys})
+    assert result.status == pipeline.STATUS_INGESTED and heads == []
+    objects = store_hashes(s3_lake)
+    assert {k: objects[k] for k in keys} == {k: reference[k] for k in keys}
+    listing = store.Store(s3_lake).list()
+    result, _ = pipeline.ingest_task(src, None, s3_lake, names.DEFAULT_WINDOW,
+                                     names.DEFAULT_STRIDE, None, True,
+                                     {k: listing[k] for k in keys})
+    assert result.status == pipeline.STATUS_INGESTED and heads == []  # overwritten: If-Match
+    stale = {k: store.Obj(listing[k].size, '"0"') for k in keys}
+    with pytest.raises(store.Conflict, match="another writer changed it"):  # its sequence fails
+        pipeline.ingest_task(src, None, s3_lake, names.DEFAULT_WINDOW, names.DEFAULT_STRIDE,
+                             None, True, stale)
+    assert store_hashes(s3_lake) == objects  # nothing overwritten
+    pipeline.ingest_task(src, None, s3_lake, names.DEFAULT_WINDOW, names.DEFAULT_STRIDE, None,
+                         True)
+    assert sorted(heads) == sorted(keys)
