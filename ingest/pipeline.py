@@ -189,8 +189,7 @@ def ingest_task(src: oxiod.SequenceSource, lake: str | None, lake_url: str | Non
     else:
         with stage.task_stage(lake_url, know=output_keys(src.seq_id)) as local:
             result = ingest_sequence(src, local, window, stride, old, force)
-    after = store.stats()
-    return result, {k: after[k] - before.get(k, 0) for k in after}
+    return result, store.since(before)
 
 
 def output_keys(seq_id: str) -> list[str]:

@@ -20,6 +20,13 @@ class RiotlogError(Exception):
     """A problem with the user's input or environment, described in one line."""
 
 
+def one_line(e: BaseException) -> str:
+    """An error as the one line riotlog prints of it: an ``OSError`` as its file and reason."""
+    if isinstance(e, OSError) and not isinstance(e, RiotlogError):
+        return f"{e.filename}: {e.strerror or e}" if e.filename else str(e.strerror or e)
+    return str(e)
+
+
 class InputError(RiotlogError):
     """Bad content in an input file: names the file, the line and what was expected."""
 

@@ -76,6 +76,13 @@ def reset_stats() -> None:
             _counts[k] = 0
 
 
+def since(before: dict[str, int]) -> dict[str, int]:
+    """This process's requests and bytes since ``before`` (an earlier :func:`stats`): what
+    one task made, to send back with its result."""
+    now = stats()
+    return {k: now[k] - before.get(k, 0) for k in now}
+
+
 def add_stats(other: dict[str, int]) -> None:
     """Count another process's requests (a worker's, sent back with its result) here too."""
     _count(other.get("requests", 0), other.get("bytes_up", 0), other.get("bytes_down", 0))

@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 
 from riotlog import __version__
-from riotlog.errors import EXIT_ERROR, EXIT_GATE, EXIT_INTERRUPTED, EXIT_OK, RiotlogError
+from riotlog.errors import (EXIT_ERROR, EXIT_GATE, EXIT_INTERRUPTED, EXIT_OK, RiotlogError,
+                            one_line)
 from riotlog.schemas import names
 from riotlog.timing import DEFAULT_REPEATS
 
@@ -881,8 +882,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"riotlog: error: {e}", file=sys.stderr)
         return getattr(e, "exit_status", EXIT_ERROR)
     except OSError as e:  # a lake or output folder that cannot be written, a full disk
-        where = f"{e.filename}: " if e.filename else ""
-        print(f"riotlog: error: {where}{e.strerror or e}", file=sys.stderr)
+        print(f"riotlog: error: {one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("riotlog: interrupted", file=sys.stderr)

@@ -47,7 +47,7 @@ from riotlog import atomic, engine, stage, store
 from riotlog.lake import logs
 from riotlog.eval import metrics, report
 from riotlog.lake import lock, splits, tables
-from riotlog.errors import RiotlogError
+from riotlog.errors import RiotlogError, one_line
 from riotlog.mcap.bulkread import Layout
 from riotlog.schemas import names
 from riotlog.schemas.tables import EVAL_SCHEMA
@@ -276,14 +276,10 @@ def _eval_task(seq: SequenceInfo, key: str, versions: list[str] | None, resolve:
         except (RiotlogError, OSError) as err:
             if here is None:
                 raise
-            text = (str(err) if isinstance(err, RiotlogError) else
-                    f"{err.filename + ': ' if err.filename else ''}{err.strerror or err}")
-            raise RiotlogError(text.replace(str(here), lake_url.rstrip("/"))) from None
+            raise RiotlogError(stage.shown(one_line(err))) from None
     if ev is not None:
         ev.seq = seq  # the driver's path, not the task's folder
-    now = store.stats()
-    return LogEval(present, chosen, ev, {k: now[k] - before.get(k, 0) for k in now},
-                   os.getpid())
+    return LogEval(present, chosen, ev, store.since(before), os.getpid())
 
 
 def evaluate_logs(seqs: list[SequenceInfo], versions: list[list[str] | None], *,

@@ -43,7 +43,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from riotlog import engine, geometry, stage, store
-from riotlog.errors import RiotlogError
+from riotlog.errors import RiotlogError, one_line
 from riotlog.lake import channels as enc
 from riotlog.lake import estimates, lock, logs, splits, tables
 from riotlog.odometry.estimator import Estimator, SequenceInput, TruthPriorsEstimator
@@ -234,7 +234,7 @@ def _infer_spread(spec: EstimatorSpec, lake: Path, split: str | None, part: str,
 
     def finished(i: int, result: Estimated | None, error: BaseException | None) -> None:
         if error is not None:
-            failed[i] = _message(error)
+            failed[i] = one_line(error)
             if log:
                 log(f"{calls[i][4]}: failed (the error at the end)")
             return
@@ -292,13 +292,5 @@ def _infer_task(spec: EstimatorSpec, lake: str, key: str, version: str, seq_id: 
             if not lake_url:
                 raise
             # a task's folder means nothing to the user: the error names the object
-            raise RiotlogError(_message(err).replace(str(here), lake_url.rstrip("/"))) from None
-    now = store.stats()
-    return Estimated(s.seq_id, s.n, windows, {k: now[k] - before.get(k, 0) for k in now},
-                     os.getpid())
-
-
-def _message(err: BaseException) -> str:
-    if isinstance(err, OSError) and not isinstance(err, RiotlogError):
-        return f"{err.filename + ': ' if err.filename else ''}{err.strerror or err}"
-    return str(err)
+            raise RiotlogError(stage.shown(one_line(err))) from None
+    return Estimated(s.seq_id, s.n, windows, store.since(before), os.getpid())
