@@ -495,8 +495,9 @@ def task_stage(url: str, keys: Iterable[str] = (), prefixes: Iterable[str] = (),
         s.fetch_all(keys)
         s.know(know)
         for prefix in prefixes:
-            for key in sorted(s.store.list(prefix)):
+            for key, obj in sorted(s.store.list(prefix).items()):
                 if not private(key):
+                    s.remote[key] = obj  # listed: fetched without looking it up again
                     s.fetch(key)
         with opened(s):
             yield s.local
