@@ -106,9 +106,24 @@ def endpoint() -> str | None:
     return os.environ.get("AWS_ENDPOINT_URL_S3") or os.environ.get("AWS_ENDPOINT_URL")
 
 
-def _client_options() -> dict[str, Any]:
+def client_options() -> dict[str, Any]:
+    """obstore's client options for the environment's endpoint (a plain ``http://`` one
+    allowed as such)."""
     ep = endpoint()
     return {"allow_http": True} if ep and ep.startswith("http://") else {}
+
+
+def s3_config() -> dict[str, Any]:
+    """obstore's S3 configuration from the environment: its region and endpoint (the
+    credentials obstore reads from the environment itself)."""
+    config: dict[str, Any] = {}
+    region = os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
+    if region:
+        config["region"] = region
+    ep = endpoint()
+    if ep:
+        config["endpoint"] = ep
+    return config
 
 
 def _where() -> str:
@@ -125,16 +140,9 @@ class Store:
         self.url = SCHEME + self.bucket + (f"/{self.prefix}" if self.prefix else "")
         from obstore.store import S3Store
 
-        config: dict[str, Any] = {}
-        region = os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
-        if region:
-            config["region"] = region
-        ep = endpoint()
-        if ep:
-            config["endpoint"] = ep
         try:
-            self._s3 = S3Store(self.bucket, prefix=self.prefix or None, config=config,
-                               client_options=_client_options())
+            self._s3 = S3Store(self.bucket, prefix=self.prefix or None, config=s3_config(),
+                               client_options=client_options())
         except Exception as e:  # obstore's configuration errors
             raise StoreError(f"{self.url}: cannot configure the object store ({_first(e)})") from e
 

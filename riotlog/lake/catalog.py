@@ -63,7 +63,6 @@ import functools
 import io
 import json
 import math
-import os
 import re
 import threading
 from dataclasses import dataclass
@@ -251,15 +250,7 @@ def s3_filesystem() -> Any:
     """An fsspec filesystem of ``s3://`` URLs for DuckDB (``con.register_filesystem``), with the
     endpoint and credentials of :class:`riotlog.store.Store`: the environment's
     (``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID``, ...; an ``http://`` endpoint allowed)."""
-    config: dict[str, Any] = {}
-    region = os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
-    if region:
-        config["region"] = region
-    ep = store.endpoint()
-    if ep:
-        config["endpoint"] = ep
-    options = {"allow_http": True} if ep and ep.startswith("http://") else {}
-    return _fsspec_class()("s3", config=config, client_options=options)
+    return _fsspec_class()("s3", config=store.s3_config(), client_options=store.client_options())
 
 
 def _glob_keys(s: stage.Stage, glob: str) -> list[str]:
